@@ -99,7 +99,7 @@ class Arm:
     def n_joints(self) -> int:
         return self.model.nv
 
-    # -- dynamics (M, C, G of eq. 1) ------------------------------------------------------
+    # -- dynamics (M, C, G of eq. 1) ----------------------------------------------------------
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``M(q)`` including the reflected motor inertia, shape ``(n, n)``."""
@@ -133,7 +133,7 @@ class Arm:
         wrist = self.data.oMf[self.model.getFrameId("hand")].translation.copy()
         return elbow, wrist
 
-    # -- other views of the same arm -------------------------------------------------------
+    # -- other views of the same arm ----------------------------------------------------------
 
     def write_urdf(self, path: pathlib.Path) -> pathlib.Path:
         """Write the URDF atomically to ``path`` and return it."""
@@ -155,7 +155,7 @@ def load_yourdfpy(urdf_text: str):  # -> yourdfpy.URDF (import kept local: it is
         return yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
 
 
-# -- URDF generation ---------------------------------------------------------------------
+# -- URDF generation -------------------------------------------------------------------------
 
 
 def _f(x: float) -> str:

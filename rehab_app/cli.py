@@ -23,7 +23,7 @@ DEFAULT_SESSIONS = pathlib.Path("sessions")
 DEFAULT_RUNS = pathlib.Path("runs")
 
 
-# -- argument types (each names the allowed range) ---------------------------------------------
+# -- argument types (each names the allowed range) -------------------------------------------
 
 
 def _positive_seconds(text: str) -> float:
@@ -66,7 +66,7 @@ def _choice(names: Sequence[str], what: str):
     return parse
 
 
-# -- commands ----------------------------------------------------------------------------------
+# -- commands --------------------------------------------------------------------------------
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -187,7 +187,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return bench.main(args)
 
 
-# -- parser ------------------------------------------------------------------------------------
+# -- parser ----------------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,7 +1,7 @@
 """Torques on the arm that do not come from the robot: the patient (``τ_hum``) and the
 outside world (``τ_ext``), eq. (1).
 
-A *condition* describes the patient; it builds a :class:`TorqueModel` for one arm:
+A *condition* describes the patient:
 
 ``relaxed``
     Passive joint tissue only: a weak linear stiffness about a rest angle, viscous
@@ -21,15 +21,14 @@ Numbers are illustrative values of the right order of magnitude, not patient dat
 ``severity`` scales the pathological part. External torques (``pulse``, ``constant``)
 model bumps, a therapist's hand, or inject faults in tests.
 
-All models are evaluated once per control step (zero-order hold, like ``u``): their
-bandwidth is far below the 1 kHz loop rate.
+The models are compiled kernels (:mod:`rehab_app.engine.kernels.human`), evaluated once
+per control step (zero-order hold, like ``u``): their bandwidth is far below the 1 kHz
+loop rate. These pydantic models are their configuration.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
-from typing import Annotated, Literal, Protocol
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -42,20 +41,6 @@ ANATOMICAL_ROM_DEG: dict[str, tuple[float, float]] = {
     "shoulder": (-60.0, 180.0),
     "elbow": (0.0, 150.0),
 }
-
-
-class TorqueModel(Protocol):
-    """A joint torque that depends on time and the arm's true state.
-
-    ``q`` and ``dq`` are sequences of floats in joint order (rad, rad/s); the result is a
-    list of floats, N·m per joint.
-    """
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Forget any state; draw random choices (e.g. burst times) from ``rng``."""
-
-    def torque(self, t: float, q: Sequence[float], dq: Sequence[float]) -> list[float]:
-        """Torque on each joint, N·m."""
 
 
 TorqueNm = Annotated[float, Field(ge=-500.0, le=500.0)]
@@ -99,9 +84,6 @@ class Relaxed(_Frozen):
     kind: Literal["relaxed"] = "relaxed"
     passive: PassiveTissue = PassiveTissue()
 
-    def build(self) -> TorqueModel:
-        return _PassiveModel(self.passive)
-
     def summary(self) -> str:
         return "relaxed"
 
@@ -115,9 +97,6 @@ class Spastic(_Frozen):
     gain_nms_per_rad: PerJoint = _pj(1.0, 3.0)
     threshold_deg_s: PerJoint = _pj(30.0, 20.0)
     resists: Literal["extension", "flexion", "both"] = "extension"
-
-    def build(self) -> TorqueModel:
-        return _SpasticModel(self)
 
     def summary(self) -> str:
         return f"spastic (severity {self.severity:g}, resists {self.resists})"
@@ -133,9 +112,6 @@ class Rigid(_Frozen):
     severity: float = Field(1.0, ge=0.0, le=3.0)
     resistance_nm: PerJoint = _pj(3.0, 2.0)
     smoothing_deg_s: float = Field(3.0, gt=0.0, le=90.0)
-
-    def build(self) -> TorqueModel:
-        return _RigidModel(self)
 
     def summary(self) -> str:
         return f"rigid (severity {self.severity:g})"
@@ -160,9 +136,6 @@ class Resisting(_Frozen):
             )
         return self
 
-    def build(self) -> TorqueModel:
-        return _ResistingModel(self)
-
     def summary(self) -> str:
         return f"resisting (severity {self.severity:g}, every ~{self.mean_interval_s:g} s)"
 
@@ -181,7 +154,7 @@ def condition_from_kind(kind: str, **fields) -> Relaxed | Spastic | Rigid | Resi
     return classes[kind](**fields)
 
 
-# -- external torques ----------------------------------------------------------------------
+# -- external torques ------------------------------------------------------------------------
 
 
 class Pulse(_Frozen):
@@ -202,144 +175,3 @@ class Constant(_Frozen):
 
 
 ExternalTorque = Annotated[Pulse | Constant, Field(discriminator="kind")]
-
-
-class ExternalTorques:
-    """Sum of the configured external torques, as a :class:`TorqueModel`."""
-
-    def __init__(self, items: tuple[Pulse | Constant, ...]) -> None:
-        self._items = [
-            (it.start_s, it.start_s + it.duration_s if isinstance(it, Pulse) else math.inf,
-             [float(x) for x in it.torque_nm])
-            for it in items
-        ]
-        self._n = len(JOINT_NAMES)
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
-
-    def torque(self, t: float, q: Sequence[float], dq: Sequence[float]) -> list[float]:
-        total = [0.0] * self._n
-        for start, end, tau in self._items:
-            if start <= t < end:
-                total = [a + b for a, b in zip(total, tau, strict=True)]
-        return total
-
-
-# -- implementations -----------------------------------------------------------------------
-#
-# The models work on plain floats, joint by joint: they run once per 1 ms step, and for
-# two joints Python floats cost several times less than NumPy's per-call overhead.
-
-
-def _per_joint(values: PerJoint) -> list[float]:
-    return [float(getattr(values, name)) for name in JOINT_NAMES]
-
-
-class _PassiveModel:
-    r"""Passive moment of each joint
-
-    .. math::
-        τ = -k (q - q_0) - b\,\dot q + A\,e^{-B (q - q_{lo})} - A\,e^{-B (q_{hi} - q)}
-    """
-
-    def __init__(self, p: PassiveTissue) -> None:
-        k = _per_joint(p.stiffness_nm_per_rad)
-        b = _per_joint(p.damping_nms_per_rad)
-        q0 = [math.radians(x) for x in _per_joint(p.rest_angle_deg)]
-        a = _per_joint(p.end_range_torque_nm)
-        rate = _per_joint(p.end_range_rate_per_rad)
-        lo = [math.radians(ANATOMICAL_ROM_DEG[j][0]) for j in JOINT_NAMES]
-        hi = [math.radians(ANATOMICAL_ROM_DEG[j][1]) for j in JOINT_NAMES]
-        self._joints = list(zip(k, b, q0, a, rate, lo, hi, strict=True))
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
-
-    def torque(self, t: float, q: Sequence[float], dq: Sequence[float]) -> list[float]:
-        exp = math.exp
-        out = []
-        for (k, b, q0, a, rate, lo, hi), qi, vi in zip(self._joints, q, dq, strict=True):
-            # Exponents capped so that a state far out of range (a fault) gives a large
-            # finite torque rather than an overflow.
-            end_range = a * (exp(min(-rate * (qi - lo), 30.0)) - exp(min(-rate * (hi - qi), 30.0)))
-            out.append(-k * (qi - q0) - b * vi + end_range)
-        return out
-
-
-class _SpasticModel(_PassiveModel):
-    """Passive moment plus ``-g·(|q̇| − v_th)⁺`` against the stretched direction."""
-
-    def __init__(self, c: Spastic) -> None:
-        super().__init__(c.passive)
-        gain = [c.severity * g for g in _per_joint(c.gain_nms_per_rad)]
-        v_th = [math.radians(v) for v in _per_joint(c.threshold_deg_s)]
-        self._reflex = list(zip(gain, v_th, strict=True))
-        self._flexion = c.resists in ("flexion", "both")
-        self._extension = c.resists in ("extension", "both")
-
-    def torque(self, t: float, q: Sequence[float], dq: Sequence[float]) -> list[float]:
-        tau = super().torque(t, q, dq)
-        for i, ((gain, v_th), vi) in enumerate(zip(self._reflex, dq, strict=True)):
-            if self._flexion and vi > v_th:
-                tau[i] -= gain * (vi - v_th)
-            if self._extension and -vi > v_th:
-                tau[i] += gain * (-vi - v_th)
-        return tau
-
-
-class _RigidModel(_PassiveModel):
-    """Passive moment (higher tone) plus ``-τ_r·tanh(q̇ / v_s)``."""
-
-    def __init__(self, c: Rigid) -> None:
-        super().__init__(c.passive)
-        self._tau_r = [c.severity * x for x in _per_joint(c.resistance_nm)]
-        self._v_s = math.radians(c.smoothing_deg_s)
-
-    def torque(self, t: float, q: Sequence[float], dq: Sequence[float]) -> list[float]:
-        tau = super().torque(t, q, dq)
-        v_s = self._v_s
-        return [x - r * math.tanh(v / v_s) for x, r, v in zip(tau, self._tau_r, dq, strict=True)]
-
-
-class _ResistingModel(_PassiveModel):
-    """Passive moment plus smooth bursts ``-A·w(t)·tanh(q̇ / v_s)`` opposing the motion.
-
-    Burst start times form a Poisson process (mean interval ``mean_interval_s``), each
-    burst has a raised-cosine envelope ``w`` of random length; all drawn from the seeded
-    generator given to :meth:`reset`, so a session is reproducible.
-    """
-
-    _V_S = math.radians(5.0)
-
-    def __init__(self, c: Resisting) -> None:
-        super().__init__(c.passive)
-        self._peak = [c.severity * x for x in _per_joint(c.peak_torque_nm)]
-        self._interval = c.mean_interval_s
-        self._duration = c.duration_s
-        self._rng = np.random.default_rng(0)
-        self._start = self._end = 0.0
-        self._amp = list(self._peak)
-
-    def reset(self, rng: np.random.Generator) -> None:
-        self._rng = rng
-        self._end = 0.0
-        self._schedule_after(0.0)
-
-    def _schedule_after(self, t: float) -> None:
-        self._start = t + self._rng.exponential(self._interval)
-        self._end = self._start + self._rng.uniform(*self._duration)
-        scale = self._rng.uniform(0.5, 1.0, size=len(self._peak))
-        self._amp = [p * float(f) for p, f in zip(self._peak, scale, strict=True)]
-
-    def torque(self, t: float, q: Sequence[float], dq: Sequence[float]) -> list[float]:
-        tau = super().torque(t, q, dq)
-        if t >= self._end:
-            self._schedule_after(t)
-        if t >= self._start:
-            phase = (t - self._start) / (self._end - self._start)
-            w = 0.5 - 0.5 * math.cos(2.0 * math.pi * phase)
-            v_s = self._V_S
-            tau = [x - w * a * math.tanh(v / v_s)
-                   for x, a, v in zip(tau, self._amp, dq, strict=True)]
-        return tau

@@ -7,25 +7,16 @@ plus everything else needed to run it: subject, patient condition, controller an
 gains, plant and safety options, seed. Sessions are JSON files in ``sessions/`` with a
 ``format_version``.
 
-Reference of one joint (angles in radians inside), from the start posture ``q₀`` at rest:
-
-- the cycle from ``a = range_deg[0]`` to ``b = range_deg[1]`` and back: without holds a
-  pure sinusoid ``a + (b−a)(1 − cos 2πτ/T)/2``; with holds, each half-cycle move follows a
-  cycloidal profile (sinusoidal velocity, zero acceleration at its ends) so that
-  acceleration stays continuous into and out of each hold;
-- an envelope ``w(t)`` (quintic smoothstep, zero first and second derivatives at both
-  ends) rises over the first ``ramp_s`` and falls over the last ``ramp_s``:
-  ``q_d = q₀ + w·(cycle − q₀)``. So ``q_d``, ``q̇_d`` and ``q̈_d`` are continuous and start
-  and end at rest at ``q₀``, as the paper's Assumption 5 asks.
-
-A joint without a motion holds its start posture. The session lasts until the longest
-joint finishes, plus ``settle_s``.
+The reference trajectory of each joint is described in :mod:`rehab_app.trajectory`: the
+cycles between the two angles inside a smooth start and end (``q_d``, ``q̇_d`` and ``q̈_d``
+continuous, starting and ending at rest, as the paper's Assumption 5 asks). A joint
+without a motion holds its start posture. The session lasts until the longest joint
+finishes, plus ``settle_s``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 from typing import Any, TypeVar
 
@@ -54,12 +45,11 @@ from rehab_app.human import Condition, Relaxed
 from rehab_app.plant import PlantOptions
 from rehab_app.safety import SafetyConfig
 from rehab_app.subject import Subject
+from rehab_app.trajectory import peaks
 
 BaseModelT = TypeVar("BaseModelT", bound=BaseModel)
 
 FORMAT_VERSION = 1
-CHECK_STEP_S = 0.005
-"""Sampling step of the peak speed/acceleration check (the references are smooth)."""
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -180,129 +170,7 @@ class Session(_Frozen):
         return session_from_data(data)
 
 
-# -- reference trajectories ---------------------------------------------------------------
-
-
-def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Quintic ``S(x) = 10x³ − 15x⁴ + 6x⁵`` on ``[0, 1]`` with ``dS/dx`` and ``d²S/dx²``."""
-    x = np.clip(x, 0.0, 1.0)
-    x2 = x * x
-    s = x2 * x * (10.0 - 15.0 * x + 6.0 * x2)
-    ds = 30.0 * x2 * (1.0 - x) ** 2
-    dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
-    return s, ds, dds
-
-
-@dataclasses.dataclass(frozen=True)
-class _JointReference:
-    q0: float
-    a: float
-    b: float
-    period_s: float
-    hold_s: float
-    active_s: float
-    ramp_s: float
-
-    def cycle(self, t: np.ndarray):
-        """The un-ramped cycle and its derivatives."""
-        a, b, T, h = self.a, self.b, self.period_s, self.hold_s
-        if h == 0.0:
-            w = 2.0 * math.pi / T
-            c = np.cos(w * t)
-            s = np.sin(w * t)
-            amp = 0.5 * (b - a)
-            return a + amp * (1.0 - c), amp * w * s, amp * w * w * c
-        tau = np.mod(t, T + 2.0 * h)
-        half = 0.5 * T
-        # Segment: 0 move a→b, 1 hold b, 2 move b→a, 3 hold a.
-        out = np.empty((3, *np.shape(t)))
-        sigma_up = np.clip(tau / half, 0.0, 1.0)
-        sigma_down = np.clip((tau - half - h) / half, 0.0, 1.0)
-        moving_down = tau >= half + h
-        sigma = np.where(moving_down, sigma_down, sigma_up)
-        start = np.where(moving_down, b, a)
-        delta = np.where(moving_down, a - b, b - a)
-        moving = (tau < half) | (moving_down & (tau < T + h))
-        two_pi_sigma = 2.0 * math.pi * sigma
-        x = sigma - np.sin(two_pi_sigma) / (2.0 * math.pi)
-        dx = (1.0 - np.cos(two_pi_sigma)) / half
-        ddx = 2.0 * math.pi * np.sin(two_pi_sigma) / half**2
-        out[0] = start + delta * x
-        out[1] = np.where(moving, delta * dx, 0.0)
-        out[2] = np.where(moving, delta * ddx, 0.0)
-        return out[0], out[1], out[2]
-
-    def sample(self, t: np.ndarray):
-        """``q_d, q̇_d, q̈_d`` at times ``t`` (array)."""
-        active = t < self.active_s
-        tc = np.where(active, t, 0.0)
-        raw, draw, ddraw = self.cycle(tc)
-        r = self.ramp_s
-        up, dup, ddup = _smoothstep(tc / r)
-        down, ddown, dddown = _smoothstep((self.active_s - tc) / r)
-        # w = up·down; both are 1 away from their ramps.
-        w = up * down
-        dw = dup / r * down - up * ddown / r
-        ddw = ddup / r**2 * down - 2.0 * dup * ddown / r**2 + up * dddown / r**2
-        rel = raw - self.q0
-        q = self.q0 + w * rel
-        dq = dw * rel + w * draw
-        ddq = ddw * rel + 2.0 * dw * draw + w * ddraw
-        return (
-            np.where(active, q, self.q0),
-            np.where(active, dq, 0.0),
-            np.where(active, ddq, 0.0),
-        )
-
-
-class Reference:
-    """Desired joint trajectories of a protocol, sampled in vectorised chunks.
-
-    ``sample(t)`` returns ``(q_d, dq_d, ddq_d)`` of shape ``(len(t), n_joints)``, rad.
-    """
-
-    def __init__(self, protocol: Protocol) -> None:
-        self.protocol = protocol
-        self.q0 = np.radians(protocol.start_posture_deg.array_deg())
-        self._joints: list[_JointReference | None] = []
-        for q0, motion in zip(self.q0, protocol.motions(), strict=True):
-            if motion is None:
-                self._joints.append(None)
-                continue
-            a, b = np.radians(motion.range_deg)
-            self._joints.append(
-                _JointReference(
-                    q0=float(q0), a=float(a), b=float(b), period_s=motion.period_s,
-                    hold_s=motion.hold_s, active_s=motion.active_s, ramp_s=motion.ramp_s,
-                )
-            )
-        self.duration_s = protocol.duration_s
-        lead = max(
-            (m for m in protocol.motions() if m is not None), key=lambda m: m.active_s
-        )
-        self._lead = lead
-
-    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float)
-        n = len(self._joints)
-        q = np.empty((t.size, n))
-        dq = np.empty((t.size, n))
-        ddq = np.empty((t.size, n))
-        for i, joint in enumerate(self._joints):
-            if joint is None:
-                q[:, i], dq[:, i], ddq[:, i] = self.q0[i], 0.0, 0.0
-            else:
-                q[:, i], dq[:, i], ddq[:, i] = joint.sample(t)
-        return q, dq, ddq
-
-    def repetition(self, t_s: float) -> tuple[int, int]:
-        """``(k, N)``: the repetition under way at ``t_s`` of the longest joint motion."""
-        lead = self._lead
-        k = min(int(t_s // lead.cycle_s) + 1, lead.repetitions)
-        return k, lead.repetitions
-
-
-# -- validation ----------------------------------------------------------------------------
+# -- validation ------------------------------------------------------------------------------
 
 
 def check_session(session: Session) -> None:
@@ -341,11 +209,9 @@ def check_session(session: Session) -> None:
         raise InvalidInputError(problems)
 
     safety = session.safety
-    reference = Reference(protocol)
-    t = np.arange(0.0, protocol.duration_s, CHECK_STEP_S)
-    _, dq, ddq = reference.sample(t)
-    peak_speed = np.degrees(np.abs(dq).max(axis=0))
-    peak_accel = np.degrees(np.abs(ddq).max(axis=0))
+    peak = peaks(protocol)
+    peak_speed = np.degrees(peak.speed_rad_s)
+    peak_accel = np.degrees(peak.acceleration_rad_s2)
     for i, name in enumerate(JOINT_NAMES):
         if peak_speed[i] > safety.max_reference_speed_deg_s:
             problems.append(
@@ -456,7 +322,7 @@ def _field_path(loc: tuple, data: Any) -> str:
     return "".join(parts)
 
 
-# -- files ---------------------------------------------------------------------------------
+# -- files -----------------------------------------------------------------------------------
 
 
 def session_from_data(data: Any, source: str | None = None) -> Session:

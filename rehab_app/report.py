@@ -188,7 +188,7 @@ def _metrics_from_samples(samples: dict[str, np.ndarray], record: dict[str, Any]
     return metrics
 
 
-# -- figures -------------------------------------------------------------------------------
+# -- figures ---------------------------------------------------------------------------------
 
 
 def envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS):
@@ -298,7 +298,7 @@ def _png(fig) -> bytes:
     return buffer.getvalue()
 
 
-# -- page ----------------------------------------------------------------------------------
+# -- page ------------------------------------------------------------------------------------
 
 
 def _e(value: Any) -> str:

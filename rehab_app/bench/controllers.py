@@ -235,7 +235,7 @@ def run_sweep(
     return rows
 
 
-# -- summaries -----------------------------------------------------------------------------
+# -- summaries -------------------------------------------------------------------------------
 
 
 def fault_kind(reason: str | None) -> str:
@@ -398,7 +398,7 @@ def csv_text(rows: Sequence[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-# -- figures -------------------------------------------------------------------------------
+# -- figures ---------------------------------------------------------------------------------
 
 
 def _box_axes(ax, rows: Sequence[dict[str, Any]], controllers: Sequence[str], column: str,
@@ -455,7 +455,7 @@ def box_plots(rows: Sequence[dict[str, Any]], out_dir: pathlib.Path) -> list[pat
     return paths
 
 
-# -- command -------------------------------------------------------------------------------
+# -- command ---------------------------------------------------------------------------------
 
 
 def load_protocol_sessions(folder: pathlib.Path) -> tuple[list[Session], list[str]]:

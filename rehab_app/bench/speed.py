@@ -121,7 +121,7 @@ def make_runner(kind: str, session: Session, runs_dir: pathlib.Path | None,
                          plant=build_plant(kind, arm, session), arm=arm)
 
 
-# -- headless timing ---------------------------------------------------------------------
+# -- headless timing -------------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,7 +148,7 @@ def time_headless(kind: str, session: Session, runs_dir: pathlib.Path) -> Headle
                        tuple(result.metrics["rmse_deg"]))
 
 
-# -- instrumented run ----------------------------------------------------------------------
+# -- instrumented run ------------------------------------------------------------------------
 
 
 class _Stopwatch:
@@ -312,7 +312,7 @@ def profile_engine(session: Session, tmp: pathlib.Path, top: int = PROFILE_TOP) 
     return text[start:].rstrip() if start >= 0 else text.strip()
 
 
-# -- population ----------------------------------------------------------------------------
+# -- population ------------------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -352,7 +352,7 @@ def time_population(duration_s: float, subjects: int = POPULATION_SUBJECTS,
                          statuses)
 
 
-# -- the command ---------------------------------------------------------------------------
+# -- the command -----------------------------------------------------------------------------
 
 
 def parse_clients(text: str) -> list[int]:

@@ -1,4 +1,5 @@
-"""Controllers behind one :class:`Controller` protocol, selected by name.
+"""Controllers, selected by name; each is a configuration (gains, and for the model-based
+ones the mass error of their nominal model) of a compiled law.
 
 =================== ==========================================================
 name                controller
@@ -19,19 +20,10 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from rehab_app.arm import Arm
-from rehab_app.controllers.aitsmc import AITSMC, AitsmcGains
-from rehab_app.controllers.base import Controller, Gains, Telemetry, sig
-from rehab_app.controllers.baselines import (
-    ComputedTorque,
-    ComputedTorqueGains,
-    PdGravity,
-    PdGravityGains,
-    Smc,
-    SmcGains,
-)
-from rehab_app.controllers.itsm import ITSM, ItsmGains
-from rehab_app.controllers.nominal import NominalModel
+from rehab_app.controllers.aitsmc import AitsmcGains, PaperAitsmcGains
+from rehab_app.controllers.base import Gains
+from rehab_app.controllers.baselines import ComputedTorqueGains, PdGravityGains, SmcGains
+from rehab_app.controllers.itsm import ItsmGains, SurfaceGains
 
 Mismatch = Annotated[
     float, Field(ge=0.0, le=0.9, description="Relative mass error of the nominal model")
@@ -41,6 +33,11 @@ Mismatch = Annotated[
 class _Config(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
+    @property
+    def mismatch(self) -> float:
+        """Mass error of the nominal model this controller is given (0: it has none)."""
+        return 0.0
+
 
 class AitsmcConfig(_Config):
     name: Literal["aitsmc"] = "aitsmc"
@@ -49,31 +46,35 @@ class AitsmcConfig(_Config):
 
 class AitsmcPaperConfig(_Config):
     name: Literal["aitsmc-paper"] = "aitsmc-paper"
-    gains: AitsmcGains = AitsmcGains(adaptation="paper")
+    gains: PaperAitsmcGains = PaperAitsmcGains()
 
 
-class ItsmConfig(_Config):
+class _NominalConfig(_Config):
+    nominal_mismatch: Mismatch = 0.2
+
+    @property
+    def mismatch(self) -> float:
+        return self.nominal_mismatch
+
+
+class ItsmConfig(_NominalConfig):
     name: Literal["itsm"] = "itsm"
     gains: ItsmGains = ItsmGains()
-    nominal_mismatch: Mismatch = 0.2
 
 
-class PdGravityConfig(_Config):
+class PdGravityConfig(_NominalConfig):
     name: Literal["pd-gravity"] = "pd-gravity"
     gains: PdGravityGains = PdGravityGains()
-    nominal_mismatch: Mismatch = 0.2
 
 
-class ComputedTorqueConfig(_Config):
+class ComputedTorqueConfig(_NominalConfig):
     name: Literal["computed-torque"] = "computed-torque"
     gains: ComputedTorqueGains = ComputedTorqueGains()
-    nominal_mismatch: Mismatch = 0.2
 
 
-class SmcConfig(_Config):
+class SmcConfig(_NominalConfig):
     name: Literal["smc"] = "smc"
     gains: SmcGains = SmcGains()
-    nominal_mismatch: Mismatch = 0.2
 
 
 ControllerConfig = Annotated[
@@ -102,53 +103,29 @@ def default_config(name: str) -> _Config:
     return CONFIGS[name]()
 
 
-def build_controller(config: _Config, arm: Arm, dt_s: float, seed: int = 0) -> Controller:
-    """A fresh controller for ``arm`` from its configuration.
-
-    Model-based controllers get a :class:`NominalModel` of ``arm`` with the configured
-    mass error (signs drawn from ``seed``).
-    """
-    n = arm.n_joints
-    if isinstance(config, AitsmcConfig | AitsmcPaperConfig):
-        m_min = float(min(arm.model.armature))
-        return AITSMC(config.gains, dt_s, n, min_reflected_inertia_kgm2=m_min, name=config.name)
-    nominal = NominalModel(arm, config.nominal_mismatch, seed=seed)
-    if isinstance(config, ItsmConfig):
-        return ITSM(config.gains, dt_s, nominal, n)
-    if isinstance(config, PdGravityConfig):
-        return PdGravity(config.gains, nominal, n)
-    if isinstance(config, ComputedTorqueConfig):
-        return ComputedTorque(config.gains, nominal, n)
-    if isinstance(config, SmcConfig):
-        return Smc(config.gains, nominal, n)
-    raise TypeError(f"not a controller configuration: {config!r}")
+def gains_type(name: str) -> type[Gains]:
+    """The gains model of controller ``name``."""
+    return CONFIGS[name].model_fields["gains"].annotation  # type: ignore[return-value]
 
 
 __all__ = [
-    "AITSMC",
     "CONFIGS",
     "CONTROLLER_NAMES",
-    "ITSM",
     "AitsmcConfig",
     "AitsmcGains",
     "AitsmcPaperConfig",
-    "ComputedTorque",
     "ComputedTorqueConfig",
     "ComputedTorqueGains",
-    "Controller",
     "ControllerConfig",
     "Gains",
     "ItsmConfig",
     "ItsmGains",
-    "NominalModel",
-    "PdGravity",
+    "PaperAitsmcGains",
     "PdGravityConfig",
     "PdGravityGains",
-    "Smc",
     "SmcConfig",
     "SmcGains",
-    "Telemetry",
-    "build_controller",
+    "SurfaceGains",
     "default_config",
-    "sig",
+    "gains_type",
 ]

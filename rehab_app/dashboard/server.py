@@ -234,7 +234,7 @@ class Dashboard:
 
         return callback
 
-    # -- commands (callbacks; tests call them directly) --------------------------------------------
+    # -- commands (callbacks; tests call them directly) ---------------------------------------
 
     def start(self, client: Client | None) -> bool:
         """Start the edited session; refused (with a notification) if one is running."""

@@ -129,7 +129,7 @@ class DashboardState:
         self.refresh_session_files()
         self.load(session if session is not None else paper_reproduction(), BUILTIN_SESSION)
 
-    # -- the form ---------------------------------------------------------------------------
+    # -- the form -----------------------------------------------------------------------------
 
     def _init_form(self) -> None:
         for joint in JOINT_NAMES:

@@ -49,7 +49,7 @@ def number(value: Any, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-# -- problems -----------------------------------------------------------------------------------
+# -- problems --------------------------------------------------------------------------------
 
 
 def problem_sections(problems: tuple[Problem, ...], controller: str) -> dict[str, str]:
@@ -74,7 +74,7 @@ def problem_sections(problems: tuple[Problem, ...], controller: str) -> dict[str
     }
 
 
-# -- status and progress ------------------------------------------------------------------------
+# -- status and progress ---------------------------------------------------------------------
 
 
 def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False) -> str:
@@ -116,7 +116,7 @@ def files_note(source: str, invalid_files: tuple[str, ...]) -> str:
     return "  \n".join(lines)
 
 
-# -- metrics ------------------------------------------------------------------------------------
+# -- metrics ---------------------------------------------------------------------------------
 
 
 def _row(label: str, values: list[Any] | None) -> str:

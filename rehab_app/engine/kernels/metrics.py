@@ -1,0 +1,77 @@
+"""Tracking and effort metrics, accumulated sample by sample.
+
+The loop adds every row it records; the report adds the rows read back from
+``samples.csv`` of an interrupted run: the same function, so the numbers agree.
+Tracking (``e = q_d − q``) counts the rows where the protocol runs (``mode == 0``), and
+its steady state the rows from ``steady_after_s`` on; torque and energy count every row.
+:func:`rehab_app.engine.runner.metrics_summary` turns the sums into the reported values.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rehab_app.engine.jit import kernel, struct
+from rehab_app.engine.kernels.maths import N_JOINTS
+from rehab_app.engine.layout import DQ, MODE, Q_D, Q, T, U
+
+J = (N_JOINTS,)
+
+METRICS = struct(
+    ("steps", "i8"),  # rows of the protocol (mode 0)
+    ("steady_steps", "i8"),
+    ("all_steps", "i8"),
+    ("sq_error", "f8", J),
+    ("sq_error_steady", "f8", J),
+    ("max_abs_error", "f8", J),
+    ("peak_torque", "f8", J),
+    ("sq_torque", "f8", J),
+    ("torque_variation", "f8", J),
+    ("energy", "f8", J),
+    ("u_last", "f8", J),
+    ("last_t", "f8"),
+)
+
+
+@kernel
+def _max(a: float, b: float) -> float:
+    """``max`` that propagates NaN (a NaN sample makes the metric NaN, as it should)."""
+    if a != a or b != b:
+        return math.nan
+    return a if a >= b else b
+
+
+@kernel
+def add_sample(m, row, dt: float, steady_after_s: float) -> None:
+    """Add one sample row (:data:`rehab_app.engine.layout.LAYOUT`) to the sums ``m``."""
+    t = row[T]
+    if row[MODE] == 0.0:
+        m.steps += 1
+        steady = t >= steady_after_s
+        if steady:
+            m.steady_steps += 1
+        for j in range(N_JOINTS):
+            e = row[Q_D + j] - row[Q + j]
+            m.sq_error[j] += e * e
+            m.max_abs_error[j] = _max(m.max_abs_error[j], abs(e))
+            if steady:
+                m.sq_error_steady[j] += e * e
+    for j in range(N_JOINTS):
+        u = row[U + j]
+        m.peak_torque[j] = _max(m.peak_torque[j], abs(u))
+        m.sq_torque[j] += u * u
+        if m.all_steps > 0:
+            m.torque_variation[j] += abs(u - m.u_last[j])
+        m.energy[j] += abs(u * row[DQ + j]) * dt
+        m.u_last[j] = u
+    m.all_steps += 1
+    m.last_t = t
+
+
+@kernel
+def add_rows(m, rows: np.ndarray, dt: float, steady_after_s: float) -> None:
+    """Add every row of ``rows`` (shape ``(k, width)``)."""
+    for r in range(rows.shape[0]):
+        add_sample(m, rows[r], dt, steady_after_s)

@@ -1,0 +1,363 @@
+"""One step of a batch of arms, between the ``pinocchio.aba`` calls of the plant.
+
+For each arm that is still running, a step is
+
+    commands → reference (protocol time, pause ramps) → controller or safe stop
+    → supervisor → plant: saturation, patient, external torques, end stops → sample row
+
+in :func:`begin` (which also loads RK4's first stage), then three :func:`rk4_stage` and
+four ``aba`` calls in Python (:mod:`rehab_app.engine.plant`), then :func:`finish`: RK4's
+result, the encoder, protocol time, and the end of the session. :func:`finish_and_begin`
+is both for consecutive steps (one call instead of two).
+
+Each arm has its own model (constants, :data:`ARM`) and state (:data:`ARM_STATE`); one
+arm's fault safe-stops that arm only. An arm that has ended is frozen: it records nothing
+and its state no longer changes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rehab_app.engine import layout
+from rehab_app.engine.jit import kernel, struct
+from rehab_app.engine.kernels import (
+    controllers,
+    dynamics,
+    human,
+    metrics,
+    plant,
+    reference,
+    safety,
+)
+from rehab_app.engine.kernels.maths import N_JOINTS
+
+J = (N_JOINTS,)
+
+IDLE, RUNNING, PAUSED, STOPPING, COMPLETED, STOPPED, FAULT = range(7)
+"""Status codes of an arm (:class:`rehab_app.engine.runner.Status` in the same order)."""
+
+NO_REQUEST, STOP, EMERGENCY_STOP, FAULT_STOP = 0, 1, 2, 3
+"""``stop_request`` codes: a Stop, an emergency stop, a fault found outside the step."""
+PAUSE, RESUME = 1, 2
+
+PAUSE_RAMP_S = 0.5
+"""Protocol time slows to a stop (or speeds back up) over this long on pause/resume."""
+
+NOISE_ROWS = 256
+"""Encoder noise drawn ahead per arm: the most steps one chunk may run."""
+
+ARM = struct(
+    ("dt_s", "f8"),
+    ("duration_s", "f8"),  # the run's length in protocol time
+    ("steady_after_s", "f8"),  # steady-state metrics from here (the first cycle)
+    ("reference", reference.REFERENCE),
+    ("plant", plant.PLANT),
+    ("human", human.HUMAN),
+    ("external", human.EXTERNAL),
+    ("controller", controllers.CONTROLLER),
+    ("nominal", dynamics.TWO_LINK),  # the controller's model of the arm
+    ("supervisor", safety.SUPERVISOR),
+    ("safe_stop", safety.SAFE_STOP),
+)
+"""The constants of one arm: its session, subject, device and controller."""
+
+ARM_STATE = struct(
+    ("k", "i8"),  # steps done
+    ("status", "i8"),
+    ("ending", "i8"),  # the status this arm ends with after the current step (0: none)
+    ("stop_request", "i8"),
+    ("pause_request", "i8"),
+    ("tau_steps", "f8"),  # protocol time, in steps
+    ("rate", "f8"),  # d(protocol time)/dt: 1 running, 0 paused
+    ("rate_from", "f8"),
+    ("rate_to", "f8"),
+    ("rate_t0", "f8"),
+    ("q_m", "f8", J),  # measured state
+    ("dq_m", "f8", J),
+    ("q_d", "f8", J),  # reference of the current step
+    ("dq_d", "f8", J),
+    ("ddq_d", "f8", J),
+    ("u", "f8", J),  # commanded by the controller
+    ("u_safe", "f8", J),  # after the supervisor (or the safe stop)
+    ("u_applied", "f8", J),  # after the actuators' saturation
+    ("tau_hum", "f8", J),
+    ("tau_ext", "f8", J),
+    ("human", human.HUMAN_STATE),
+    ("controller", controllers.CONTROLLER_STATE),
+    ("supervisor", safety.SUPERVISOR_STATE),
+    ("safe_stop", safety.SAFE_STOP_STATE),
+    ("fault", safety.FAULT),
+    ("metrics", metrics.METRICS),
+    ("noise", "f8", (NOISE_ROWS, N_JOINTS)),  # standard normal draws for the encoder
+)
+"""The state of one arm."""
+
+
+@kernel
+def reset(model, data, x: np.ndarray) -> None:
+    """Every arm at rest at its start posture, time 0, running."""
+    for i in range(model.shape[0]):
+        arm, st = model[i], data[i]
+        st.k = 0
+        st.status = RUNNING
+        st.ending = 0
+        st.stop_request = NO_REQUEST
+        st.pause_request = NO_REQUEST
+        st.tau_steps = 0.0
+        st.rate = st.rate_from = st.rate_to = 1.0
+        st.rate_t0 = 0.0
+        for j in range(N_JOINTS):
+            c = 2 * i + j
+            q0 = arm.reference.q0[j]
+            x[plant.Q, c] = q0
+            x[plant.DQ, c] = 0.0
+            st.q_m[j] = plant.quantize(q0, arm.plant.resolution)
+            st.dq_m[j] = 0.0
+        human.start_bursts(st.human)
+        # η = −ė(0) from the first measurement and reference.
+        de0 = np.empty(N_JOINTS)
+        for j in range(N_JOINTS):
+            _, dq_d, _ = reference.joint_reference(arm.reference, j, 0.0)
+            de0[j] = dq_d - st.dq_m[j]
+        controllers.reset(arm.controller, st.controller, de0)
+        st.supervisor.started = False
+        st.supervisor.counting = False
+        st.supervisor.quiet_steps = 0
+        st.supervisor.steps = 0
+        for j in range(N_JOINTS):
+            st.supervisor.saturated_steps[j] = 0
+            st.supervisor.error_steps[j] = 0
+            st.supervisor.jump_steps[j] = 0
+            st.supervisor.jump_sign[j] = 0.0
+        st.safe_stop.active = False
+        st.fault.code = safety.NO_FAULT
+
+
+@kernel
+def _apply_requests(arm, st, t: float) -> None:
+    """The operator's commands, between two steps (as they arrive)."""
+    stop = st.safe_stop
+    if st.stop_request == FAULT_STOP:
+        if not stop.active or stop.end_status != FAULT:
+            safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
+                                   True, FAULT)
+            safety.set_fault(st.fault, safety.EXTERNAL_FAULT, -1, math.nan, math.nan, 0, t,
+                             True)
+            st.status = STOPPING
+    elif st.stop_request == EMERGENCY_STOP:
+        # Always accepted, unless a fault's safe stop is already under way.
+        if not stop.active or stop.end_status != FAULT:
+            safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
+                                   True, STOPPED)
+            safety.set_fault(st.fault, safety.EMERGENCY_STOP_REQUESTED, -1, math.nan,
+                             math.nan, 0, t, True)
+            st.status = STOPPING
+    elif st.stop_request == STOP and not stop.active:
+        safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m, False,
+                               STOPPED)
+        safety.set_fault(st.fault, safety.STOP_REQUESTED, -1, math.nan, math.nan, 0, t, False)
+        st.status = STOPPING
+    st.stop_request = NO_REQUEST
+    if st.pause_request != NO_REQUEST and not stop.active:
+        if st.pause_request == PAUSE and st.rate_to == 1.0:
+            st.rate_from, st.rate_to, st.rate_t0 = st.rate, 0.0, t
+        elif st.pause_request == RESUME and st.rate_to == 0.0:
+            st.rate_from, st.rate_to, st.rate_t0 = st.rate, 1.0, t
+            st.status = RUNNING
+    st.pause_request = NO_REQUEST
+
+
+@kernel
+def _reference_now(arm, st, t: float) -> None:
+    """The reference at protocol time τ; while its rate ρ changes (pause and resume
+    ramps), ``q̇_d = q'(τ)ρ`` and ``q̈_d = q''(τ)ρ² + q'(τ)ρ̇``."""
+    tau = st.tau_steps * arm.dt_s
+    rho = st.rate
+    rho_dot = 0.0
+    if st.rate_from != st.rate_to:
+        x = min(max((t - st.rate_t0) / PAUSE_RAMP_S, 0.0), 1.0)
+        rho_dot = (st.rate_to - st.rate_from) * (30.0 * x * x * (1.0 - x) ** 2) / PAUSE_RAMP_S
+    for j in range(N_JOINTS):
+        q, dq, ddq = reference.joint_reference(arm.reference, j, tau)
+        st.q_d[j] = q
+        if rho == 1.0:
+            st.dq_d[j] = dq
+            st.ddq_d[j] = ddq
+        else:
+            st.dq_d[j] = dq * rho
+            st.ddq_d[j] = ddq * rho * rho + dq * rho_dot
+
+
+@kernel
+def control(arm, st, t: float) -> None:
+    """Reference, controller or safe stop, and supervisor: ``st.u_safe`` for this step
+    from the measurement ``st.q_m, st.dq_m``. May start a safe stop, or end the arm."""
+    _apply_requests(arm, st, t)
+    _reference_now(arm, st, t)
+    stop = st.safe_stop
+    if not stop.active:
+        e = np.empty(N_JOINTS)
+        for j in range(N_JOINTS):
+            e[j] = st.q_d[j] - st.q_m[j]
+        controllers.control(arm.controller, st.controller, arm.nominal, st.q_m, st.dq_m,
+                            st.q_d, st.dq_d, st.ddq_d, st.u)
+        estimates = controllers.estimate_norm(arm.controller, st.controller)
+        if safety.supervise(arm.supervisor, st.supervisor, st.fault, t, arm.dt_s, st.q_m,
+                            st.dq_m, e, st.u, estimates, st.u_safe):
+            safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
+                                   st.fault.urgent, FAULT)
+            st.status = STOPPING
+    if stop.active:
+        finite = True
+        for j in range(N_JOINTS):
+            if not (math.isfinite(st.q_m[j]) and math.isfinite(st.dq_m[j])):
+                finite = False
+        if finite:
+            if safety.safe_stop_torque(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
+                                       arm.dt_s, st.u_safe):
+                st.ending = stop.end_status
+            for j in range(N_JOINTS):  # what the arm is asked to do now
+                st.q_d[j] = stop.q_ref[j]
+                st.dq_d[j] = stop.dq_ref[j]
+        else:  # nothing can be held: end at once
+            st.u_safe[0] = 0.0
+            st.u_safe[1] = 0.0
+            st.ending = FAULT
+
+
+@kernel
+def _simulate(arm, st, x: np.ndarray, i: int, t: float) -> None:
+    """The plant's side of the step: saturation, the patient's and external torques and
+    the end stops (from the true state), held over the step as RK4's first stage."""
+    q = np.empty(N_JOINTS)
+    dq = np.empty(N_JOINTS)
+    for j in range(N_JOINTS):
+        q[j] = x[plant.Q, 2 * i + j]
+        dq[j] = x[plant.DQ, 2 * i + j]
+        limit = arm.plant.effort[j]
+        st.u_applied[j] = min(max(st.u_safe[j], -limit), limit)
+    human.patient_torque(arm.human, st.human, t, q, dq, st.tau_hum)
+    human.external_torque(arm.external, t, st.tau_ext)
+    tau = np.empty(N_JOINTS)
+    for j in range(N_JOINTS):
+        stop = human.end_stop_torque(q[j], dq[j], arm.plant.lower[j], arm.plant.upper[j])
+        if stop != 0.0:
+            st.tau_ext[j] = st.tau_ext[j] + stop
+        tau[j] = st.u_applied[j] + st.tau_hum[j] + st.tau_ext[j]
+    plant.load_step(x, i, tau)
+
+
+@kernel
+def _record(arm, st, x: np.ndarray, i: int, t: float, row) -> None:
+    """The step's sample row (:data:`rehab_app.engine.layout.LAYOUT`)."""
+    row[layout.T] = t
+    for j in range(N_JOINTS):
+        row[layout.Q_D + j] = st.q_d[j]
+        row[layout.Q + j] = x[plant.Q, 2 * i + j]
+        row[layout.DQ_D + j] = st.dq_d[j]
+        row[layout.DQ + j] = x[plant.DQ, 2 * i + j]
+        row[layout.U + j] = st.u_applied[j]
+        row[layout.TAU_HUM + j] = st.tau_hum[j]
+        row[layout.TAU_EXT + j] = st.tau_ext[j]
+    stopping = st.safe_stop.active
+    for j in range(N_JOINTS):
+        row[layout.S + j] = math.nan if stopping else st.controller.s[j]
+    row[layout.SWITCHING_GAIN] = math.nan if stopping else st.controller.switching_gain
+    row[layout.MODE] = 1.0 if stopping else 0.0
+
+
+@kernel
+def _begin_arm(arm, st, x: np.ndarray, i: int, row) -> None:
+    t = st.k * arm.dt_s
+    if arm.plant.ideal_sensors:
+        for j in range(N_JOINTS):
+            st.q_m[j] = x[plant.Q, 2 * i + j]
+            st.dq_m[j] = x[plant.DQ, 2 * i + j]
+    control(arm, st, t)
+    _simulate(arm, st, x, i, t)
+    _record(arm, st, x, i, t, row)
+
+
+@kernel
+def _hold_frozen(x: np.ndarray, i: int) -> None:
+    """An arm that has ended: no torque, and its state is not advanced."""
+    zero = np.zeros(N_JOINTS)
+    plant.load_step(x, i, zero)
+
+
+@kernel
+def begin(model, data, x: np.ndarray, block: np.ndarray, r: int) -> None:
+    """Start the step of every running arm; arm ``i``'s sample goes to ``block[r, i]``."""
+    for i in range(model.shape[0]):
+        if data[i].status >= COMPLETED or data[i].status == IDLE:
+            _hold_frozen(x, i)
+        else:
+            _begin_arm(model[i], data[i], x, i, block[r, i])
+
+
+@kernel
+def rk4_stage(x: np.ndarray, a: np.ndarray, stage: int) -> None:
+    """See :func:`rehab_app.engine.kernels.plant.rk4_stage`."""
+    plant.rk4_stage(x, a, stage)
+
+
+@kernel
+def _advance_protocol_time(arm, st) -> None:
+    if st.rate_from == st.rate_to:
+        st.tau_steps += st.rate
+        return
+    x = (st.k * arm.dt_s - st.rate_t0) / PAUSE_RAMP_S
+    if x >= 1.0:
+        st.rate = st.rate_from = st.rate_to
+        if st.rate == 0.0 and not st.safe_stop.active:
+            st.status = PAUSED
+    else:
+        s = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)  # quintic smoothstep
+        st.rate = st.rate_from + (st.rate_to - st.rate_from) * s
+    st.tau_steps += st.rate
+
+
+@kernel
+def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
+    """Complete the step (``row``: its sample); returns whether the arm has ended."""
+    plant.rk4_finish(x, a, i)
+    metrics.add_sample(st.metrics, row, arm.dt_s, arm.steady_after_s)
+    if not arm.plant.ideal_sensors:
+        plant.encoder_update(arm.plant, x, i, st.noise[st.k % NOISE_ROWS], st.q_m, st.dq_m,
+                             arm.dt_s)
+    st.k += 1
+    _advance_protocol_time(arm, st)
+    if st.ending != 0:
+        st.status = st.ending
+        return True
+    if not st.safe_stop.active and st.tau_steps * arm.dt_s >= arm.duration_s - 1e-9:
+        st.status = COMPLETED
+        return True
+    return False
+
+
+@kernel
+def finish(model, data, x: np.ndarray, a: np.ndarray, block: np.ndarray, r: int) -> int:
+    """Complete the step of every running arm (``a``: the fourth stage's ``q̈``; its
+    samples are ``block[r]``); returns how many arms ended with it."""
+    ended = 0
+    for i in range(model.shape[0]):
+        st = data[i]
+        if RUNNING <= st.status <= STOPPING and _finish_arm(model[i], st, x, i, a,
+                                                            block[r, i]):
+            ended += 1
+    return ended
+
+
+@kernel
+def finish_and_begin(model, data, x: np.ndarray, a: np.ndarray, block: np.ndarray,
+                     r: int) -> int:
+    """:func:`finish` the step of ``block[r]``, then :func:`begin` the next into
+    ``block[r + 1]`` — unless an arm ended: the caller sees the count and decides."""
+    ended = finish(model, data, x, a, block, r)
+    if ended == 0:
+        begin(model, data, x, block, r + 1)
+    return ended

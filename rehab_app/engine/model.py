@@ -1,0 +1,228 @@
+"""The constants of an arm for the kernels, built from its session (pydantic) and arm.
+
+:func:`arm_record` fills one :data:`rehab_app.engine.kernels.step.ARM` record: the
+protocol's reference, the device's limits and sensors, the patient, the external
+torques, the controller with its gains and nominal model, the supervisor's limits and
+the safe stop. Units become SI and radians here; derived values the kernels need every
+step (``Γ·dt``, the soft range's centre) are computed once here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from rehab_app.arm import Arm
+from rehab_app.controllers import (
+    AitsmcGains,
+    ComputedTorqueGains,
+    ItsmGains,
+    PdGravityGains,
+    SmcGains,
+)
+from rehab_app.controllers.nominal import nominal_model
+from rehab_app.engine.kernels import controllers as ck
+from rehab_app.engine.kernels import human as hk
+from rehab_app.engine.kernels.step import ARM
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.human import (
+    ANATOMICAL_ROM_DEG,
+    CONDITION_KINDS,
+    ExternalTorque,
+    Pulse,
+    Resisting,
+    Rigid,
+    Spastic,
+)
+from rehab_app.protocols import Session, soft_limits_rad
+from rehab_app.trajectory import reference_record
+
+SAMPLING_MARGIN = 0.5
+"""κ of the robust AITSMC's sampling-limited boundary layer (loop gain kept below κ;
+the limit is about 2)."""
+
+SAFE_STOP_MISMATCH = 0.2
+"""Mass error of the safe stop's gravity model: it must hold any patient."""
+
+_ADAPTATION = {"robust": ck.ROBUST, "paper": ck.PAPER, "paper-literal": ck.PAPER_LITERAL}
+_KIND = {"aitsmc": ck.AITSMC, "aitsmc-paper": ck.AITSMC, "itsm": ck.ITSM,
+         "pd-gravity": ck.PD_GRAVITY, "computed-torque": ck.COMPUTED_TORQUE, "smc": ck.SMC}
+
+
+def per_joint(value: float | tuple[float, ...], n: int = len(JOINT_NAMES)) -> np.ndarray:
+    """``value`` broadcast to shape ``(n,)``."""
+    return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+
+
+def two_link(model: pin.Model, rec: np.void) -> None:
+    """Fill a :data:`rehab_app.engine.kernels.dynamics.TWO_LINK` record from a 2-joint
+    Pinocchio model (bodies as Pinocchio merged them, armature, gravity, damping)."""
+    for j in (1, 2):
+        if not np.allclose(np.asarray(model.jointPlacements[j].rotation), np.eye(3)):
+            raise ValueError(f"joint {model.names[j]} has a rotated placement; "
+                             "the closed-form arm assumes aligned joint frames")
+    b1, b2 = model.inertias[1], model.inertias[2]
+    m1, m2 = float(b1.mass), float(b2.mass)
+    c1x, c1z = float(b1.lever[0]), float(b1.lever[2])
+    c2x, c2z = float(b2.lever[0]), float(b2.lever[2])
+    i1 = float(np.asarray(b1.inertia)[1, 1])  # the joints rotate about −y: I_yy
+    i2 = float(np.asarray(b2.inertia)[1, 1])
+    elbow = np.asarray(model.jointPlacements[2].translation)
+    lx, lz = float(elbow[0]), float(elbow[2])
+    j1, j2 = float(model.armature[0]), float(model.armature[1])
+    g = -float(np.asarray(model.gravity.linear)[2])
+    c1sq, c2sq, lsq = c1x * c1x + c1z * c1z, c2x * c2x + c2z * c2z, lx * lx + lz * lz
+    rec["m11"] = j1 + i1 + i2 + m1 * c1sq + m2 * (lsq + c2sq)
+    rec["m12"] = i2 + m2 * c2sq
+    rec["m22"] = j2 + i2 + m2 * c2sq
+    rec["m2"] = m2
+    rec["a"] = lx * c2x + lz * c2z
+    rec["b"] = lz * c2x - lx * c2z
+    rec["g1x"] = g * (m1 * c1x + m2 * lx)
+    rec["g1z"] = g * (m1 * c1z + m2 * lz)
+    rec["g2x"] = g * m2 * c2x
+    rec["g2z"] = g * m2 * c2z
+    rec["viscous"] = np.asarray(model.damping, dtype=float)
+
+
+def controller_gains(rec: np.void, name: str, gains, dt_s: float) -> None:
+    """Fill the gains of a :data:`~rehab_app.engine.kernels.controllers.CONTROLLER` record
+    (also used for live gain changes: the controller's state is elsewhere)."""
+    rec["kind"] = _KIND[name]
+    rec["dt_s"] = dt_s
+    if isinstance(gains, ItsmGains | AitsmcGains):
+        rec["a_de"] = gains.q / gains.p
+        rec["a_e"] = gains.q / (2 * gains.p - gains.q)
+        rec["alpha"] = per_joint(gains.alpha)
+        rec["beta"] = per_joint(gains.beta)
+        rec["epsilon"] = gains.epsilon
+    if isinstance(gains, AitsmcGains):
+        rec["gamma_M_dt"] = per_joint(gains.gamma_M) * dt_s
+        rec["gamma_C_dt"] = per_joint(gains.gamma_C) * dt_s
+        rec["gamma_H_dt"] = per_joint(gains.gamma_H) * dt_s
+        rec["gamma_theta_dt"] = per_joint(gains.gamma_theta, ck.N_PHI) * dt_s
+        rec["adaptation"] = _ADAPTATION[gains.adaptation]
+        rec["dead_zone"] = gains.dead_zone
+        rec["theta_max"] = gains.theta_max
+        rec["estimate_max"] = gains.estimate_max
+        rec["sampling_margin"] = SAMPLING_MARGIN
+    elif isinstance(gains, ItsmGains):
+        rec["theta"] = np.asarray(gains.theta, dtype=float)
+    elif isinstance(gains, PdGravityGains):
+        rec["kp"] = per_joint(gains.kp_nm_per_rad)
+        rec["kd"] = per_joint(gains.kd_nms_per_rad)
+    elif isinstance(gains, ComputedTorqueGains):
+        wn = per_joint(gains.natural_frequency_rad_s)
+        rec["kp"] = wn**2
+        rec["kd"] = 2.0 * gains.damping_ratio * wn
+    elif isinstance(gains, SmcGains):
+        rec["lam"] = per_joint(gains.lambda_per_s)
+        rec["switching"] = per_joint(gains.switching_nm)
+        rec["phi"] = gains.boundary_layer_rad_s
+    else:
+        raise TypeError(f"not a controller's gains: {gains!r}")
+
+
+def _human(rec: np.void, condition) -> None:
+    p = condition.passive
+    rec["kind"] = CONDITION_KINDS.index(condition.kind)
+    rec["stiffness"] = p.stiffness_nm_per_rad.array()
+    rec["damping"] = p.damping_nms_per_rad.array()
+    rec["rest"] = np.radians(p.rest_angle_deg.array())
+    rec["end_torque"] = p.end_range_torque_nm.array()
+    rec["end_rate"] = p.end_range_rate_per_rad.array()
+    rec["anatomical_lower"] = np.radians([ANATOMICAL_ROM_DEG[j][0] for j in JOINT_NAMES])
+    rec["anatomical_upper"] = np.radians([ANATOMICAL_ROM_DEG[j][1] for j in JOINT_NAMES])
+    if isinstance(condition, Spastic):
+        rec["reflex_gain"] = condition.severity * condition.gain_nms_per_rad.array()
+        rec["reflex_threshold"] = np.radians(condition.threshold_deg_s.array())
+        rec["resists_flexion"] = condition.resists in ("flexion", "both")
+        rec["resists_extension"] = condition.resists in ("extension", "both")
+    elif isinstance(condition, Rigid):
+        rec["rigidity"] = condition.severity * condition.resistance_nm.array()
+        rec["rigidity_speed"] = math.radians(condition.smoothing_deg_s)
+    elif isinstance(condition, Resisting):
+        rec["burst_peak"] = condition.severity * condition.peak_torque_nm.array()
+
+
+def _external(rec: np.void, items: tuple[ExternalTorque, ...]) -> None:
+    if len(items) > hk.MAX_EXTERNAL:
+        raise ValueError(f"at most {hk.MAX_EXTERNAL} external torques, got {len(items)}")
+    rec["count"] = len(items)
+    for k, item in enumerate(items):
+        rec["start"][k] = item.start_s
+        rec["end"][k] = item.start_s + item.duration_s if isinstance(item, Pulse) else math.inf
+        rec["torque"][k] = [float(x) for x in item.torque_nm]
+
+
+def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
+    config, limits, dt = session.safety, arm.limits, session.plant.dt_s
+    effort = limits.effort_nm
+    torque = (np.minimum(np.asarray(config.torque_limit_nm, dtype=float), effort)
+              if config.torque_limit_nm is not None else effort.copy())
+    soft_lower, soft_upper = soft_limits_rad(session)
+    lower = np.maximum(soft_lower, limits.lower_rad)
+    upper = np.minimum(soft_upper, limits.upper_rad)
+    rec["torque_limit"] = torque
+    rec["soft_lower"] = lower
+    rec["soft_upper"] = upper
+    rec["soft_centre"] = 0.5 * (lower + upper)
+    rec["soft_half_width"] = 0.5 * (upper - lower)
+    rec["velocity_limit"] = np.minimum(
+        np.full(len(JOINT_NAMES), math.radians(config.velocity_limit_deg_s)),
+        limits.velocity_rad_s)
+    rec["acceleration_limit"] = math.radians(config.acceleration_limit_deg_s2)
+    rec["error_limit"] = math.radians(config.tracking_error_deg)
+    rec["torque_step_limit"] = config.torque_rate_limit_nm_s * dt
+    rec["saturation_steps"] = round(config.saturation_fault_s / dt)
+    rec["error_steps"] = round(config.tracking_error_window_s / dt)
+    rec["chattering_window"] = max(2, round(config.chattering_window_s / dt))
+    rec["estimate_norm_max"] = config.estimate_norm_max
+
+
+def _safe_stop(rec: np.void, session: Session, arm: Arm) -> None:
+    config = session.safety.safe_stop
+    rec["decel_s"] = config.decel_s
+    rec["emergency_decel_s"] = config.emergency_decel_s
+    rec["hold_s"] = config.hold_s
+    rec["kp"] = np.asarray(config.kp_nm_per_rad, dtype=float)
+    rec["kd"] = np.asarray(config.kd_nms_per_rad, dtype=float)
+    rec["rest_speed"] = math.radians(config.rest_speed_deg_s)
+    rec["max_duration_s"] = config.max_duration_s
+    two_link(nominal_model(arm, SAFE_STOP_MISMATCH, seed=session.seed), rec["nominal"])
+
+
+def first_cycle_s(session: Session) -> float:
+    """Length of the longest joint's cycle: steady-state metrics start after it."""
+    return max((m.cycle_s for m in session.protocol.motions() if m is not None), default=0.0)
+
+
+def arm_record(session: Session, arm: Arm) -> np.ndarray:
+    """The constants of ``session`` on ``arm`` (a record array of one :data:`ARM`)."""
+    dt = session.plant.dt_s
+    rec = np.zeros(1, ARM)
+    r = rec[0]
+    r["dt_s"] = dt
+    r["duration_s"] = session.run_duration_s
+    r["steady_after_s"] = first_cycle_s(session)
+    r["reference"] = reference_record(session.protocol)[0]
+    plant, encoder, limits = r["plant"], session.plant.encoder, arm.limits
+    plant["effort"] = limits.effort_nm
+    plant["lower"] = limits.lower_rad
+    plant["upper"] = limits.upper_rad
+    plant["ideal_sensors"] = encoder.ideal
+    plant["resolution"] = math.radians(encoder.resolution_deg)
+    plant["noise"] = math.radians(encoder.noise_std_deg)
+    rc = 1.0 / (2.0 * math.pi * encoder.velocity_cutoff_hz)
+    plant["velocity_alpha"] = dt / (rc + dt)
+    _human(r["human"], session.condition)
+    _external(r["external"], session.plant.external)
+    config = session.controller
+    controller_gains(r["controller"], config.name, config.gains, dt)
+    r["controller"]["m_min"] = float(min(arm.model.armature))
+    two_link(nominal_model(arm, config.mismatch, seed=session.seed), r["nominal"])
+    _supervisor(r["supervisor"], session, arm)
+    _safe_stop(r["safe_stop"], session, arm)
+    return rec

@@ -7,11 +7,13 @@ Every error a user can cause is one line on stderr and exit code 2 (invalid inpu
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import pathlib
+import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from rehab_app.errors import InvalidInputError, RehabError
 
@@ -55,6 +57,34 @@ _seed = _integer(0, 2**32 - 1)
 _port = _integer(0, 65535, " (0: any free port)")
 
 
+def _names(names: Sequence[str], what: str):
+    """An argparse type: a comma-separated list of ``names``."""
+
+    def parse(text: str) -> tuple[str, ...]:
+        chosen = tuple(part.strip() for part in text.split(",") if part.strip())
+        unknown = [c for c in chosen if c not in names]
+        if unknown or not chosen:
+            raise argparse.ArgumentTypeError(
+                f"unknown {what} {', '.join(map(repr, unknown or [text]))}; choose from: "
+                + ", ".join(names)
+            )
+        return chosen
+
+    return parse
+
+
+def _counts(text: str) -> tuple[int, ...]:
+    """An argparse type: comma-separated client counts in [0, 32]."""
+    try:
+        counts = tuple(int(part) for part in text.split(",") if part.strip() != "")
+    except ValueError:
+        counts = ()
+    if not counts or any(not 0 <= c <= 32 for c in counts):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} must be comma-separated client counts in [0, 32], e.g. 0,1,3")
+    return counts
+
+
 def _choice(names: Sequence[str], what: str):
     def parse(text: str) -> str:
         if text not in names:
@@ -69,11 +99,37 @@ def _choice(names: Sequence[str], what: str):
 # -- commands --------------------------------------------------------------------------------
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
+SIGNAL_REASONS = {
+    signal.SIGINT: "interrupted (Ctrl-C)",
+    signal.SIGTERM: "terminated (SIGTERM)",
+    **({signal.SIGHUP: "hung up (SIGHUP)"} if hasattr(signal, "SIGHUP") else {}),
+}
+"""Signals that end a run like Stop (safe stop, record finished), with the reason."""
+
+
+@contextlib.contextmanager
+def _signals_stop(runner) -> Iterator[list[int]]:
+    """While running, SIGINT, SIGTERM and SIGHUP stop ``runner`` (its safe stop, then the
+    record is finished); a repeated signal changes nothing. Yields the signals received."""
+    received: list[int] = []
+
+    def handler(signum, frame) -> None:
+        if not received:
+            runner.stop(SIGNAL_REASONS[signum], source="signal")
+        received.append(signum)
+
+    previous = {s: signal.signal(s, handler) for s in SIGNAL_REASONS}
+    try:
+        yield received
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+def _session_with_overrides(args: argparse.Namespace):
     from rehab_app.controllers import default_config
     from rehab_app.human import condition_from_kind
     from rehab_app.protocols import load_session
-    from rehab_app.session import SessionRunner
 
     session = load_session(args.session)
     changes = {}
@@ -85,15 +141,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         changes["duration_s"] = args.duration
     if args.seed is not None:
         changes["seed"] = args.seed
-    if changes:
-        session = session.with_changes(**changes)
+    return session.with_changes(**changes) if changes else session
 
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from rehab_app.engine.runner import SessionRunner
+
+    session = _session_with_overrides(args)
     runner = SessionRunner(session, runs_dir=None if args.no_record else args.out,
                            keep_samples=False)
-    bar = None if args.quiet else _ProgressBar(sys.stderr)
-    result = runner.run(progress=bar)
-    if bar is not None:
-        bar.close()
+    bar = None if args.quiet else _TimeBar(session.run_duration_s)
+    with _signals_stop(runner) as received:
+        try:
+            result = runner.run(progress=bar)
+        finally:
+            if bar is not None:
+                bar.close()
     m = result.metrics
     joints = m["joints"]
     rmse = ", ".join(f"{j} {v:.3f}°" for j, v in zip(joints, m["rmse_deg"], strict=True))
@@ -105,11 +168,54 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"  RMSE {rmse}; peak torque {peak}")
     if result.run_dir is not None:
         print(f"  recorded in {result.run_dir}")
-        if args.report:
+        if args.report and not received:
             from rehab_app.report import write_report
 
             print(f"  report: {write_report(result.run_dir)}")
+    if received:
+        print(f"rehab-app: {SIGNAL_REASONS[received[0]]}", file=sys.stderr)
+        return 128 + int(received[0])
     return EXIT_OK if result.status.value == "completed" else EXIT_FAILED
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import csv
+    import io
+
+    from rehab_app.engine.sweep import OUTCOME_COLUMNS, population_runs, run_sweep
+    from rehab_app.files import atomic_write_text, write_json
+    from rehab_app.machine import machine
+    from rehab_app.population import subjects
+    from rehab_app.protocols import load_session
+
+    base = load_session(args.session)
+    runs = population_runs(base, subjects(args.subjects, args.seed), args.seed,
+                           args.conditions, args.controllers, args.duration)
+    simulated = sum(run.duration_s for run in runs)
+    workers = args.workers
+    t0 = time.perf_counter()
+    with progress_bar(len(runs), "runs", quiet=args.quiet) as update:
+        rows = run_sweep(runs, workers=workers, progress=update)
+    wall = time.perf_counter() - t0
+    out = pathlib.Path(args.out)
+    columns = [*dict(runs[0].labels), *OUTCOME_COLUMNS]
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(out / "sweep.csv", text.getvalue())
+    statuses: dict[str, int] = {}
+    for row in rows:
+        statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    write_json(out / "sweep.json", {
+        "session": base.name, "runs": len(runs), "statuses": statuses,
+        "simulated_s": round(simulated, 3), "wall_time_s": round(wall, 3),
+        "workers": workers, "seed": args.seed, "machine": machine(),
+    })
+    summary = ", ".join(f"{n} {s}" for s, n in sorted(statuses.items()))
+    print(f"{len(runs)} runs ({summary}): {simulated:.0f} s simulated in {wall:.1f} s "
+          f"({simulated / wall:.0f}× real time); wrote {out / 'sweep.csv'}")
+    return EXIT_OK
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -182,9 +288,18 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from rehab_app import bench
+    if args.bench == "controllers":
+        from rehab_app.bench.controllers import bench_controllers
 
-    return bench.main(args)
+        return bench_controllers(subjects=args.subjects, seed=args.seed,
+                                 duration_s=args.duration, sessions_dir=args.sessions,
+                                 workers=args.workers, out=args.out)
+    from rehab_app.bench.speed import bench_speed
+
+    return bench_speed(duration_s=args.duration, repeats=args.repeats,
+                       live_seconds=args.live_seconds, clients=args.clients,
+                       browsers=args.browsers, out=args.out,
+                       population_subjects=args.population, cold=not args.warm_only)
 
 
 # -- parser ----------------------------------------------------------------------------------
@@ -222,6 +337,28 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also write the HTML/PNG report into the run folder")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
+
+    sweep = sub.add_parser("sweep", help="run a session over a population of subjects",
+                           description="Run a session for a generated population of subjects "
+                           "× patient conditions × controllers, in batches on every core, and "
+                           "write sweep.csv (one row per run) and sweep.json.")
+    sweep.add_argument("--session", type=pathlib.Path, required=True,
+                       help="session file (JSON): protocol, plant and safety options")
+    sweep.add_argument("--subjects", type=_integer(1, 100_000), default=20,
+                       help="generated subjects (default 20)")
+    sweep.add_argument("--seed", type=_seed, default=0, help="seed of the population")
+    sweep.add_argument("--conditions", type=_names(CONDITION_KINDS, "condition"),
+                       help="comma-separated patient conditions (default: the session's): "
+                       + ",".join(CONDITION_KINDS))
+    sweep.add_argument("--controllers", type=_names(CONTROLLER_NAMES, "controller"),
+                       help="comma-separated controllers (default: the session's): "
+                       + ",".join(CONTROLLER_NAMES))
+    sweep.add_argument("--duration", type=_positive_seconds,
+                       help="seconds per run instead of the protocol's length")
+    sweep.add_argument("--workers", type=_integer(1, 256), help="processes (default: all cores)")
+    sweep.add_argument("--out", type=pathlib.Path, required=True, help="output folder")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep, controller=None, condition=None)
 
     validate = sub.add_parser("validate", help="check session files",
                               description="Validate session files; exit code 2 if any is "
@@ -284,8 +421,14 @@ def build_parser() -> argparse.ArgumentParser:
     speed.add_argument("--repeats", type=_integer(1, 100), default=3)
     speed.add_argument("--live-seconds", type=_positive_seconds, default=60.0,
                        help="wall seconds of each live-loop measurement (default 60)")
-    speed.add_argument("--clients", default="0,1,3",
-                       help="comma-separated websocket client counts (default 0,1,3)")
+    speed.add_argument("--clients", type=_counts, default=(0, 1, 3),
+                       help="comma-separated websocket client counts, 0–32 (default 0,1,3)")
+    speed.add_argument("--browsers", type=_integer(0, 8), default=0,
+                       help="also measure with this many headless Chromium tabs (default 0)")
+    speed.add_argument("--population", type=_integer(1, 10_000), default=100,
+                       help="subjects of the population sweep (default 100)")
+    speed.add_argument("--warm-only", action="store_true",
+                       help="skip the cold-cache measurements (they compile the kernels)")
     speed.add_argument("--out", type=pathlib.Path, default=pathlib.Path("bench-out"))
     bench.set_defaults(func=_cmd_bench)
     return parser
@@ -311,44 +454,40 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-class _ProgressBar:
-    """A one-line progress bar on a terminal (plain lines every 10 % otherwise).
+@contextlib.contextmanager
+def progress_bar(total: int, unit: str, quiet: bool = False):
+    """A bar of ``total`` items on stderr; yields ``update(done, total)`` (a sweep's
+    ``progress``)."""
+    if quiet:
+        yield None
+        return
+    bar = _tqdm(total=total, unit=unit.rstrip("s"))
+    try:
+        yield lambda done, _total: bar.update(done - bar.n)
+    finally:
+        bar.close()
 
-    Shown only once a run has taken more than :attr:`DELAY_S` of wall time, so short runs
-    print nothing.
-    """
 
-    DELAY_S = 2.0
-    WIDTH = 30
+def _tqdm(**kwargs):
+    """A progress bar on stderr that appears only for runs longer than two seconds."""
+    from tqdm import tqdm
 
-    def __init__(self, stream) -> None:
-        self.stream = stream
-        self.tty = stream.isatty()
-        self.t0 = time.perf_counter()
-        self.shown = False
-        self.last_decile = -1
+    return tqdm(file=sys.stderr, delay=2.0, dynamic_ncols=True, **kwargs)
+
+
+class _TimeBar:
+    """Progress of a run in simulated seconds, as the runner's ``progress`` callback."""
+
+    def __init__(self, total_s: float) -> None:
+        self.bar = _tqdm(total=round(total_s, 3), unit="s", unit_scale=False,
+                         bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated "
+                         "[{elapsed}<{remaining}]")
 
     def __call__(self, t_s: float, total_s: float) -> None:
-        elapsed = time.perf_counter() - self.t0
-        if elapsed < self.DELAY_S:
-            return
-        fraction = min(t_s / total_s, 1.0) if total_s > 0 else 1.0
-        speed = t_s / elapsed if elapsed > 0 else 0.0
-        filled = int(fraction * self.WIDTH)
-        text = (f"[{'#' * filled}{'.' * (self.WIDTH - filled)}] {fraction:4.0%} "
-                f"{t_s:7.1f}/{total_s:.1f} s ({speed:.1f}× real time)")
-        if self.tty:
-            self.stream.write("\r" + text)
-        elif int(fraction * 10) != self.last_decile:
-            self.last_decile = int(fraction * 10)
-            self.stream.write(text + "\n")
-        self.stream.flush()
-        self.shown = True
+        self.bar.update(round(t_s, 3) - self.bar.n)
 
     def close(self) -> None:
-        if self.shown and self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        self.bar.close()
 
 
 if __name__ == "__main__":

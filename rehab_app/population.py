@@ -62,3 +62,9 @@ def members(n: int, seed: int = 0) -> list[Member]:
         fields = {} if kind == "relaxed" else {"severity": round(float(rng.uniform(0.5, 1.5)), 2)}
         out.append(Member(i, subject, condition_from_kind(kind, **fields)))
     return out
+
+
+def subject_seed(seed: int, index: int) -> int:
+    """Seed of subject ``index`` of a population drawn from ``seed`` (its sensor noise,
+    patient behaviour and nominal-model errors)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])

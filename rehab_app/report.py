@@ -35,10 +35,13 @@ from typing import Any
 
 import numpy as np
 
+from rehab_app.engine.jit import records
+from rehab_app.engine.kernels.metrics import METRICS, add_rows
+from rehab_app.engine.layout import LAYOUT
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_bytes, atomic_write_text, read_json_file
-from rehab_app.recording import SAMPLE_COLUMNS, MetricsAccumulator, load_samples
+from rehab_app.recording import load_samples, metrics_summary
 
 REPORT_FILE = "report.html"
 MAX_PLOT_POINTS = 20_000
@@ -181,10 +184,11 @@ def _metrics_from_samples(samples: dict[str, np.ndarray], record: dict[str, Any]
         "controller": session.get("controller", {}).get("name"),
     }
     if n:
-        columns = [samples.get(c, np.zeros(n)) for c in SAMPLE_COLUMNS]
-        accumulator = MetricsAccumulator(len(JOINT_NAMES), dt, _first_cycle_s(session))
-        accumulator.add(np.column_stack(columns))
-        metrics.update(accumulator.summary())
+        rows = np.column_stack([samples.get(c, np.zeros(n)) for c in LAYOUT.columns])
+        sums = records(np.zeros(1, METRICS))
+        steady_after = _first_cycle_s(session)
+        add_rows(sums[0], rows, dt, steady_after)
+        metrics.update(metrics_summary(sums[0], dt, steady_after))
     return metrics
 
 

@@ -88,6 +88,14 @@ class SafetyConfig(_Frozen):
 
 
 
+def torque_limits(config: SafetyConfig, effort_nm: np.ndarray) -> np.ndarray:
+    """The supervisor's torque limit per joint: the session's, never above the device's
+    effort limit (the URDF's)."""
+    if config.torque_limit_nm is None:
+        return np.array(effort_nm, dtype=float)
+    return np.minimum(np.asarray(config.torque_limit_nm, dtype=float), effort_nm)
+
+
 URGENT_FAULTS = frozenset({codes.NONFINITE_STATE, codes.RANGE_OF_MOTION, codes.SPEED,
                            codes.ACCELERATION})
 """Faults that get the emergency deceleration: the arm is already where or how it must

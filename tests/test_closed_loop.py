@@ -1,22 +1,20 @@
 """Closed-loop behaviour, headless, with numeric thresholds.
 
 The population test runs 20 generated subjects × the four patient conditions through the
-paper's protocol, in worker processes (Pinocchio holds the GIL).
+paper's protocol as a sweep (batches of arms on every core).
 """
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor
-
 import pytest
 
-from rehab_app.controllers import AitsmcGains, AitsmcPaperConfig, default_config
-from rehab_app.human import CONDITION_KINDS, condition_from_kind
+from rehab_app.controllers import AitsmcPaperConfig, PaperAitsmcGains, default_config
+from rehab_app.engine.runner import Status, run_session
+from rehab_app.engine.sweep import population_runs, run_sweep
+from rehab_app.human import CONDITION_KINDS
 from rehab_app.plant import Encoder, PlantOptions
 from rehab_app.population import subjects
 from rehab_app.protocols import load_session
-from rehab_app.session import Status, run_session
 from tests.conftest import SESSIONS
 
 STEADY_RMSE_DEG = 0.5
@@ -32,25 +30,19 @@ def test_robust_aitsmc_tracks_the_paper_reproduction(paper_session):
     assert m["peak_torque_nm"][0] < 20 and m["peak_torque_nm"][1] < 10
 
 
-def _population_cell(args) -> tuple:
-    index, subject, kind = args
-    session = load_session(SESSIONS / "paper-reproduction.json").with_changes(
-        subject=subject, condition=condition_from_kind(kind), seed=index, duration_s=21.0
-    )
-    result = run_session(session, runs_dir=None, keep_samples=False)
-    return (subject.label(), kind, result.status.value, result.reason,
-            result.metrics["rmse_steady_deg"], result.metrics["peak_torque_nm"])
-
-
 @pytest.mark.slow
-def test_robust_aitsmc_is_stable_across_a_population_and_every_condition():
-    cells = [(i, s, k) for i, s in enumerate(subjects(20, seed=0)) for k in CONDITION_KINDS]
-    with ProcessPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
-        results = list(pool.map(_population_cell, cells))
-    assert len(results) == 80
-    failures = [r for r in results if r[2] != "completed" or max(r[4]) > STEADY_RMSE_DEG]
+def test_robust_aitsmc_is_stable_across_a_population_and_every_condition(paper_session):
+    runs = population_runs(paper_session, subjects(20, seed=0), seed=0,
+                           conditions=CONDITION_KINDS, duration_s=21.0)
+    rows = run_sweep(runs)
+    assert len(rows) == 80
+    steady = [max(r["rmse_steady_deg_shoulder"], r["rmse_steady_deg_elbow"]) for r in rows]
+    failures = [(r["subject"], r["condition"], r["status"], r["fault_reason"], s)
+                for r, s in zip(rows, steady, strict=True)
+                if r["status"] != "completed" or s > STEADY_RMSE_DEG]
     assert not failures, failures
-    assert max(max(r[5]) for r in results) < 30.0  # N·m, well inside the 40 / 25 limits
+    peak = max(max(r["peak_torque_nm_shoulder"], r["peak_torque_nm_elbow"]) for r in rows)
+    assert peak < 30.0  # N·m, well inside the 40 / 25 limits
 
 
 def test_paper_law_chatters_at_1_khz_and_the_supervisor_stops_it(paper_session):
@@ -72,7 +64,7 @@ def test_paper_literal_law_behaves_like_the_corrected_one_on_this_arm(paper_sess
     """Eq. (36) exactly as printed (M̂ driven by q̇_r, erratum E3): on the default arm it
     also tracks while its gain drifts and is stopped for chattering, at about the same
     time; the printed M̂ law is not what destabilises it here, the gain drift is."""
-    literal = AitsmcPaperConfig(gains=AitsmcGains(adaptation="paper-literal"))
+    literal = AitsmcPaperConfig(gains=PaperAitsmcGains(adaptation="paper-literal"))
     result = run_session(paper_session.with_changes(controller=literal), runs_dir=None,
                          keep_samples=False)
     assert result.status == Status.FAULT and "chattering" in result.reason

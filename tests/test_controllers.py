@@ -5,30 +5,44 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from pydantic import ValidationError
 
 from rehab_app.controllers import (
-    AITSMC,
+    AitsmcConfig,
     AitsmcGains,
+    AitsmcPaperConfig,
     ItsmGains,
-    NominalModel,
-    build_controller,
+    PaperAitsmcGains,
     default_config,
-    sig,
 )
-from rehab_app.controllers.aitsmc import SAMPLING_MARGIN
+from rehab_app.controllers.nominal import mass_factors, nominal_model
+from rehab_app.engine.controller import ControlLaw
+from rehab_app.engine.jit import records
+from rehab_app.engine.kernels import controllers as ck
+from rehab_app.engine.kernels import dynamics
+from rehab_app.engine.kernels.maths import sig
+from rehab_app.engine.model import SAMPLING_MARGIN, two_link
+from rehab_app.protocols import session_from_data
+from rehab_app.subject import Subject
 
 DT = 0.001
 
 
+def AITSMC(gains: AitsmcGains, dt: float = DT) -> ControlLaw:
+    config = (AitsmcPaperConfig(gains=PaperAitsmcGains(**gains.model_dump()))
+              if gains.adaptation != "robust" else AitsmcConfig(gains=gains))
+    return ControlLaw(config, dt_s=dt)
+
+
 def test_signed_power_at_negative_zero_and_positive_arguments():
-    x = np.array([-8.0, -1e-12, 0.0, 1e-12, 8.0])
-    np.testing.assert_allclose(sig(x, 1 / 3), [-2.0, -1e-4, 0.0, 1e-4, 2.0], rtol=1e-12)
-    assert sig(np.array([0.0]), 7 / 9)[0] == 0.0
+    for x, expected in ((-8.0, -2.0), (-1e-12, -1e-4), (0.0, 0.0), (1e-12, 1e-4), (8.0, 2.0)):
+        assert sig(x, 1 / 3) == pytest.approx(expected, rel=1e-12)
+    assert sig(0.0, 7 / 9) == 0.0
     # The real x^(q/p) for odd p, q: (-x)^(7/9) = -(x^(7/9)).
-    assert sig(np.array([-0.3]), 7 / 9)[0] == pytest.approx(-(0.3 ** (7 / 9)))
-    assert np.isfinite(sig(np.array([-1e300, 1e300]), 7 / 11)).all()
+    assert sig(-0.3, 7 / 9) == pytest.approx(-(0.3 ** (7 / 9)))
+    assert np.isfinite([sig(-1e300, 7 / 11), sig(1e300, 7 / 11)]).all()
 
 
 def _hand(x: float, a: float) -> float:
@@ -58,23 +72,23 @@ def test_first_steps_of_the_paper_law_match_hand_computed_values():
     nr = math.hypot(*dq_r)
     nrr = math.hypot(*ddq_r)
     phi = [1.0, 1 + ns, 1 + ns * nr, 1 + nr, 1 + nr**2, 1 + nrr]
-    np.testing.assert_allclose(ctl.telemetry.s, s, rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["s"], s, rtol=1e-12)
     np.testing.assert_allclose(u, 0.0)  # all estimates start at zero (section 4)
 
     # One Euler step of eq. (36) with Γ = 10 I and E3 (q̈_r in the M̂ law).
-    np.testing.assert_allclose(ctl.M_hat, [[10 * DT * s[i] * ddq_r[j] for j in range(2)]
+    np.testing.assert_allclose(ctl.state["M_hat"], [[10 * DT * s[i] * ddq_r[j] for j in range(2)]
                                            for i in range(2)], rtol=1e-12)
-    np.testing.assert_allclose(ctl.C_hat, [[10 * DT * s[i] * dq_r[j] for j in range(2)]
+    np.testing.assert_allclose(ctl.state["C_hat"], [[10 * DT * s[i] * dq_r[j] for j in range(2)]
                                            for i in range(2)], rtol=1e-12)
-    np.testing.assert_allclose(ctl.H_hat, [10 * DT * s[i] for i in range(2)], rtol=1e-12)
-    np.testing.assert_allclose(ctl.theta_hat, [10 * DT * p * ns for p in phi], rtol=1e-12)
-    np.testing.assert_allclose(ctl.surface.int_de, [DT * _hand(x, a) for x in de], rtol=1e-12)
-    np.testing.assert_allclose(ctl.surface.int_e, [DT * _hand(x, b) for x in e], rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["H_hat"], [10 * DT * s[i] for i in range(2)], rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["theta_hat"], [10 * DT * p * ns for p in phi], rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["int_de"], [DT * _hand(x, a) for x in de], rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["int_e"], [DT * _hand(x, b) for x in e], rtol=1e-12)
 
     # Second step, same measurement: u = M̂q̈_r + Ĉq̇_r + Ĥ + θ̂ᵀφ s/(‖s‖ + ε).
-    M_hat, C_hat, H_hat, theta = ctl.M_hat.copy(), ctl.C_hat.copy(), ctl.H_hat.copy(), \
-        ctl.theta_hat.copy()
-    s2 = [de[i] + 3.0 * ctl.surface.int_de[i] + 1.0 * ctl.surface.int_e[i] + eta[i]
+    M_hat, C_hat, H_hat, theta = ctl.state["M_hat"].copy(), ctl.state["C_hat"].copy(), ctl.state["H_hat"].copy(), \
+        ctl.state["theta_hat"].copy()
+    s2 = [de[i] + 3.0 * ctl.state["int_de"][i] + 1.0 * ctl.state["int_e"][i] + eta[i]
           for i in range(2)]
     dq_r2 = [s2[i] + dq[i] for i in range(2)]
     ns2, nr2 = math.hypot(*s2), math.hypot(*dq_r2)
@@ -87,7 +101,7 @@ def test_first_steps_of_the_paper_law_match_hand_computed_values():
         for i in range(2)
     ]
     np.testing.assert_allclose(u2, expected, rtol=1e-12)
-    assert ctl.telemetry.switching_gain == pytest.approx(k)
+    assert ctl.state["switching_gain"] == pytest.approx(k)
 
 
 def test_eta_makes_the_sliding_variable_start_at_zero():
@@ -97,7 +111,7 @@ def test_eta_makes_the_sliding_variable_start_at_zero():
     q_d, dq_d = np.array([0.2, 0.5]), np.array([-0.1, 0.2])
     ctl.reset(q, dq, q_d, dq_d)
     ctl.compute(q, dq, q_d, dq_d, np.zeros(2))
-    np.testing.assert_allclose(ctl.telemetry.s, 0.0, atol=1e-15)
+    np.testing.assert_allclose(ctl.state["s"], 0.0, atol=1e-15)
 
 
 def test_erratum_e1_p_and_q_as_printed_are_rejected_and_defaults_are_9_and_7():
@@ -109,15 +123,16 @@ def test_erratum_e1_p_and_q_as_printed_are_rejected_and_defaults_are_9_and_7():
         with pytest.raises(ValidationError):
             AitsmcGains(p=p, q=q)
     ctl = AITSMC(gains, DT)
-    assert 0 < ctl.surface.a_de < 1 and 0 < ctl.surface.a_e < 1
-    assert ctl.surface.a_de == pytest.approx(7 / 9) and ctl.surface.a_e == pytest.approx(7 / 11)
+    a_de, a_e = ctl.constants["a_de"], ctl.constants["a_e"]
+    assert 0 < a_de < 1 and 0 < a_e < 1
+    assert a_de == pytest.approx(7 / 9) and a_e == pytest.approx(7 / 11)
 
 
 def test_erratum_e2_gamma_theta_has_six_entries():
     AitsmcGains(gamma_theta=(1, 2, 3, 4, 5, 6))
     with pytest.raises(ValidationError, match="six"):
         AitsmcGains(gamma_theta=(1, 2, 3, 4, 5))
-    assert AITSMC(AitsmcGains(), DT).theta_hat.shape == (6,)
+    assert AITSMC(AitsmcGains(), DT).state["theta_hat"].shape == (6,)
 
 
 @pytest.mark.parametrize(("adaptation", "signal"), [("paper", "ddq_r"), ("paper-literal", "dq_r")])
@@ -128,12 +143,13 @@ def test_erratum_e3_m_hat_law_uses_ddq_r_unless_paper_literal(adaptation, signal
     q, dq = np.array([0.0, 0.0]), np.array([-0.2, 0.1])
     q_d, dq_d, ddq_d = np.array([0.1, -0.1]), zeros, np.array([1.0, 2.0])
     ctl.compute(q, dq, q_d, dq_d, ddq_d)
-    s = ctl.telemetry.s
+    s = ctl.state["s"]
     dq_r = s + dq
-    ddq_r = ddq_d + 3.0 * sig(dq_d - dq, 7 / 9) + sig(q_d - q, 7 / 11)
+    ddq_r = ddq_d + 3.0 * np.array([sig(x, 7 / 9) for x in dq_d - dq]) + np.array(
+        [sig(x, 7 / 11) for x in q_d - q])
     used = {"ddq_r": ddq_r, "dq_r": dq_r}[signal]
-    np.testing.assert_allclose(ctl.M_hat, 10 * DT * np.outer(s, used), rtol=1e-12)
-    np.testing.assert_allclose(ctl.C_hat, 10 * DT * np.outer(s, dq_r), rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["M_hat"], 10 * DT * np.outer(s, used), rtol=1e-12)
+    np.testing.assert_allclose(ctl.state["C_hat"], 10 * DT * np.outer(s, dq_r), rtol=1e-12)
 
 
 def test_erratum_e5_the_boundary_layer_switching_term_is_a_linear_feedback_inside():
@@ -142,9 +158,9 @@ def test_erratum_e5_the_boundary_layer_switching_term_is_a_linear_feedback_insid
                  DT)
     zeros = np.zeros(2)
     ctl.reset(zeros, zeros, zeros, zeros)
-    ctl.theta_hat[:] = [1.0, 0, 0, 0, 0, 0]
+    ctl.state["theta_hat"][:] = [1.0, 0, 0, 0, 0, 0]
     u_small = ctl.compute(zeros, np.array([-1e-4, 0.0]), zeros, zeros, zeros)
-    ratio = u_small[0] / ctl.telemetry.s[0]
+    ratio = u_small[0] / ctl.state["s"][0]
     assert ratio == pytest.approx(1.0 / 0.1, rel=1e-2)
 
 
@@ -153,20 +169,22 @@ def test_robust_law_does_not_adapt_inside_the_dead_zone():
     zeros = np.zeros(2)
     ctl.reset(zeros, zeros, zeros, zeros)
     ctl.compute(zeros, np.array([-0.05, 0.0]), zeros, zeros, zeros)  # ‖s‖ = 0.05 < δ = 0.1
-    assert not ctl.theta_hat.any() and not ctl.M_hat.any()
+    assert not ctl.state["theta_hat"].any() and not ctl.state["M_hat"].any()
     ctl.compute(zeros, np.array([-0.3, 0.0]), zeros, zeros, zeros)  # ‖s‖ ≈ 0.3 > δ
-    norm_s = np.linalg.norm(ctl.telemetry.s)
-    s_delta = ctl.telemetry.s * (1 - 0.1 / norm_s)
-    assert ctl.H_hat == pytest.approx(10 * DT * s_delta)
+    norm_s = np.linalg.norm(ctl.state["s"])
+    s_delta = ctl.state["s"] * (1 - 0.1 / norm_s)
+    assert ctl.state["H_hat"] == pytest.approx(10 * DT * s_delta)
 
 
 def test_robust_law_sizes_the_boundary_layer_from_the_sampling_limit():
-    ctl = AITSMC(AitsmcGains(), DT, min_reflected_inertia_kgm2=0.2)
+    ctl = AITSMC(AitsmcGains(), DT)
+    m_min = ctl.constants["m_min"]
+    assert m_min == pytest.approx(0.2)  # the elbow's reflected inertia
     gain = 1000.0
-    eps = ctl._boundary_layer(gain)
-    assert eps == pytest.approx(gain * DT / (SAMPLING_MARGIN * 0.2))
-    assert gain / eps * DT / 0.2 == pytest.approx(SAMPLING_MARGIN)  # loop gain kept at κ
-    assert ctl._boundary_layer(1.0) == 0.1  # small gains keep the configured ε
+    eps = ck.boundary_layer(ctl.constants, gain)
+    assert eps == pytest.approx(gain * DT / (SAMPLING_MARGIN * m_min))
+    assert gain / eps * DT / m_min == pytest.approx(SAMPLING_MARGIN)  # loop gain kept at κ
+    assert ck.boundary_layer(ctl.constants, 1.0) == 0.1  # small gains keep the configured ε
 
 
 def test_robust_law_projects_estimates_onto_their_bounds():
@@ -176,48 +194,96 @@ def test_robust_law_projects_estimates_onto_their_bounds():
     ctl.reset(zeros, zeros, zeros, zeros)
     for _ in range(5):
         ctl.compute(zeros, np.array([-5.0, 3.0]), zeros, zeros, zeros)
-    assert ctl.theta_hat.max() <= 2.0 + 1e-12
-    assert np.linalg.norm(ctl.H_hat) <= 1.0 + 1e-12
+    assert ctl.state["theta_hat"].max() <= 2.0 + 1e-12
+    assert np.linalg.norm(ctl.state["H_hat"]) <= 1.0 + 1e-12
 
 
 def test_estimates_are_effective_values_not_the_arms_parameters(arm, paper_session):
     """E4: M, C, H vary with the state; the adapted M̂ is not M(q) at any posture."""
-    from rehab_app.session import SessionRunner
+    from rehab_app.engine.runner import SessionRunner
 
     runner = SessionRunner(paper_session.with_changes(duration_s=10.0), runs_dir=None,
                            keep_samples=False)
     runner.run()
-    M_hat = runner.controller.M_hat
-    for q in ([0.0, 0.0], [0.5, 0.8], [1.0, 1.4]):
-        assert np.linalg.norm(M_hat - arm.mass_matrix(np.array(q))) > 0.05
+    M_hat = runner.arm_state()["controller"]["M_hat"].copy()
+    assert np.linalg.norm(M_hat) > 0.1  # it adapted (measured 0.30 after 10 s)
+    # Not an inertia matrix: not symmetric, or not positive definite (measured: both).
+    asymmetric = np.abs(M_hat - M_hat.T).max() > 0.05
+    indefinite = np.linalg.eigvalsh(0.5 * (M_hat + M_hat.T)).min() <= 0.0
+    assert asymmetric or indefinite, M_hat
+    # And far from M(q) at every posture of the arm's range (measured: ≥ 0.76 kg·m²).
+    postures = [np.array([a, b]) for a in np.linspace(-0.5, 2.6, 30)
+                for b in np.linspace(0.0, 2.5, 30)]
+    assert min(np.linalg.norm(M_hat - arm.mass_matrix(q)) for q in postures) > 0.5
 
 
 def test_itsm_uses_the_nominal_model_and_a_fixed_theta(arm):
     config = default_config("itsm")
-    ctl = build_controller(config, arm, DT)
+    ctl = ControlLaw(config, arm, DT)
     q, dq = np.array([0.4, 0.6]), np.array([0.1, -0.2])
     ctl.reset(q, dq, q, dq)
     u = ctl.compute(q, dq, q, dq, np.zeros(2))  # s = 0, e = 0 ⇒ u = C̄q̇ + Ḡ + F̄
-    nominal = NominalModel(arm, config.nominal_mismatch, seed=0)
-    expected = nominal.coriolis_matrix(q, dq) @ dq + nominal.gravity(q) + nominal.friction(dq)
+    model = nominal_model(arm, config.nominal_mismatch, seed=0)
+    data = model.createData()
+    expected = (pin.computeCoriolisMatrix(model, data, q, dq) @ dq
+                + pin.computeGeneralizedGravity(model, data, q) + np.asarray(model.damping) * dq)
     np.testing.assert_allclose(u, expected, atol=1e-12)
     assert ItsmGains().theta == (3.0, 1.0, 0.5, 1.0, 0.5, 0.5)
 
 
 def test_nominal_model_is_deliberately_wrong_by_the_mismatch(arm):
-    nominal = NominalModel(arm, 0.2, seed=3)
-    assert set(np.round(np.abs(nominal.mass_factors - 1), 12)) == {0.2}
+    assert set(np.round(np.abs(mass_factors(0.2, seed=3) - 1), 12)) == {0.2}
     q = np.array([1.0, 0.5])
-    assert not np.allclose(nominal.gravity(q), arm.gravity(q))
-    exact = NominalModel(arm, 0.0)
-    np.testing.assert_allclose(exact.gravity(q), arm.gravity(q), atol=1e-12)
-    np.testing.assert_allclose(exact.mass_matrix(q), arm.mass_matrix(q), atol=1e-12)
+    wrong = nominal_model(arm, 0.2, seed=3)
+    gravity = pin.computeGeneralizedGravity(wrong, wrong.createData(), q)
+    assert not np.allclose(gravity, arm.gravity(q))
+    exact = nominal_model(arm, 0.0)
+    np.testing.assert_allclose(pin.computeGeneralizedGravity(exact, exact.createData(), q),
+                               arm.gravity(q), atol=1e-12)
+
+
+@pytest.mark.parametrize("subject", [Subject(), Subject(height_m=1.58, mass_kg=52.0,
+                                                         sex="female", anthropometry="de_leva")],
+                         ids=["winter-male", "de-leva-female"])
+def test_the_closed_form_dynamics_equal_pinocchio(subject):
+    """The nominal models' closed form (kernels/dynamics.py) against Pinocchio's CRBA,
+    Coriolis matrix, gravity, RNEA and ABA on the same arm."""
+    from rehab_app.arm import Arm
+
+    arm = Arm(subject)
+    p = records(np.zeros(1, dynamics.TWO_LINK))
+    two_link(arm.model, p[0])
+    rng = np.random.default_rng(3)
+    out = np.zeros(2)
+    for _ in range(20):
+        q, dq, ddq = rng.uniform(-1.0, 2.5, 2), rng.uniform(-3, 3, 2), rng.uniform(-9, 9, 2)
+        m11, m12, m22 = dynamics.mass_matrix(p[0], q[1])
+        np.testing.assert_allclose([[m11, m12], [m12, m22]], arm.mass_matrix(q), atol=1e-12)
+        k = dynamics.coriolis_factor(p[0], q[1])
+        C = k * np.array([[dq[1], dq[0] + dq[1]], [-dq[0], 0.0]])
+        np.testing.assert_allclose(C, arm.coriolis_matrix(q, dq), atol=1e-12)
+        np.testing.assert_allclose(dynamics.gravity(p[0], q[0], q[1]), arm.gravity(q),
+                                   atol=1e-11)
+        dynamics.inverse_dynamics(p[0], q, dq, ddq, out)
+        rnea = pin.rnea(arm.model, arm.data, q, dq, ddq) + np.asarray(arm.model.damping) * dq
+        np.testing.assert_allclose(out, rnea, atol=1e-10)
+        tau = rng.uniform(-20, 20, 2)
+        np.testing.assert_allclose(dynamics.forward_dynamics(p[0], *q, *dq, *tau),
+                                   arm.forward_dynamics(q, dq, tau), rtol=1e-10, atol=1e-9)
+        # Property 2: Ṁ − 2C is skew-symmetric (Ṁ by a central difference along q̇).
+        h = 1e-6
+        Mp = np.array(dynamics.mass_matrix(p[0], q[1] + h * dq[1]))
+        Mm = np.array(dynamics.mass_matrix(p[0], q[1] - h * dq[1]))
+        dM = (Mp - Mm) / (2 * h)
+        M_dot = np.array([[dM[0], dM[1]], [dM[1], dM[2]]])
+        N = M_dot - 2 * C
+        np.testing.assert_allclose(N + N.T, 0.0, atol=1e-7)
 
 
 @pytest.mark.parametrize("name", ["pd-gravity", "computed-torque", "smc"])
 def test_baselines_hold_a_static_posture_with_the_nominal_gravity(arm, name):
     config = default_config(name).model_copy(update={"nominal_mismatch": 0.0})
-    ctl = build_controller(config, arm, DT)
+    ctl = ControlLaw(config, arm, DT)
     q = np.array([0.7, 0.9])
     zeros = np.zeros(2)
     ctl.reset(q, zeros, q, zeros)
@@ -231,7 +297,21 @@ def test_gains_update_keeps_the_controllers_state():
     ctl.reset(zeros, zeros, zeros, zeros)
     for _ in range(10):
         ctl.compute(zeros, np.array([-1.0, 0.5]), zeros, zeros, zeros)
-    theta = ctl.theta_hat.copy()
+    theta = ctl.state["theta_hat"].copy()
     ctl.set_gains(AitsmcGains(alpha=5.0, epsilon=0.2))
-    np.testing.assert_array_equal(ctl.theta_hat, theta)
-    np.testing.assert_array_equal(ctl.surface.alpha, [5.0, 5.0])
+    np.testing.assert_array_equal(ctl.state["theta_hat"], theta)
+    np.testing.assert_array_equal(ctl.constants["alpha"], [5.0, 5.0])
+
+
+def test_aitsmc_paper_keeps_the_papers_law_whatever_gains_are_given():
+    """A partial ``gains`` object for aitsmc-paper still gets the paper's adaptation law;
+    the robust law is refused there (it is ``aitsmc``)."""
+    session = session_from_data({"format_version": 1, "protocol": {"elbow": {
+        "range_deg": [5, 85], "period_s": 10, "repetitions": 1}},
+        "controller": {"name": "aitsmc-paper", "gains": {"alpha": 4.0}}})
+    assert session.controller.gains.adaptation == "paper"
+    assert session.controller.gains.alpha == 4.0
+    with pytest.raises(Exception, match="adaptation"):
+        session_from_data({"format_version": 1, "protocol": {"elbow": {
+            "range_deg": [5, 85], "period_s": 10, "repetitions": 1}},
+            "controller": {"name": "aitsmc-paper", "gains": {"adaptation": "robust"}}})

@@ -10,6 +10,7 @@ import threading
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from rehab_app.session import Status
 
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
 from rehab_app.dashboard.state import BUILTIN_SESSION, DashboardState
@@ -23,7 +24,6 @@ from rehab_app.protocols import (
     session_to_json_data,
 )
 from rehab_app.recording import read_run
-from rehab_app.session import Status
 from tests.dashboard_helpers import QUICK, SESSIONS, long_session, sessions_folder, wait_until
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
+from rehab_app.session import Snapshot, Status
 
 from rehab_app.dashboard.text import (
     RED,
@@ -17,7 +18,6 @@ from rehab_app.dashboard.text import (
 )
 from rehab_app.errors import Problem
 from rehab_app.recording import N_COLUMNS, RunInfo
-from rehab_app.session import Snapshot, Status
 
 
 def snapshot(status: Status, reason: str | None = None, **metrics) -> Snapshot:

@@ -7,7 +7,9 @@ import math
 
 import numpy as np
 
-from rehab_app.controllers.itsm import SlidingSurface, SurfaceGains
+from rehab_app.controllers import ItsmConfig
+from rehab_app.engine.controller import ControlLaw
+from rehab_app.engine.kernels import controllers as ck
 
 ALPHA, BETA = 3.0, 1.0  # the paper's gains
 DT = 1e-4
@@ -60,22 +62,25 @@ def test_linear_surface_converges_only_exponentially_slower():
 
 def test_itsm_on_a_double_integrator_keeps_s_zero_and_tracks_in_finite_time():
     """q̈ = u with the exact model: u = q̈_r keeps s ≡ 0 (η = −ė(0)), and then e obeys
-    eq. (33), so the error reaches a small ball in bounded time."""
+    eq. (33), so the error reaches a small ball in bounded time. The surface is the
+    compiled one (kernels/controllers.py), on two decoupled joints."""
     dt = 1e-3
-    surface = SlidingSurface(SurfaceGains(), dt, n_joints=1)
-    q, dq = np.array([0.3]), np.array([0.0])  # starts 0.3 rad off the (constant) target
-    q_d, dq_d, ddq_d = np.zeros(1), np.zeros(1), np.zeros(1)
-    surface.reset(dq_d - dq)
+    law = ControlLaw(ItsmConfig(), dt_s=dt)
+    c, state = law.constants, law.state
+    q, dq = np.array([0.3, -0.1]), np.zeros(2)  # off the (constant) target
+    zeros = np.zeros(2)
+    law.reset(q, dq, zeros, zeros)
+    s, dq_r, ddq_r = np.zeros(2), np.zeros(2), np.zeros(2)
     t_in_ball = None
     max_s = 0.0
     for k in range(20_000):
-        s, _, ddq_r = surface.evaluate(q_d - q, dq_d - dq, dq, ddq_d)
-        max_s = max(max_s, abs(s[0]))
-        u = ddq_r  # M = 1, C = H = 0: the ideal equivalent control
+        ck.surface(c, state, zeros - q, zeros - dq, dq, zeros, s, dq_r, ddq_r)
+        max_s = max(max_s, np.abs(s).max())
+        u = ddq_r.copy()  # M = I, C = H = 0: the ideal equivalent control
         dq = dq + dt * u
         q = q + dt * dq
-        if t_in_ball is None and abs(q[0]) < 1e-4 and abs(dq[0]) < 1e-4:
+        if t_in_ball is None and np.abs(q).max() < 1e-4 and np.abs(dq).max() < 1e-4:
             t_in_ball = k * dt
     assert max_s < 1e-3  # on the surface from the start (Remark 2)
     assert t_in_ball is not None and t_in_ball < 20.0  # measured: 13.5 s
-    assert abs(q[0]) < 1e-4
+    assert np.abs(q).max() < 1e-4

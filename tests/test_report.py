@@ -10,13 +10,13 @@ import shutil
 
 import numpy as np
 import pytest
+from rehab_app.session import SessionRunner, Status, run_session
 
 from rehab_app.cli import main
 from rehab_app.errors import InvalidInputError
 from rehab_app.human import Pulse
 from rehab_app.plant import PlantOptions
 from rehab_app.report import REPORT_FILE, envelope, read_run_record, write_report
-from rehab_app.session import SessionRunner, Status, run_session
 from tests.conftest import SESSIONS, short_session
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 
 from rehab_app.controllers import AitsmcPaperConfig
+from rehab_app.engine.plant import SimulatedArms
+from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.human import Pulse
 from rehab_app.plant import PlantOptions
-from rehab_app.protocols import JointMotion, Protocol, Reference
+from rehab_app.protocols import JointMotion, Protocol
 from rehab_app.recording import load_samples, read_run
 from rehab_app.safety import SafetyConfig
-from rehab_app.session import SessionRunner, Status
+from rehab_app.trajectory import reference_record
 from tests.conftest import short_session
 
 TORQUE_LIMIT_NM = np.array([40.0, 25.0])
@@ -40,55 +42,24 @@ def _check_safe_stop(result, status: Status, reason_part: str) -> None:
         assert len(samples["t"]) == len(result.t)  # every sample up to the end is on disk
 
 
-class _NanAfter:
-    """Wraps a controller and returns NaN torques from ``t_s`` on."""
-
-    def __init__(self, controller, t_s: float, dt_s: float) -> None:
-        self.inner, self.k_nan, self.k = controller, round(t_s / dt_s), 0
-        self.name, self.telemetry = controller.name, controller.telemetry
-
-    def reset(self, *args):
-        self.inner.reset(*args)
-
-    def compute(self, *args):
-        u = self.inner.compute(*args)
-        self.k += 1
-        return np.full_like(u, np.nan) if self.k > self.k_nan else u
-
-    def estimate_norm(self):
-        return self.inner.estimate_norm()
-
-    def set_gains(self, gains):
-        self.inner.set_gains(gains)
-
-
 def test_nan_torque_from_the_controller_is_a_fault_with_a_safe_stop(tmp_path):
-    session = short_session(duration_s=4.0)
-    runner = SessionRunner(session, runs_dir=tmp_path)
-    runner.controller = _NanAfter(runner.controller, 1.5, session.plant.dt_s)
+    runner = SessionRunner(short_session(duration_s=4.0), runs_dir=tmp_path)
+    # The adaptive estimates go NaN (as a numerical failure of the law would make them).
+    runner.call_at(1501, lambda: runner.arm_state()["controller"]["theta_hat"].fill(np.nan))
     result = runner.run()
     _check_safe_stop(result, Status.FAULT, "non-finite commanded torque")
-    assert result.metrics["stopped_at_s"] == pytest.approx(1.501, abs=2e-3)
+    assert result.metrics["stopped_at_s"] == pytest.approx(1.501, abs=1e-9)
     assert np.isfinite(result.joint("u")).all()
 
 
-def test_nan_in_the_measured_state_ends_the_session_at_once(tmp_path):
-    session = short_session(duration_s=4.0)
-    runner = SessionRunner(session, runs_dir=tmp_path)
-    plant = runner.plant
-    read = plant.read
-
-    def broken_read():
-        q, dq = read()
-        if plant.t_s >= 1.0:
-            q = q * np.nan
-        return q, dq
-
-    plant.read = broken_read
+def test_a_non_finite_joint_state_ends_the_session_at_once(tmp_path):
+    runner = SessionRunner(short_session(duration_s=4.0), runs_dir=tmp_path)
+    runner.call_at(1000, lambda: runner.plant.set_state(np.full((1, 2), np.nan)))
     result = runner.run()
     assert result.status == Status.FAULT and "non-finite value in the joint state" in result.reason
-    assert result.metrics["duration_s"] == pytest.approx(1.001, abs=2e-3)
+    assert result.metrics["duration_s"] == pytest.approx(1.001)
     assert read_run(result.run_dir).status == "fault"
+    assert result.joint("u")[-1].tolist() == [0.0, 0.0]  # nothing to hold: no torque
 
 
 def test_diverging_adaptation_is_caught_by_the_estimate_bound(paper_session):
@@ -127,15 +98,16 @@ def test_a_tracking_error_runaway_is_a_fault_that_names_joint_angle_and_duration
 
 
 def test_a_reference_pushed_past_the_soft_range_of_motion_is_stopped(tmp_path):
-    """The protocol is validated, so push the reference itself past the soft limits (as a
-    corrupted trajectory would) and check the supervisor catches it in the loop."""
+    """The protocol is validated, so corrupt the reference the loop follows (as a damaged
+    trajectory would) and check the supervisor catches it in the loop."""
     session = short_session(duration_s=6.0)
     runner = SessionRunner(session, runs_dir=tmp_path)
-    runner.reference = Reference(Protocol(
+    corrupted = reference_record(Protocol(
         shoulder=JointMotion(range_deg=(0.0, 30.0), period_s=4.0, repetitions=1, ramp_s=1.0),
         elbow=JointMotion(range_deg=(10.0, 120.0), period_s=4.0, repetitions=1, ramp_s=1.0),
         settle_s=0.0,
-    ))
+    ))[0]
+    runner.call_at(0, lambda: runner.plant.model["reference"].__setitem__(0, corrupted))
     result = runner.run()
     _check_safe_stop(result, Status.FAULT, "range of motion: elbow at")
     assert "above the soft limit 60.0°" in result.reason  # 50° + 10° margin
@@ -154,35 +126,43 @@ def test_excessive_speed_is_a_fault():
     assert "exceeds the limit 15.0°/s" in result.reason
 
 
-def test_a_frozen_live_loop_warns_and_then_faults(tmp_path):
+class _StallingArms(SimulatedArms):
+    """Simulated arms whose loop stalls once (the process was suspended, a driver hung)."""
+
+    def __init__(self, *args, stall_s: float, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.stall_s = stall_s
+        self.stalled = False
+
+    def advance(self, steps, block):
+        if not self.stalled and self.data["k"][0] >= 500:
+            self.stalled = True
+            time.sleep(self.stall_s)
+        return super().advance(steps, block)
+
+
+def test_a_real_time_plant_that_falls_behind_faults(tmp_path):
     session = short_session(duration_s=4.0)
-    runner = SessionRunner(session, runs_dir=tmp_path)
-    plant = runner.plant
-    step = plant.step
-    frozen = {"done": False}
-
-    def step_that_hangs_once(u):
-        if not frozen["done"] and plant.t_s >= 0.5:
-            frozen["done"] = True
-            time.sleep(0.8)  # e.g. the process was suspended
-        return step(u)
-
-    plant.step = step_that_hangs_once
-    runner.start_background()
-    result = runner.wait(timeout=30)
-    assert result is not None
-    assert result.status == Status.FAULT and result.reason.startswith("loop overrun")
-    assert "behind the wall clock" in result.reason
-    assert read_run(tmp_path / result.run_dir.name).metrics["fault_reason"] == result.reason
-    assert np.degrees(np.abs(result.joint("dq")[-1])).max() < REST_DEG_S
+    plant = _StallingArms([session], realtime_critical=True, stall_s=0.8)
+    runner = SessionRunner(session, runs_dir=tmp_path, plant=plant)
+    result = runner.run(paced=True)
+    _check_safe_stop(result, Status.FAULT, "loop overrun")
+    assert "behind the wall clock (limit 0.5 s)" in result.reason
+    assert read_run(result.run_dir).metrics["fault_reason"] == result.reason
+    assert [e.kind for e in result.events].count("fault") == 1
 
 
-def test_a_late_loop_first_warns():
-    runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
-    supervisor = runner.supervisor
-    assert supervisor.check_lag(1.0, 0.08) is None
-    assert supervisor.warnings and "80 ms behind" in supervisor.warnings[0][1]
-    assert supervisor.check_lag(1.1, 0.7) is not None
+def test_a_simulated_plant_that_falls_behind_warns_and_goes_on():
+    """The patient is simulated too: lag keeps simulated time consistent (the steps due
+    are caught up) and is a warning, not a fault."""
+    session = short_session(duration_s=2.0)
+    plant = _StallingArms([session], stall_s=0.8)
+    result = SessionRunner(session, runs_dir=None, plant=plant).run(paced=True)
+    assert result.status == Status.COMPLETED
+    (warning,) = result.metrics["warnings"]
+    assert "behind the wall clock" in warning["message"] and warning["t_s"] > 0.49
+    assert result.metrics["lag"]["max_s"] > 0.7
+    assert len(result.t) == 2000 and np.allclose(np.diff(result.t), 0.001)
 
 
 def test_emergency_stop_while_moving_fast_stays_within_the_torque_limits(tmp_path):
@@ -192,15 +172,7 @@ def test_emergency_stop_while_moving_fast_stays_within_the_torque_limits(tmp_pat
         settle_s=0.0,
     ))
     runner = SessionRunner(session, runs_dir=tmp_path)
-    controller = runner.controller
-    compute = controller.compute
-
-    def compute_then_estop(*args):
-        if runner._k == 1500:  # mid-swing, near peak speed
-            runner.emergency_stop("emergency stop (test)")
-        return compute(*args)
-
-    controller.compute = compute_then_estop
+    runner.call_at(1500, lambda: runner.emergency_stop("emergency stop (test)"))  # mid-swing
     result = runner.run()
     _check_safe_stop(result, Status.STOPPED, "emergency stop (test)")
     dq = np.degrees(np.abs(result.joint("dq")))
@@ -211,11 +183,9 @@ def test_emergency_stop_while_moving_fast_stays_within_the_torque_limits(tmp_pat
 
 
 def test_soft_limits_are_the_protocol_range_plus_margin_inside_the_hard_limits():
-    runner = SessionRunner(short_session(), runs_dir=None)
-    sup = runner.supervisor
-    np.testing.assert_allclose(np.degrees(sup.soft_lower), [-10.0, -5.0])  # elbow: hard −5°
-    np.testing.assert_allclose(np.degrees(sup.soft_upper), [40.0, 60.0])
-    assert math.isclose(sup.torque_limit[0], 40.0)
-    lower = SessionRunner(short_session(safety=SafetyConfig(torque_limit_nm=(20, 100))),
-                          runs_dir=None).supervisor
-    np.testing.assert_allclose(lower.torque_limit, [20.0, 25.0])  # never above the URDF
+    supervisor = SimulatedArms([short_session()]).model["supervisor"][0]
+    np.testing.assert_allclose(np.degrees(supervisor["soft_lower"]), [-10.0, -5.0])  # hard −5°
+    np.testing.assert_allclose(np.degrees(supervisor["soft_upper"]), [40.0, 60.0])
+    assert math.isclose(supervisor["torque_limit"][0], 40.0)
+    lower = SimulatedArms([short_session(safety=SafetyConfig(torque_limit_nm=(20, 100)))])
+    np.testing.assert_allclose(lower.model["supervisor"]["torque_limit"][0], [20.0, 25.0])

@@ -1,18 +1,17 @@
 """Controller benchmark: every controller × the shipped protocols × a subject population.
 
-Each run (a *cell*) takes the protocol and the plant and safety options of one session
-file, and replaces its subject and patient condition with one member of
+Each run takes the protocol and the plant and safety options of one session file, and
+replaces its subject and patient condition with one member of
 :func:`rehab_app.population.members`, its controller with that controller's default
 configuration (model-based controllers get a nominal model with a 20 % mass error,
-whose signs come from the session seed), and its seed with a seed drawn for that
-member, so that every controller meets the same patient and the same nominal-model
-errors on the same protocol.
+whose signs come from the seed), and its seed with the member's
+(:func:`rehab_app.population.subject_seed`), so that every controller meets the same
+patient and the same nominal-model errors on the same protocol.
 
-A cell is a small picklable :class:`Cell` and :func:`run_cell` is a top-level function,
-so the sweep runs on any :class:`concurrent.futures.Executor`: processes by default
-(Pinocchio holds the GIL), or a cluster's executor (e.g. Dask's
-``Client.get_executor()``) passed to :func:`run_sweep`. Runs write no run folder; the
-figures come from :attr:`rehab_app.session.SessionResult.metrics`.
+The runs are a sweep (:mod:`rehab_app.engine.sweep`): batches of arms on a pool of
+processes, or on any :class:`concurrent.futures.Executor` passed to
+:func:`bench_controllers` (e.g. a cluster's). Runs write no run folder; the figures come
+from each run's metrics.
 
 Outputs in ``--out``: ``controllers.md`` (also printed), ``controllers.csv`` (one row per
 run), ``controllers.json`` (machine, configuration, summaries and every row) and box
@@ -21,39 +20,29 @@ plots ``controllers-tracking.png`` and ``controllers-effort.png``.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import concurrent.futures
 import csv
 import dataclasses
 import io
-import json
-import multiprocessing
 import pathlib
 import re
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
 
-from rehab_app.bench.common import (
-    fmt,
-    jsonable,
-    machine,
-    machine_line,
-    markdown_table,
-    save_figure,
-    usable_cores,
-    write_outputs,
-)
+from rehab_app.bench.common import fmt, jsonable, markdown_table, save_figure, write_outputs
 from rehab_app.controllers import CONTROLLER_NAMES, default_config
+from rehab_app.engine.sweep import OUTCOME_COLUMNS, SweepRun, run_sweep
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_text
-from rehab_app.population import Member, members
-from rehab_app.protocols import Session, list_sessions, session_from_data, session_to_json_data
+from rehab_app.machine import machine, machine_line, usable_cores
+from rehab_app.population import Member, members, subject_seed
+from rehab_app.protocols import Session, list_sessions
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -61,178 +50,67 @@ EXIT_FAILED = 1
 
 @dataclasses.dataclass(frozen=True)
 class Metric:
-    """One per-joint metric of ``metrics.json`` and how the benchmark names and shows it."""
+    """One per-joint metric of ``metrics.json`` and how the benchmark shows it."""
 
-    key: str  # in SessionResult.metrics
-    base: str  # column name stem
-    unit: str  # column name suffix
+    key: str  # in the run's metrics; the row column is <key>_<joint>
     label: str
     symbol: str  # unit for people
 
     def column(self, joint: str) -> str:
-        return f"{self.base}_{joint}_{self.unit}"
+        return f"{self.key}_{joint}"
 
 
 METRICS: tuple[Metric, ...] = (
-    Metric("rmse_deg", "rmse", "deg", "RMSE", "°"),
-    Metric("rmse_steady_deg", "rmse_steady", "deg", "steady-state RMSE", "°"),
-    Metric("max_abs_error_deg", "max_error", "deg", "max error", "°"),
-    Metric("peak_torque_nm", "peak_torque", "nm", "peak torque", "N·m"),
-    Metric("rms_torque_nm", "rms_torque", "nm", "RMS torque", "N·m"),
-    Metric("chattering_nm_per_s", "chattering", "nm_per_s", "chattering (TV of u)", "N·m/s"),
-    Metric("energy_j", "energy", "j", "energy ∫|u·q̇|dt", "J"),
+    Metric("rmse_deg", "RMSE", "°"),
+    Metric("rmse_steady_deg", "steady-state RMSE", "°"),
+    Metric("max_abs_error_deg", "max error", "°"),
+    Metric("peak_torque_nm", "peak torque", "N·m"),
+    Metric("rms_torque_nm", "RMS torque", "N·m"),
+    Metric("chattering_nm_per_s", "chattering (TV of u)", "N·m/s"),
+    Metric("energy_j", "energy ∫|u·q̇|dt", "J"),
 )
 METRIC = {m.key: m for m in METRICS}
 
-CSV_COLUMNS: tuple[str, ...] = (
+LABELS: tuple[str, ...] = (
     "controller", "protocol", "subject", "height_m", "mass_kg", "sex", "anthropometry",
-    "condition", "seed", "status", "reason", "stopped_at_s", "duration_s",
-    "planned_duration_s",
-    *(m.column(j) for m in METRICS for j in JOINT_NAMES),
-    "wall_time_s", "realtime_factor",
-)  # fmt: skip
+    "condition", "seed", "planned_duration_s",
+)
+CSV_COLUMNS: tuple[str, ...] = (*LABELS, *OUTCOME_COLUMNS)
 """Columns of ``controllers.csv``, one row per run (angles in degrees, torques in N·m)."""
 
 STATUSES = ("completed", "stopped", "fault", "error")
-"""Outcomes of a cell; ``error`` is an exception in the engine (a bug), not a fault."""
+"""Outcomes of a run; ``error`` is an exception in the engine (a bug), not a fault."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Cell:
-    """One run of the sweep, self-contained: the session travels as JSON text.
-
-    Attributes:
-        controller: Controller name (:data:`rehab_app.controllers.CONTROLLER_NAMES`).
-        protocol: Name of the session file the protocol comes from.
-        subject: Index of the population member.
-        session_json: The complete session to run (``session_to_json_data``, as JSON).
-    """
-
-    controller: str
-    protocol: str
-    subject: int
-    session_json: str
-
-    @classmethod
-    def make(cls, base: Session, controller: str, member: Member, seed: int,
-             duration_s: float | None) -> Cell:
-        changes: dict[str, Any] = {
-            "controller": default_config(controller),
-            "subject": member.subject,
-            "condition": member.condition,
-            "seed": seed,
-        }
-        if duration_s is not None:
-            changes["duration_s"] = duration_s
-        session = base.with_changes(**changes)
-        return cls(controller, base.name, member.index,
-                   json.dumps(session_to_json_data(session), separators=(",", ":")))
-
-    def session(self) -> Session:
-        return session_from_data(json.loads(self.session_json), source=f"cell {self.label()}")
-
-    def label(self) -> str:
-        return f"{self.controller} / {self.protocol} / subject {self.subject}"
-
-
-def subject_seed(seed: int, index: int) -> int:
-    """Seed of population member ``index`` (sensor noise, patient, nominal-model errors)."""
-    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
-
-
-def make_cells(
+def make_runs(
     sessions: Sequence[Session],
     population: Sequence[Member],
     seed: int,
     duration_s: float | None = None,
     controllers: Sequence[str] = CONTROLLER_NAMES,
-) -> list[Cell]:
-    """Every controller × session × member, the longest protocols first (better packing)."""
-    ordered = sorted(sessions, key=lambda s: -(duration_s or s.run_duration_s))
-    return [
-        Cell.make(base, name, member, subject_seed(seed, member.index), duration_s)
-        for base in ordered
-        for member in population
-        for name in controllers
-    ]
-
-
-def run_cell(cell: Cell) -> dict[str, Any]:
-    """Run one cell headless (no run folder, no samples kept); one flat row of results.
-
-    Keys are :data:`CSV_COLUMNS`. An exception in the engine does not end the sweep: the
-    row gets status ``error`` and the exception as its reason.
-    """
-    from rehab_app.session import SessionRunner
-
-    session = cell.session()
-    subject = session.subject
-    row: dict[str, Any] = dict.fromkeys(CSV_COLUMNS)
-    row.update(
-        controller=cell.controller,
-        protocol=cell.protocol,
-        subject=cell.subject,
-        height_m=subject.height_m,
-        mass_kg=subject.mass_kg,
-        sex=subject.sex,
-        anthropometry=subject.anthropometry,
-        condition=session.condition.summary(),
-        seed=session.seed,
-        planned_duration_s=session.run_duration_s,
-    )
-    t0 = time.perf_counter()
-    try:
-        result = SessionRunner(session, runs_dir=None, keep_samples=False).run()
-    except Exception as exc:  # an engine bug; recorded, and the sweep goes on
-        row.update(status="error", reason=f"{type(exc).__name__}: {exc}",
-                   wall_time_s=round(time.perf_counter() - t0, 4))
-        return row
-    m = result.metrics
-    row.update(
-        status=result.status.value,
-        reason=result.reason,
-        stopped_at_s=m.get("stopped_at_s"),
-        duration_s=m.get("duration_s"),
-        wall_time_s=m.get("wall_time_s"),
-        realtime_factor=m.get("realtime_factor"),
-    )
-    for metric in METRICS:
-        values = m.get(metric.key) or [None] * len(JOINT_NAMES)
-        for joint, value in zip(JOINT_NAMES, values, strict=True):
-            row[metric.column(joint)] = value
-    return row
-
-
-def default_executor(workers: int | None = None) -> concurrent.futures.Executor:
-    """Processes on every usable core (``spawn``: no fork of a threaded parent)."""
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers or usable_cores(), mp_context=multiprocessing.get_context("spawn")
-    )
-
-
-def run_sweep(
-    cells: Sequence[Cell],
-    executor: concurrent.futures.Executor | None = None,
-    workers: int | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Run every cell on ``executor`` (default: :func:`default_executor`), rows in cell order.
-
-    An executor passed in is used as it is and left open for its owner.
-    """
-    own = executor is None
-    pool = default_executor(workers) if own else executor
-    assert pool is not None
-    rows: list[dict[str, Any]] = []
-    try:
-        for row in pool.map(run_cell, cells):
-            rows.append(row)
-            if progress is not None:
-                progress(len(rows), len(cells))
-    finally:
-        if own:
-            pool.shutdown(cancel_futures=True)
-    return rows
+) -> list[SweepRun]:
+    """Every controller × session × member (see the module docstring)."""
+    runs = []
+    for base in sessions:
+        for member in population:
+            for name in controllers:
+                changes: dict[str, Any] = {
+                    "controller": default_config(name), "subject": member.subject,
+                    "condition": member.condition, "seed": subject_seed(seed, member.index),
+                }
+                if duration_s is not None:
+                    changes["duration_s"] = duration_s
+                session = base.with_changes(**changes)
+                subject = session.subject
+                labels = {
+                    "controller": name, "protocol": base.name, "subject": member.index,
+                    "height_m": subject.height_m, "mass_kg": subject.mass_kg,
+                    "sex": subject.sex, "anthropometry": subject.anthropometry,
+                    "condition": session.condition.summary(), "seed": session.seed,
+                    "planned_duration_s": session.run_duration_s,
+                }
+                runs.append(SweepRun.make(len(runs), session, labels))
+    return runs
 
 
 # -- summaries -------------------------------------------------------------------------------
@@ -268,7 +146,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     completed = [r for r in rows if r["status"] == "completed"]
     counts = collections.Counter(r["status"] for r in rows)
     kinds = collections.Counter(
-        fault_kind(r["reason"]) for r in rows if r["status"] in ("fault", "error")
+        fault_kind(r["fault_reason"]) for r in rows if r["status"] in ("fault", "error")
     )
     summary: dict[str, Any] = {
         "runs": len(rows),
@@ -380,7 +258,7 @@ def markdown_report(
         lines.append(markdown_table(
             ["controller", "protocol", "subject", "status", "at s", "reason"],
             [[r["controller"], r["protocol"], r["subject"], r["status"],
-              fmt(r["stopped_at_s"], 4), r["reason"] or ""] for r in shown],
+              fmt(r["stopped_at_s"], 4), r["fault_reason"] or ""] for r in shown],
         ))
         if len(failed) > len(shown):
             lines.append(f"\n… and {len(failed) - len(shown)} more (see controllers.csv).")
@@ -476,41 +354,34 @@ def load_protocol_sessions(folder: pathlib.Path) -> tuple[list[Session], list[st
     return valid, skipped
 
 
-class _Progress:
-    """A line on stderr every 10 % of the runs."""
-
-    def __init__(self, stream=sys.stderr) -> None:
-        self.stream = stream
-        self.t0 = time.perf_counter()
-        self.last = -1
-
-    def __call__(self, done: int, total: int) -> None:
-        decile = done * 10 // total
-        if decile != self.last:
-            self.last = decile
-            print(f"  {done}/{total} runs ({done / total:.0%}), "
-                  f"{time.perf_counter() - self.t0:.0f} s", file=self.stream, flush=True)
-
-
 def bench_controllers(
-    args: argparse.Namespace, executor: concurrent.futures.Executor | None = None
+    subjects: int = 20,
+    seed: int = 0,
+    duration_s: float | None = None,
+    sessions_dir: pathlib.Path = pathlib.Path("sessions"),
+    workers: int | None = None,
+    out: pathlib.Path = pathlib.Path("bench-out"),
+    executor: concurrent.futures.Executor | None = None,
 ) -> int:
     """``rehab-app bench controllers``: run the sweep, print and write the outputs."""
-    sessions, skipped = load_protocol_sessions(args.sessions)
+    from rehab_app.cli import progress_bar
+
+    sessions, skipped = load_protocol_sessions(sessions_dir)
     for line in skipped:
         print(f"warning: skipped invalid session {line}", file=sys.stderr)
-    population = members(args.subjects, args.seed)
-    cells = make_cells(sessions, population, args.seed, args.duration)
-    workers = args.workers or usable_cores()
+    population = members(subjects, seed)
+    runs = make_runs(sessions, population, seed, duration_s)
+    workers = workers or usable_cores()
     print(f"controller benchmark: {len(CONTROLLER_NAMES)} controllers × {len(sessions)} "
-          f"protocols × {len(population)} subjects = {len(cells)} runs on "
+          f"protocols × {len(population)} subjects = {len(runs)} runs on "
           f"{workers if executor is None else 'the given'} worker processes", file=sys.stderr)
     t0 = time.perf_counter()
-    rows = run_sweep(cells, executor=executor, workers=workers, progress=_Progress())
+    with progress_bar(len(runs), "runs") as update:
+        rows = run_sweep(runs, workers=workers, executor=executor, progress=update)
     wall_s = time.perf_counter() - t0
     simulated_s = float(sum(r["duration_s"] or 0.0 for r in rows))
 
-    out = pathlib.Path(args.out)
+    out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summaries(rows)
     figures = [p.name for p in box_plots(rows, out)]
@@ -518,9 +389,8 @@ def bench_controllers(
         "controllers": len(CONTROLLER_NAMES),
         "protocols": len(sessions),
         "subjects": len(population),
-        "seed": args.seed,
-        "duration": (f"{args.duration:g} s per run" if args.duration
-                     else "each protocol's own length"),
+        "seed": seed,
+        "duration": (f"{duration_s:g} s per run" if duration_s else "each protocol's own length"),
         "workers": workers,
         "wall_s": wall_s,
         "simulated_s": simulated_s,
@@ -537,7 +407,7 @@ def bench_controllers(
         "protocol_names": [s.name for s in sessions],
         "skipped_sessions": skipped,
         "population": [{"subject": m.index, "label": m.label(),
-                        "seed": subject_seed(args.seed, m.index)} for m in population],
+                        "seed": subject_seed(seed, m.index)} for m in population],
         "summary": summary,
         "rows": rows,
     }

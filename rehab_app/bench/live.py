@@ -4,20 +4,20 @@ streamed to 0, 1, 3… connected clients.
 For each client count, the therapist dashboard (:class:`rehab_app.dashboard.Dashboard`)
 is started in this process on a free port with the speed benchmark's session loaded
 (its run recorded into a temporary folder, as a live session is). The clients connect
-first (raw websocket clients in their own process, :mod:`rehab_app.bench.ws_clients`,
-counted only once the dashboard's viser server has registered them), then the session is
-started as the Start button starts it (``dashboard.state.start()``) and runs paced to
-the wall clock in its background thread for ``--live-seconds``; the session is a little
-longer than that and is stopped when the window is over, after the figures are taken.
-The figures are
+first — raw websocket clients in their own process (:mod:`rehab_app.bench.ws_clients`),
+or headless Chromium tabs rendering the page (:mod:`rehab_app.bench.browser_clients`),
+counted only once the dashboard's viser server has registered them — then the session
+is started as the Start button starts it (``dashboard.state.start()``: in its own
+process) and runs paced to the wall clock for ``--live-seconds``; the session is a
+little longer than that and is stopped when the window is over. The figures are
 
-- the pacer's lag after each wake-up (:meth:`rehab_app.timing.Pacer.lag_stats`:
-  p50/p99/max over every wake-up of the window);
-- the lag sampled every 0.1 s over the whole window: its p99 and its drift, the
-  sustained change in ms per minute (:func:`lag_drift_ms_per_min`).
+- the pacer's lag after each wake-up, over the whole session
+  (:meth:`rehab_app.timing.Pacer.lag_stats`: p50/p99/max);
+- the lag the session reports every 0.05 s, sampled every 0.1 s: its p99 and its drift,
+  the sustained change in ms per minute (:func:`lag_drift_ms_per_min`).
 
-The clients are not browsers: a headless browser tab costs about a core of its own
-(WebGL in software) and is not measured here.
+A headless Chromium tab renders the 3D view in software: about a core of its own on
+this kind of machine, competing with the session for the CPU.
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ import numpy as np
 
 from rehab_app.bench.common import markdown_table
 from rehab_app.protocols import Session
-from rehab_app.session import SessionRunner
 
-LAG_P99_TARGET_MS = 5.0
+LAG_P99_TARGET_MS = 2.0
+LAG_MAX_TARGET_MS = 20.0
 DRIFT_LIMIT_MS = 1.0
 """Drift target: the lag's trend, extrapolated over 10 minutes, stays within this."""
 TARGET_CLIENTS = 3
@@ -61,8 +61,8 @@ class LiveServer(Protocol):
     def connected_clients(self) -> int:
         """Clients the server counts as connected."""
 
-    def start_session(self) -> SessionRunner:
-        """Start the server's session live (paced, in its background thread)."""
+    def start_session(self):  # -> LiveSession
+        """Start the server's session live (paced, in its own process)."""
 
     def close(self) -> None:
         """Stop the session if it still runs, and the server."""
@@ -94,7 +94,7 @@ class DashboardServer:
     def connected_clients(self) -> int:
         return len(self.dashboard.server.get_clients())
 
-    def start_session(self) -> SessionRunner:
+    def start_session(self):
         return self.dashboard.state.start()
 
     def close(self) -> None:
@@ -151,6 +151,7 @@ class LiveResult:
 
     clients: int
     server: str
+    browsers: int = 0
     measured_s: float = 0.0
     p50_ms: float = math.nan
     p99_ms: float = math.nan
@@ -183,25 +184,33 @@ def lag_drift_ms_per_min(t_s: np.ndarray, lag_s: np.ndarray) -> float:
 def measure_one(
     n_clients: int,
     seconds: float,
+    browsers: int = 0,
     server_factory: Callable[[Session, pathlib.Path], LiveServer] = open_server,
 ) -> LiveResult:
-    """One live measurement with ``n_clients`` connected (see the module docstring)."""
+    """One live measurement with ``n_clients`` websocket clients or ``browsers`` Chromium
+    tabs connected (see the module docstring)."""
     from rehab_app.bench.speed import speed_session
 
     session = speed_session(seconds + SESSION_MARGIN_S)
     with tempfile.TemporaryDirectory(prefix="rehab-live-") as tmp:
         server = server_factory(session, pathlib.Path(tmp))
-        result = LiveResult(n_clients, server.kind)
+        result = LiveResult(n_clients, server.kind, browsers=browsers)
         clients = None
+        expected = n_clients + browsers
         try:
             if n_clients:
                 clients = ClientProcess(server.url, n_clients)
-                result.error = clients.wait_connected(CONNECT_TIMEOUT_S)
+            elif browsers:
+                from rehab_app.bench.browser_clients import BrowserProcess
+
+                clients = BrowserProcess(server.url.replace("ws://", "http://"), browsers)
+            if clients is not None:
+                result.error = clients.wait_connected(CONNECT_TIMEOUT_S * max(browsers, 1))
                 deadline = time.monotonic() + CONNECT_TIMEOUT_S
-                while result.error is None and server.connected_clients() < n_clients:
+                while result.error is None and server.connected_clients() < expected:
                     if time.monotonic() > deadline:
                         result.error = (f"the server counts {server.connected_clients()} of "
-                                        f"{n_clients} clients as connected")
+                                        f"{expected} clients as connected")
                     time.sleep(0.05)
                 if result.error is not None:
                     return result
@@ -220,42 +229,48 @@ def measure_one(
     return result
 
 
-def _run_window(runner: SessionRunner, seconds: float, result: LiveResult) -> None:
-    """Sample the lag of a live ``runner`` for ``seconds`` (or until it ends) into ``result``."""
+def _run_window(live, seconds: float, result: LiveResult) -> None:
+    """Sample the lag of a live session for ``seconds`` (or until it ends), stop it, and
+    put its figures into ``result``."""
     t0 = time.perf_counter()
     times, lags = [], []
-    while runner.result is None and time.perf_counter() - t0 < seconds:
+    while live.result is None and time.perf_counter() - t0 < seconds:
         time.sleep(SAMPLE_EVERY_S)
         times.append(time.perf_counter() - t0)
-        lags.append(runner.pacer.last_lag_s)
+        lags.append(live.snapshot(0.0).lag_s)
     result.measured_s = time.perf_counter() - t0
-    stats = runner.pacer.lag_stats()  # the window measured (the safe stop left out)
-    result.p50_ms = 1000.0 * stats["p50_s"]
-    result.p99_ms = 1000.0 * stats["p99_s"]
-    result.max_ms = 1000.0 * stats["max_s"]
-    result.wakeups = int(stats["samples"])
+    ran_through = live.result is None
+    live.stop("benchmark: measurement window over", source="benchmark")
+    final = live.wait(timeout=30.0)
+    if final is None:
+        result.error = "the session did not end after Stop"
+        return
+    stats = final.metrics.get("lag") or {}
+    result.p50_ms = 1000.0 * stats.get("p50_s", math.nan)
+    result.p99_ms = 1000.0 * stats.get("p99_s", math.nan)
+    result.max_ms = 1000.0 * stats.get("max_s", math.nan)
+    result.wakeups = int(stats.get("samples", 0))
     result.drift_ms_per_min = lag_drift_ms_per_min(np.array(times), np.array(lags))
     if lags:
         result.sampled_p99_ms = 1000.0 * float(np.percentile(lags, 99))
-    final = runner.result
-    if final is None:
+    if ran_through:
         result.status = "ran the whole window"
-    elif final.status.value == "completed":
-        result.status = "completed"
     else:
         result.status = f"{final.status.value}: {final.reason}"
 
 
-def measure(client_counts: list[int], seconds: float,
+def measure(client_counts: list[int], seconds: float, browsers: int = 0,
             progress: Callable[[str], None] | None = None) -> list[LiveResult]:
-    """:func:`measure_one` for each client count, one after the other."""
+    """:func:`measure_one` for each client count, then with ``browsers`` tabs."""
+    plan = [(n, 0) for n in client_counts] + ([(0, browsers)] if browsers else [])
     results = []
-    for n in client_counts:
+    for n, tabs in plan:
+        who = f"{tabs} Chromium tab(s)" if tabs else f"{n} client(s)"
         if progress is not None:
-            progress(f"  live: {n} client(s), {seconds:g} s …")
-        r = measure_one(n, seconds)
+            progress(f"  live: {who}, {seconds:g} s …")
+        r = measure_one(n, seconds, browsers=tabs)
         if progress is not None:
-            progress(f"  live: {n} client(s): p99 {r.p99_ms:.2f} ms"
+            progress(f"  live: {who}: p99 {r.p99_ms:.2f} ms, max {r.max_ms:.1f} ms"
                      + (f" ({r.error})" if r.error else ""))
         results.append(r)
     return results
@@ -265,7 +280,7 @@ def live_markdown(results: list[LiveResult]) -> str:
     if not results:
         return "## Live loop\n\nNot measured."
     servers = sorted({r.server for r in results})
-    rows = [[r.clients, f"{r.p50_ms:.3f}", f"{r.p99_ms:.3f}", f"{r.max_ms:.2f}",
+    rows = [[f"{r.browsers} tabs" if r.browsers else r.clients, f"{r.p50_ms:.3f}", f"{r.p99_ms:.3f}", f"{r.max_ms:.2f}",
              f"{r.sampled_p99_ms:.3f}", f"{r.drift_ms_per_min:+.4f}", f"{r.measured_s:.0f}",
              r.wakeups,
              ", ".join(f"{k:g}" for k in r.kib_per_s_per_client) or "–",
@@ -275,12 +290,11 @@ def live_markdown(results: list[LiveResult]) -> str:
         "## Live loop (simulated time behind wall time)",
         "",
         "Server: " + "; ".join(servers) + ". Clients: raw websocket clients in a separate "
-        "process (no browser), each counted as connected by the server before the "
-        "session starts.",
+        "process, or headless Chromium tabs rendering the page; each counted as connected "
+        "by the server before the session starts. The session runs in its own process.",
         "",
-        "Lag p50/p99/max: the pacer's, after each wake-up, over its last 2¹⁷ wake-ups "
-        "(about 2 minutes); sampled p99 and drift: the lag read every 0.1 s over the whole "
-        "window.",
+        "Lag p50/p99/max: the pacer's, after each wake-up, over the whole session; sampled "
+        "p99 and drift: the session's reported lag read every 0.1 s over the window.",
         "",
         markdown_table(["clients", "lag p50 ms", "p99 ms", "max ms", "sampled p99 ms",
                         "drift ms/min", "measured s", "wake-ups", "KiB/s per client",

@@ -1,10 +1,11 @@
-"""Reference plant (a): the same generated URDF simulated by MuJoCo.
+"""The same generated URDF in MuJoCo: the speed benchmark's peer and the plant's
+cross-check (``tests/test_reference_plants.py``).
 
-MuJoCo is an optional dependency (``pip install 'rehab_app[bench]'``); it is imported
-when a :class:`MujocoPlant` is built, and :class:`MujocoMissingError` says how to install
-it otherwise.
+MuJoCo is an optional dependency (``pip install 'rehab_app[bench]'``);
+:class:`MujocoMissingError` says how to install it.
 
-How the model is made equivalent to :class:`rehab_app.plant.PinocchioPlant`:
+How the model is made equivalent to the engine's plant
+(:class:`rehab_app.engine.plant.SimulatedArms`):
 
 - the URDF (``arm.urdf_text``) is loaded with ``<compiler discardvisual="true"
   fusestatic="false" balanceinertia="false"/>``: no geometry, no contacts, the
@@ -16,10 +17,10 @@ How the model is made equivalent to :class:`rehab_app.plant.PinocchioPlant`:
 - ``opt.integrator = RK4``, ``opt.timestep = dt``, gravity ``−9.81 m/s²`` along ``z``;
 - the **viscous** friction is MuJoCo's joint damping (``dof_damping``), which RK4
   evaluates at every stage, as the Pinocchio plant does; the **smooth Coulomb** term
-  ``F_c·tanh(q̇/v_s)`` goes into ``qfrc_applied`` with ``u``, ``τ_hum`` and ``τ_ext`` and is
-  therefore evaluated **once per step** (at the start of the step), not per stage. That
-  is the only modelling difference; it shows as a small trajectory difference while a
-  joint's velocity crosses zero (see ``tests/test_bench.py``).
+  ``F_c·tanh(q̇/v_s)`` goes into ``qfrc_applied`` with the other torques and is therefore
+  evaluated **once per step** (at the start of the step), not per stage. That is the only
+  modelling difference; it shows as a small trajectory difference while a joint's
+  velocity crosses zero.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ import numpy as np
 
 from rehab_app.arm import Arm
 from rehab_app.errors import RehabError
-from rehab_app.plant import PlantOptions, SimulatedPlant
 
 if TYPE_CHECKING:
     import mujoco
@@ -85,25 +85,3 @@ def build_mujoco_model(arm: Arm, dt_s: float) -> mujoco.MjModel:
     model.opt.timestep = dt_s
     model.opt.gravity[:] = [0.0, 0.0, -float(np.linalg.norm(arm.model.gravity.linear))]
     return model
-
-
-class MujocoPlant(SimulatedPlant):
-    """The :class:`rehab_app.plant.Plant` of :func:`build_mujoco_model` (``mj_step``, RK4).
-
-    Everything but the dynamics is :class:`rehab_app.plant.SimulatedPlant`'s, as for the
-    engine's :class:`rehab_app.plant.PinocchioPlant`.
-    """
-
-    def _build_dynamics(self, arm: Arm, options: PlantOptions) -> None:
-        self._mujoco = import_mujoco()
-        self.model = build_mujoco_model(arm, options.dt_s)
-        self.data = self._mujoco.MjData(self.model)
-
-    def _integrate(self, q, dq, tau):
-        data = self.data
-        data.qpos[:] = q
-        data.qvel[:] = dq
-        data.qfrc_applied[:] = [t - self._coulomb_friction(i, v)
-                                for i, (t, v) in enumerate(zip(tau, dq, strict=True))]
-        self._mujoco.mj_step(self.model, data)
-        return data.qpos.tolist(), data.qvel.tolist()

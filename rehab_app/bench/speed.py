@@ -1,88 +1,60 @@
-"""Engine speed benchmark: cost per step of the headless loop, where it goes, and the
-live loop's lag, against reference implementations run in the same process.
+"""Engine speed benchmark: the headless session against a plain peer loop, where the
+engine's time goes, a population through ``rehab-app sweep``, the cost of the first run
+after an install, and the live loop's lag with clients connected.
 
-**Headless.** One session (the paper's protocol, section 4, repeated to fill
-``--duration``; default AITSMC, the paper's subject, relaxed, 1 kHz, recorded to a
-temporary run folder as ``rehab-app run`` does) runs through the same
-:class:`rehab_app.session.SessionRunner` loop with three plants:
+**Headless.** One session — the paper's protocol (section 4) repeated to fill
+``--duration``, robust AITSMC, the paper's subject, 1 kHz — runs
 
-- ``pinocchio``: :class:`rehab_app.plant.PinocchioPlant`, the engine's plant;
-- ``mujoco``: :class:`rehab_app.bench.mujoco_plant.MujocoPlant`, reference (a);
-- ``closed-form``: :class:`rehab_app.bench.closed_form_plant.ClosedFormPlant`, reference (b).
+- through the engine as ``rehab-app run`` does: :class:`rehab_app.engine.runner.SessionRunner`
+  recording a run folder (``samples.csv`` of every step, metrics);
+- through the peer (:mod:`rehab_app.bench.peer`): what a user would write instead, a plain
+  Python loop around MuJoCo's ``mj_step`` with the same controller in floats, recording
+  into a NumPy array.
 
-Each is timed ``--repeats`` times (plants interleaved, so slow phases of a shared machine
-hit all of them) after an untimed warm-up run each; the figures are medians (with the
-range), and ratios are reference/ours (above 1: the engine is faster). One further
-instrumented run per plant splits the step into plant, controller, supervisor,
-recording (CSV + metrics, replayed on the same samples) and the rest of the loop
-(reference, sample rows, ring buffer); its timers make that run a few per cent slower.
-A cProfile run of the engine gives the top functions.
+Each is timed ``--repeats`` times, interleaved (slow phases of a shared machine hit both),
+after an untimed warm-up run each; the figures are medians (with the range), and the
+ratio is peer over engine (above 1: the engine is faster). Where the engine's time goes
+comes from separate runs: the same session unrecorded, and the four ``pinocchio.aba``
+calls of a step alone on the same model.
 
-**Population.** 100 subjects (:func:`rehab_app.population.members`, seed 0), one
-``--duration`` session each, through :func:`rehab_app.bench.controllers.run_sweep` on
-2 processes (the target's 2 cores); wall time includes starting the worker processes.
+**Population.** ``rehab-app sweep`` of 100 generated subjects × ``--duration`` s of the same
+protocol with the AITSMC on 2 processes, as a command (wall time includes Python's
+start, the worker processes and writing ``sweep.csv``); once with the kernels cached, once
+with an empty cache (they compile first).
+
+**First run.** ``rehab-app run`` of one simulated second, cold (empty cache) and warm: the
+difference is the kernels' compilation.
 
 **Live.** See :mod:`rehab_app.bench.live`.
 """
 
 from __future__ import annotations
 
-import argparse
-import cProfile
 import dataclasses
-import io
+import json
 import math
+import os
 import pathlib
-import pstats
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from typing import Any
 
-import numpy as np
-
-from rehab_app.arm import Arm
-from rehab_app.bench.common import (
-    Target,
-    fmt,
-    machine,
-    machine_line,
-    markdown_table,
-    targets_table,
-    usable_cores,
-    write_outputs,
-)
-from rehab_app.controllers import Controller, build_controller
+from rehab_app.bench.common import Target, fmt, markdown_table, targets_table, write_outputs
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.plant import PinocchioPlant, Plant
-from rehab_app.population import members
+from rehab_app.files import write_json
+from rehab_app.machine import machine, machine_line
 from rehab_app.protocols import Session, paper_reproduction, session_from_data, session_to_json_data
-from rehab_app.recording import (
-    FLUSH_EVERY_S,
-    SAMPLE_COLUMNS,
-    MetricsAccumulator,
-    RunRecorder,
-)
-from rehab_app.session import SessionResult, SessionRunner
 
-PLANT_KINDS: tuple[str, ...] = ("pinocchio", "mujoco", "closed-form")
-PLANT_LABELS = {
-    "pinocchio": "Pinocchio (engine)",
-    "mujoco": "MuJoCo (reference a)",
-    "closed-form": "closed-form (reference b)",
-}
+HEADLESS_SPEEDUP_TARGET = 1.5
+"""The engine's recorded headless session should be at least this much faster than the peer."""
 POPULATION_SUBJECTS = 100
 POPULATION_WORKERS = 2
-"""The population target is stated for 2 cores: that many processes (fewer if fewer cores)."""
-
-HEADLESS_SPEEDUP_TARGET = 1.2
-"""The engine's headless loop should be at least this much faster than the MuJoCo one."""
-POPULATION_TARGET_S_PER_SESSION_S = 1.0
-"""100 subjects × D s of session should take at most D s of wall time on 2 cores."""
-PROFILE_TOP = 15
+POPULATION_TARGET_S = 10.0
+FIRST_RUN_TARGET_S = 15.0
 WARMUP_S = 5.0
-"""Each plant first runs this long untimed: the first runs in a process are slower."""
 
 
 def speed_session(duration_s: float) -> Session:
@@ -98,40 +70,21 @@ def speed_session(duration_s: float) -> Session:
     return session_from_data(data)
 
 
-def build_plant(kind: str, arm: Arm, session: Session) -> Plant:
-    """The plant ``kind`` (:data:`PLANT_KINDS`) of ``arm``, configured as the runner would."""
-    human = session.condition.build()
-    if kind == "pinocchio":
-        return PinocchioPlant(arm, human, session.plant, seed=session.seed)
-    if kind == "mujoco":
-        from rehab_app.bench.mujoco_plant import MujocoPlant
-
-        return MujocoPlant(arm, human, session.plant, seed=session.seed)
-    if kind == "closed-form":
-        from rehab_app.bench.closed_form_plant import ClosedFormPlant
-
-        return ClosedFormPlant(arm, human, session.plant, seed=session.seed)
-    raise ValueError(f"unknown plant {kind!r}; one of {', '.join(PLANT_KINDS)}")
+def say(text: str) -> None:
+    """Progress on stderr (stdout is the report)."""
+    print(text, file=sys.stderr, flush=True)
 
 
-def make_runner(kind: str, session: Session, runs_dir: pathlib.Path | None,
-                keep_samples: bool = False) -> SessionRunner:
-    arm = Arm(session.subject)
-    return SessionRunner(session, runs_dir=runs_dir, keep_samples=keep_samples,
-                         plant=build_plant(kind, arm, session), arm=arm)
-
-
-# -- headless timing -------------------------------------------------------------------------
+# -- headless -----------------------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
 class HeadlessRun:
-    """One timed headless run: wall time of ``runner.run()`` (s) and its outcome."""
+    """One timed headless run: wall time (s) and its outcome."""
 
-    plant: str
+    kind: str
     wall_s: float
     steps: int
-    status: str
     rmse_deg: tuple[float, ...]
 
     @property
@@ -139,322 +92,151 @@ class HeadlessRun:
         return 1e6 * self.wall_s / max(self.steps, 1)
 
 
-def time_headless(kind: str, session: Session, runs_dir: pathlib.Path) -> HeadlessRun:
-    runner = make_runner(kind, session, runs_dir)
+def time_engine(session: Session, runs_dir: pathlib.Path | None) -> HeadlessRun:
+    from rehab_app.engine.runner import SessionRunner
+
+    runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False)
     t0 = time.perf_counter()
     result = runner.run()
     wall = time.perf_counter() - t0
-    return HeadlessRun(kind, wall, int(result.metrics["steps"]), result.status.value,
-                       tuple(result.metrics["rmse_deg"]))
+    if result.status.value != "completed":
+        raise RuntimeError(f"the benchmark session did not complete: {result.reason}")
+    return HeadlessRun("engine" if runs_dir is not None else "engine, unrecorded", wall,
+                       int(result.metrics["steps"]), tuple(result.metrics["rmse_deg"]))
 
 
-# -- instrumented run ------------------------------------------------------------------------
+def time_peer(session: Session) -> HeadlessRun:
+    from rehab_app.bench.peer import run_peer
+
+    run = run_peer(session)
+    return HeadlessRun("peer", run.wall_s, run.steps, tuple(run.rmse_deg()))
 
 
-class _Stopwatch:
-    __slots__ = ("calls", "seconds")
+def aba_us_per_step(session: Session, calls: int = 20_000) -> float:
+    """Four ``pinocchio.aba`` calls, as one step makes them, on the engine's model (µs)."""
+    import pinocchio as pin
 
-    def __init__(self) -> None:
-        self.seconds = 0.0
-        self.calls = 0
+    from rehab_app.engine.kernels import plant as pk
+    from rehab_app.engine.plant import SimulatedArms
 
-
-class TimedPlant:
-    """A :class:`rehab_app.plant.Plant` that adds the time spent in ``plant`` to a stopwatch."""
-
-    def __init__(self, plant: Plant) -> None:
-        self.inner = plant
-        self.watch = _Stopwatch()
-        self.joint_names = plant.joint_names
-        self.dt_s = plant.dt_s
-        self.limits = plant.limits
-
-    @property
-    def t_s(self) -> float:
-        return self.inner.t_s
-
-    @property
-    def last_tau_hum(self):
-        return getattr(self.inner, "last_tau_hum", 0.0)
-
-    @property
-    def last_tau_ext(self):
-        return getattr(self.inner, "last_tau_ext", 0.0)
-
-    def _timed(self, fn, *args):
-        t0 = time.perf_counter()
-        out = fn(*args)
-        self.watch.seconds += time.perf_counter() - t0
-        self.watch.calls += 1
-        return out
-
-    def reset(self, q0: np.ndarray) -> None:
-        self._timed(self.inner.reset, q0)
-
-    def read(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._timed(self.inner.read)
-
-    def true_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._timed(getattr(self.inner, "true_state", self.inner.read))
-
-    def step(self, u: np.ndarray) -> np.ndarray:
-        return self._timed(self.inner.step, u)
-
-
-class _TimedMethod:
-    """Wraps an object; one method is timed, every other attribute is the wrapped one's."""
-
-    def __init__(self, inner: Any, method: str) -> None:
-        self.inner = inner
-        self.watch = _Stopwatch()
-        fn = getattr(inner, method)
-        watch = self.watch
-
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            out = fn(*args, **kwargs)
-            watch.seconds += time.perf_counter() - t0
-            watch.calls += 1
-            return out
-
-        self.__dict__[method] = timed
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.inner, name)
-
-
-class TimedController(_TimedMethod):
-    """A :class:`rehab_app.controllers.Controller` whose ``compute`` is timed."""
-
-    def __init__(self, controller: Controller) -> None:
-        super().__init__(controller, "compute")
-
-    @property
-    def telemetry(self):  # read every step: skip __getattr__
-        return self.inner.telemetry
-
-
-@dataclasses.dataclass(frozen=True)
-class Breakdown:
-    """Where one step's time goes, µs per step."""
-
-    plant: str
-    steps: int
-    total_us: float
-    plant_us: float
-    controller_us: float
-    supervisor_us: float
-    recording_us: float
-
-    @property
-    def loop_us(self) -> float:
-        """The rest: reference, sample rows, ring buffer, commands (and the timers)."""
-        return self.total_us - self.plant_us - self.controller_us - self.supervisor_us \
-            - self.recording_us
-
-    def parts(self) -> dict[str, float]:
-        return {"plant": self.plant_us, "controller": self.controller_us,
-                "supervisor": self.supervisor_us, "recording": self.recording_us,
-                "loop": self.loop_us}
-
-
-def replay_recording(result: SessionResult, session: Session, folder: pathlib.Path) -> float:
-    """Seconds to record ``result``'s samples again as the runner does: CSV blocks of
-    :data:`FLUSH_EVERY_S` into a run folder, plus the metrics accumulator."""
-    assert result.samples is not None
-    data = np.column_stack([result.samples[c] for c in SAMPLE_COLUMNS])
-    dt = session.plant.dt_s
-    rows = max(1, round(FLUSH_EVERY_S / dt))
-    recorder = RunRecorder(folder, session_to_json_data(session))
-    metrics = MetricsAccumulator(len(JOINT_NAMES), dt, steady_after_s=0.0)
+    arms = SimulatedArms([session])
+    model, data = arms.pin_model, arms.pin_data
+    q, v, tau = (arms.x[row] for row in (pk.Q_IN, pk.V_IN, pk.TAU_IN))
+    world = pin.Convention.WORLD
     t0 = time.perf_counter()
-    for start in range(0, len(data), rows):
-        block = data[start:start + rows]
-        metrics.add(block)
-        recorder.write(block)
-    recorder.finish(metrics.summary())
-    return time.perf_counter() - t0
+    for _ in range(calls):
+        pin.aba(model, data, q, v, tau, world)
+    return 4e6 * (time.perf_counter() - t0) / calls
 
 
-def instrumented_run(kind: str, session: Session, tmp: pathlib.Path) -> Breakdown:
-    """One run with the plant, controller and supervisor timed (see the module docstring)."""
-    arm = Arm(session.subject)
-    dt = session.plant.dt_s
-    plant = TimedPlant(build_plant(kind, arm, session))
-    controller = TimedController(build_controller(session.controller, arm, dt, seed=session.seed))
-    runner = SessionRunner(session, runs_dir=tmp / f"instrumented-{kind}", keep_samples=True,
-                           plant=plant, controller=controller, arm=arm)
-    supervisor = _TimedMethod(runner.supervisor, "check")
-    runner.supervisor = supervisor  # type: ignore[assignment]
+def measure_headless(session: Session, repeats: int, tmp: pathlib.Path) -> dict[str, Any]:
+    warmup = speed_session(min(session.run_duration_s, WARMUP_S))
+    time_engine(warmup, tmp / "warm-up")
+    time_peer(warmup)
+    runs: dict[str, list[HeadlessRun]] = {"engine": [], "peer": [], "engine, unrecorded": []}
+    for r in range(repeats):
+        order = ["engine", "peer"] if r % 2 == 0 else ["peer", "engine"]
+        for kind in order:
+            run = (time_engine(session, tmp / f"timed-{r}") if kind == "engine"
+                   else time_peer(session))
+            runs[kind].append(run)
+            say(f"  headless {kind}: {run.us_per_step:.2f} µs/step (repeat {r + 1}/{repeats})")
+        runs["engine, unrecorded"].append(time_engine(session, None))
+    out: dict[str, Any] = {}
+    for kind, rs in runs.items():
+        us = [r.us_per_step for r in rs]
+        out[kind] = {"us_per_step_median": statistics.median(us), "us_per_step_min": min(us),
+                     "us_per_step_max": max(us), "us_per_step_all": [round(u, 3) for u in us],
+                     "steps": rs[0].steps, "rmse_deg": list(rs[0].rmse_deg)}
+    engine = out["engine"]["us_per_step_median"]
+    out["ratio_peer_over_engine"] = out["peer"]["us_per_step_median"] / engine
+    aba = aba_us_per_step(session)
+    unrecorded = out["engine, unrecorded"]["us_per_step_median"]
+    out["breakdown_us_per_step"] = {
+        "pinocchio.aba (4 calls)": aba,
+        "kernels and loop": max(unrecorded - aba, 0.0),
+        "recording (CSV, run folder)": max(engine - unrecorded, 0.0),
+        "total": engine,
+    }
+    return out
+
+
+# -- population and first run (as commands) --------------------------------------------------------
+
+
+def _command(args: list[str], cache: pathlib.Path | None = None) -> tuple[float, str]:
+    """Run ``rehab-app args`` in a fresh process; (wall s, stdout). ``cache``: its kernel
+    cache (``NUMBA_CACHE_DIR``; an empty folder makes it compile first)."""
+    env = dict(os.environ)
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache)
     t0 = time.perf_counter()
-    result = runner.run()
-    total = time.perf_counter() - t0
-    steps = int(result.metrics["steps"])
-    recording = replay_recording(result, session, tmp / f"replay-{kind}")
-    us = 1e6 / max(steps, 1)
-    return Breakdown(kind, steps, total * us, plant.watch.seconds * us,
-                     controller.watch.seconds * us, supervisor.watch.seconds * us,
-                     recording * us)
-
-
-def profile_engine(session: Session, tmp: pathlib.Path, top: int = PROFILE_TOP) -> str:
-    """cProfile of one engine run: the ``top`` functions by own time, as text."""
-    runner = make_runner("pinocchio", session, tmp / "profile")
-    profiler = cProfile.Profile()
-    profiler.enable()
-    runner.run()
-    profiler.disable()
-    stream = io.StringIO()
-    stats = pstats.Stats(profiler, stream=stream)
-    stats.strip_dirs().sort_stats("tottime").print_stats(top)
-    text = stream.getvalue()
-    start = text.find("ncalls")
-    return text[start:].rstrip() if start >= 0 else text.strip()
-
-
-# -- population ------------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class PopulationRun:
-    subjects: int
-    session_s: float
-    workers: int
-    wall_s: float
-    completed: int
-    statuses: dict[str, int]
-
-    @property
-    def target_s(self) -> float:
-        return POPULATION_TARGET_S_PER_SESSION_S * self.session_s
-
-    @property
-    def throughput(self) -> float:
-        """Simulated seconds per wall second, all workers together."""
-        return self.subjects * self.session_s / self.wall_s if self.wall_s > 0 else 0.0
-
-
-def time_population(duration_s: float, subjects: int = POPULATION_SUBJECTS,
-                    workers: int | None = None) -> PopulationRun:
-    from rehab_app.bench.controllers import Cell, run_sweep, subject_seed
-
-    base = speed_session(duration_s)
-    cells = [Cell.make(base, "aitsmc", m, subject_seed(0, m.index), None)
-             for m in members(subjects, 0)]
-    workers = workers or min(POPULATION_WORKERS, usable_cores())
-    t0 = time.perf_counter()
-    rows = run_sweep(cells, workers=workers)
+    proc = subprocess.run([sys.executable, "-m", "rehab_app.cli", *args], env=env,
+                          capture_output=True, text=True, timeout=1800)
     wall = time.perf_counter() - t0
-    statuses: dict[str, int] = {}
-    for r in rows:
-        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    return PopulationRun(subjects, duration_s, workers, wall, statuses.get("completed", 0),
-                         statuses)
+    if proc.returncode != 0:
+        raise RuntimeError(f"rehab-app {' '.join(args)} failed: {proc.stderr.strip()[-500:]}")
+    return wall, proc.stdout
 
 
-# -- the command -----------------------------------------------------------------------------
+def measure_population(session: Session, subjects: int, tmp: pathlib.Path,
+                       cold: bool = True) -> dict[str, Any]:
+    path = tmp / "population-session.json"
+    write_json(path, session_to_json_data(session))
+    args = ["sweep", "--session", str(path), "--subjects", str(subjects),
+            "--controllers", "aitsmc", "--workers", str(POPULATION_WORKERS), "--quiet"]
+    out: dict[str, Any] = {"subjects": subjects, "session_s": session.run_duration_s,
+                           "workers": POPULATION_WORKERS}
+    wall, _ = _command([*args, "--out", str(tmp / "warm")])
+    record = json.loads((tmp / "warm" / "sweep.json").read_text())
+    out.update(wall_s=wall, in_command_s=record["wall_time_s"], statuses=record["statuses"])
+    if cold:
+        cold_wall, _ = _command([*args, "--out", str(tmp / "cold")], cache=tmp / "cold-cache")
+        out["cold_wall_s"] = cold_wall
+    return out
 
 
-def parse_clients(text: str) -> list[int]:
-    """``"0,1,3"`` → ``[0, 1, 3]`` (each 0–32)."""
-    from rehab_app.errors import InvalidInputError
-
-    try:
-        counts = [int(part) for part in text.split(",") if part.strip() != ""]
-    except ValueError:
-        counts = []
-    if not counts or any(not 0 <= c <= 32 for c in counts):
-        raise InvalidInputError.single(
-            "--clients", text, "must be comma-separated client counts in [0, 32], e.g. 0,1,3"
-        )
-    return counts
+def measure_first_run(tmp: pathlib.Path) -> dict[str, float]:
+    session = tmp / "first-run.json"
+    write_json(session, session_to_json_data(speed_session(1.0)))
+    args = ["run", str(session), "--no-record", "--quiet"]
+    cold, _ = _command(args, cache=tmp / "first-run-cache")
+    warm, _ = _command(args, cache=tmp / "first-run-cache")
+    return {"cold_s": cold, "warm_s": warm, "compile_s": cold - warm}
 
 
-def _median(values: list[float]) -> float:
-    return statistics.median(values) if values else math.nan
+# -- the command ------------------------------------------------------------------------------------
 
 
-def say(text: str) -> None:
-    """Progress on stderr (stdout is the report)."""
-    print(text, file=sys.stderr, flush=True)
-
-
-def bench_speed(args: argparse.Namespace) -> int:
+def bench_speed(duration_s: float = 60.0, repeats: int = 3, live_seconds: float = 60.0,
+                clients: tuple[int, ...] = (0, 1, 3), browsers: int = 0,
+                out: pathlib.Path = pathlib.Path("bench-out"),
+                population_subjects: int = POPULATION_SUBJECTS, cold: bool = True) -> int:
     """``rehab-app bench speed``: measure, print and write ``speed.md`` and ``speed.json``."""
     from rehab_app.bench import live
-    from rehab_app.bench.mujoco_plant import MujocoMissingError, import_mujoco
+    from rehab_app.bench.mujoco_plant import import_mujoco
 
-    clients = parse_clients(args.clients)
-    session = speed_session(args.duration)
-    kinds = list(PLANT_KINDS)
-    notes: list[str] = []
-    try:
-        import_mujoco()
-    except MujocoMissingError as exc:
-        kinds.remove("mujoco")
-        notes.append(str(exc))
-        print(f"warning: {exc}", file=sys.stderr)
-
-    runs: dict[str, list[HeadlessRun]] = {k: [] for k in kinds}
+    import_mujoco()  # the peer needs it: say so before anything runs
+    session = speed_session(duration_s)
     with tempfile.TemporaryDirectory(prefix="rehab-bench-") as tmp_name:
         tmp = pathlib.Path(tmp_name)
-        warmup = speed_session(min(args.duration, WARMUP_S))
-        for kind in kinds:  # first runs in a process are slower: not counted
-            time_headless(kind, warmup, tmp / "warm-up")
-        for r in range(args.repeats):
-            order = kinds[r % len(kinds):] + kinds[:r % len(kinds)]
-            for kind in order:
-                run = time_headless(kind, session, tmp / f"timed-{kind}")
-                runs[kind].append(run)
-                say(f"  headless {kind}: {run.us_per_step:.1f} µs/step "
-                    f"(repeat {r + 1}/{args.repeats})")
-        breakdowns = {}
-        for kind in kinds:
-            breakdowns[kind] = instrumented_run(kind, session, tmp)
-            say(f"  breakdown {kind}: {breakdowns[kind].parts()}")
-        profile = profile_engine(session, tmp)
-    say(f"  population: {POPULATION_SUBJECTS} subjects × {args.duration:g} s …")
-    population = time_population(args.duration)
-    say(f"  population: {population.wall_s:.1f} s")
-    live_results = live.measure(clients, args.live_seconds, progress=say)
-
-    headless = {
-        kind: {
-            "us_per_step_median": _median([r.us_per_step for r in rs]),
-            "us_per_step_min": min(r.us_per_step for r in rs),
-            "us_per_step_max": max(r.us_per_step for r in rs),
-            "realtime_factor_median": _median([1e6 * session.plant.dt_s / r.us_per_step
-                                               for r in rs]),
-            "us_per_step_all": [round(r.us_per_step, 3) for r in rs],
-            "status": [r.status for r in rs],
-            "rmse_deg": list(rs[-1].rmse_deg),
-            "steps": rs[-1].steps,
-        }
-        for kind, rs in runs.items()
-    }
-    ours = headless["pinocchio"]["us_per_step_median"]
-    for h in headless.values():
-        h["ratio_reference_over_ours"] = h["us_per_step_median"] / ours
-    targets = make_targets(headless, population, live_results, args.live_seconds)
+        headless = measure_headless(session, repeats, tmp)
+        say(f"  population: {population_subjects} subjects × {duration_s:g} s …")
+        population = measure_population(session, population_subjects, tmp, cold=cold)
+        say(f"  population: {population['wall_s']:.1f} s")
+        first = measure_first_run(tmp) if cold else None
+    live_results = live.measure(list(clients), live_seconds, browsers=browsers, progress=say)
+    targets = make_targets(headless, population, first, live_results)
     data = {
-        "benchmark": "speed",
-        "machine": machine(),
-        "session": {"name": session.name, "duration_s": args.duration,
-                    "controller": session.controller.name, "dt_s": session.plant.dt_s,
-                    "summary": session.summary()},
-        "repeats": args.repeats,
-        "headless": headless,
-        "breakdown_us_per_step": {k: {**b.parts(), "total": b.total_us}
-                                  for k, b in breakdowns.items()},
-        "profile_top": profile.splitlines(),
-        "population": {**dataclasses.asdict(population), "target_s": population.target_s,
-                       "throughput": population.throughput},
-        "live": [r.as_json() for r in live_results],
+        "benchmark": "speed", "machine": machine(),
+        "session": {"name": session.name, "duration_s": duration_s, "dt_s": session.plant.dt_s,
+                    "controller": session.controller.name, "summary": session.summary()},
+        "repeats": repeats, "headless": headless, "population": population,
+        "first_run": first, "live": [r.as_json() for r in live_results],
         "targets": [t.as_json() for t in targets],
-        "notes": notes,
     }
-    markdown = markdown_report(data, targets, breakdowns, live_results)
-    out = pathlib.Path(args.out)
+    markdown = markdown_report(data, targets, live_results)
+    out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = write_outputs(out, "speed", markdown, data)
     print(markdown)
@@ -463,124 +245,80 @@ def bench_speed(args: argparse.Namespace) -> int:
     return 0
 
 
-def make_targets(headless: dict[str, dict[str, Any]], population: PopulationRun,
-                 live_results: list, live_seconds: float) -> list[Target]:
-    """The issue's targets next to what was measured."""
-    from rehab_app.bench.live import DRIFT_LIMIT_MS, LAG_P99_TARGET_MS, TARGET_CLIENTS
+def make_targets(headless: dict[str, Any], population: dict[str, Any],
+                 first: dict[str, float] | None, live_results: list) -> list[Target]:
+    """The targets next to what was measured."""
+    from rehab_app.bench.live import LAG_MAX_TARGET_MS, LAG_P99_TARGET_MS, TARGET_CLIENTS
 
-    targets = []
-    if "mujoco" in headless:
-        speedup = headless["mujoco"]["ratio_reference_over_ours"]
-        targets.append(Target(
-            f"headless {headless['pinocchio']['steps'] / 1000:g} s session vs MuJoCo plant",
-            f"{speedup:.2f}× (engine {headless['pinocchio']['us_per_step_median']:.1f} µs/step, "
-            f"MuJoCo {headless['mujoco']['us_per_step_median']:.1f} µs/step)",
-            f"≥ {HEADLESS_SPEEDUP_TARGET:g}× faster", speedup >= HEADLESS_SPEEDUP_TARGET,
-            "ratio of medians, same loop and controller",
-        ))
-    else:
-        targets.append(Target("headless session vs MuJoCo plant", "not measured",
-                              f"≥ {HEADLESS_SPEEDUP_TARGET:g}× faster", None,
-                              "MuJoCo is not installed"))
+    ratio = headless["ratio_peer_over_engine"]
+    targets = [Target(
+        f"headless {headless['engine']['steps'] / 1000:g} s session, recorded, vs the peer",
+        f"{ratio:.2f}× (engine {headless['engine']['us_per_step_median']:.2f} µs/step, peer "
+        f"{headless['peer']['us_per_step_median']:.2f} µs/step)",
+        f"≥ {HEADLESS_SPEEDUP_TARGET:g}× faster", ratio >= HEADLESS_SPEEDUP_TARGET,
+        "medians, interleaved in one run",
+    )]
+    subjects, seconds = population["subjects"], population["session_s"]
     targets.append(Target(
-        f"population: {population.subjects} subjects × {population.session_s:g} s",
-        f"{population.wall_s:.1f} s on {population.workers} processes "
-        f"({population.throughput:.0f}× real time; {population.completed} completed)",
-        f"≤ {population.target_s:g} s on 2 cores",
-        population.wall_s <= population.target_s,
-        "includes starting the worker processes",
+        f"population: rehab-app sweep, {subjects} subjects × {seconds:g} s",
+        f"{population['wall_s']:.1f} s (in the command {population['in_command_s']:.1f} s"
+        + (f"; cold cache {population['cold_wall_s']:.1f} s" if "cold_wall_s" in population
+           else "") + ")",
+        f"≤ {POPULATION_TARGET_S:g} s on {population['workers']} cores",
+        population["wall_s"] <= POPULATION_TARGET_S,
+        "the whole command: Python start, workers, sweep.csv; kernels cached",
     ))
-    with_target = [r for r in live_results if r.clients == TARGET_CLIENTS]
-    if not with_target:
-        targets.append(Target(f"live lag p99, {TARGET_CLIENTS} clients", "not measured",
-                              f"≤ {LAG_P99_TARGET_MS:g} ms", None,
-                              f"--clients did not include {TARGET_CLIENTS}"))
-        targets.append(Target("live drift", "not measured", "none over 10 min", None, ""))
-    for r in with_target:
+    if first is not None:
+        targets.append(Target(
+            "first run after an install (empty kernel cache)",
+            f"+{first['compile_s']:.1f} s ({first['cold_s']:.1f} s against {first['warm_s']:.1f} s)",
+            f"< {FIRST_RUN_TARGET_S:g} s", first["compile_s"] < FIRST_RUN_TARGET_S,
+            "rehab-app run of 1 s, cold then warm",
+        ))
+    for r in live_results:
+        if r.clients != TARGET_CLIENTS and r.browsers != TARGET_CLIENTS:
+            continue
+        who = f"{r.browsers} Chromium tabs" if r.browsers else f"{r.clients} websocket clients"
         if r.error:
-            targets.append(Target(f"live lag p99, {r.clients} clients", "failed",
-                                  f"≤ {LAG_P99_TARGET_MS:g} ms", None, r.error))
+            targets.append(Target(f"live lag, {who}", "failed",
+                                  f"p99 ≤ {LAG_P99_TARGET_MS:g} ms, max ≤ {LAG_MAX_TARGET_MS:g}",
+                                  None, r.error))
             continue
         targets.append(Target(
-            f"live lag p99, {r.clients} clients",
-            f"{r.p99_ms:.2f} ms (p50 {r.p50_ms:.2f}, max {r.max_ms:.1f}; sampled over the "
-            f"window {r.sampled_p99_ms:.2f})",
-            f"≤ {LAG_P99_TARGET_MS:g} ms",
-            max(r.p99_ms, r.sampled_p99_ms) <= LAG_P99_TARGET_MS, r.server,
-        ))
-        targets.append(Target(
-            f"live drift, {r.clients} clients",
-            f"{r.drift_ms_per_min:+.3f} ms/min over {r.measured_s:.0f} s",
-            "none over 10 min",
-            math.isfinite(r.drift_ms_per_min) and abs(r.drift_ms_per_min) * 10.0 <= DRIFT_LIMIT_MS,
-            f"sustained lag change × 10 min within ±{DRIFT_LIMIT_MS:g} ms"
-            + ("" if live_seconds >= 600 else
-               f"; measured over {live_seconds:g} s, not 10 min (--live-seconds 600)"),
+            f"live lag, {who}",
+            f"p99 {r.p99_ms:.2f} ms, max {r.max_ms:.1f} ms ({r.status})",
+            f"p99 ≤ {LAG_P99_TARGET_MS:g} ms, max ≤ {LAG_MAX_TARGET_MS:g} ms",
+            r.p99_ms <= LAG_P99_TARGET_MS and r.max_ms <= LAG_MAX_TARGET_MS, r.server,
         ))
     return targets
 
 
-def markdown_report(data: dict[str, Any], targets: list[Target],
-                    breakdowns: dict[str, Breakdown], live_results: list) -> str:
-    s = data["session"]
-    headless = data["headless"]
-    lines = [
-        "# Engine speed benchmark",
-        "",
-        f"Machine: {machine_line(data['machine'])}.",
-        "",
-        f"Session: {s['summary']}; {s['duration_s']:g} s at {1 / s['dt_s']:g} Hz, "
-        "recorded to a run folder; the same SessionRunner loop and controller with each plant.",
-        "",
-        "## Targets",
-        "",
-        targets_table(targets),
-        "",
-        f"## Headless loop (median of {data['repeats']} runs)",
-        "",
-        markdown_table(
-            ["plant", "µs per step (min–max)", "real-time factor", "reference / ours",
-             "RMSE ° (" + " / ".join(JOINT_NAMES) + ")", "status"],
-            [[PLANT_LABELS[k],
-              f"{h['us_per_step_median']:.1f} ({h['us_per_step_min']:.1f}–"
-              f"{h['us_per_step_max']:.1f})", fmt(h["realtime_factor_median"]),
-              fmt(h["ratio_reference_over_ours"]),
-              " / ".join(fmt(v, 4) for v in h["rmse_deg"]), ", ".join(sorted(set(h["status"])))]
-             for k, h in headless.items()],
-        ),
-        "",
-        "## Where the time goes (one instrumented run per plant, µs per step)",
-        "",
-        "Plant = `read`/`true_state`/`step`; controller = `compute`; supervisor = `check`; "
-        "recording = CSV blocks + metrics, replayed on the run's samples; loop = the rest "
-        "(reference, sample rows, ring buffer, commands, the timers themselves).",
-        "",
-        markdown_table(
-            ["plant", "plant", "controller", "supervisor", "recording", "loop",
-             "total (timed run)"],
-            [[PLANT_LABELS[k], *(f"{v:.1f} ({100 * v / b.total_us:.0f} %)"
-                                 for v in b.parts().values()), f"{b.total_us:.1f}"]
-             for k, b in breakdowns.items()],
-        ),
-        "",
-        f"## Profile of the engine run (cProfile, top {PROFILE_TOP} by own time)",
-        "",
-        "```",
-        *data["profile_top"],
-        "```",
-        "",
-        "## Population",
-        "",
-        f"{data['population']['subjects']} subjects × {data['population']['session_s']:g} s "
-        f"(AITSMC, the speed session's protocol) on {data['population']['workers']} "
-        f"processes: {data['population']['wall_s']:.1f} s wall time, "
-        f"{data['population']['throughput']:.0f} simulated s per wall s; outcomes "
-        f"{data['population']['statuses']}.",
-        "",
-    ]
+def markdown_report(data: dict[str, Any], targets: list[Target], live_results: list) -> str:
     from rehab_app.bench.live import live_markdown
 
-    lines += [live_markdown(live_results), ""]
-    if data["notes"]:
-        lines += ["## Notes", "", *(f"- {n}" for n in data["notes"]), ""]
+    s, h = data["session"], data["headless"]
+    rows = [[kind, f"{h[kind]['us_per_step_median']:.2f} ({h[kind]['us_per_step_min']:.2f}–"
+                   f"{h[kind]['us_per_step_max']:.2f})",
+             fmt(1e6 * s["dt_s"] / h[kind]["us_per_step_median"]),
+             " / ".join(fmt(v, 4) for v in h[kind]["rmse_deg"])]
+            for kind in ("engine", "engine, unrecorded", "peer")]
+    parts = data["headless"]["breakdown_us_per_step"]
+    lines = [
+        "# Engine speed benchmark", "",
+        f"Machine: {machine_line(data['machine'])}.", "",
+        f"Session: {s['summary']}; {s['duration_s']:g} s at {1 / s['dt_s']:g} Hz.", "",
+        "## Targets", "", targets_table(targets), "",
+        f"## Headless session (median of {data['repeats']} runs, interleaved)", "",
+        markdown_table(["loop", "µs per step (min–max)", "real-time factor",
+                        "RMSE ° (" + " / ".join(JOINT_NAMES) + ")"], rows), "",
+        "The peer has no patient model (the engine's session has a relaxed patient), hence "
+        "slightly different errors.", "",
+        "## Where the engine's time goes (µs per step)", "",
+        markdown_table(list(parts), [[f"{v:.2f}" for v in parts.values()]]), "",
+        "## Population", "",
+        f"{data['population']['subjects']} subjects × {data['population']['session_s']:g} s: "
+        f"{data['population']['wall_s']:.1f} s for the whole `rehab-app sweep` command; "
+        f"outcomes {data['population']['statuses']}.", "",
+        live_markdown(live_results), "",
+    ]
     return "\n".join(lines)

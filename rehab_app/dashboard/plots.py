@@ -19,8 +19,8 @@ import math
 import numpy as np
 import viser
 
+from rehab_app.engine.layout import LAYOUT
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.recording import COLUMN, columns_of
 
 WINDOW_S = 10.0
 """Rolling window of the plots, s."""
@@ -32,13 +32,6 @@ JOINT_COLORS = {"shoulder": "#1c7ed6", "elbow": "#e8590c"}
 LIMIT_COLORS = {"shoulder": "#74c0fc", "elbow": "#ffa94d"}
 GAIN_COLOR = "#2f9e44"
 
-_T = COLUMN["t"]
-_Q = columns_of("q")
-_Q_D = columns_of("q_d")
-_U = columns_of("u")
-_S = columns_of("s")
-_GAIN = COLUMN["switching_gain"]
-_MODE = COLUMN["mode"]
 
 _X_SCALE = {"x": viser.uplot.Scale(time=False, auto=True)}
 _LEGEND = viser.uplot.Legend(show=True, live=False)
@@ -88,7 +81,7 @@ class LivePlots:
         self.last_count = -1
 
     def show(self, samples: np.ndarray, sample_count: int, torque_limit_nm: np.ndarray) -> bool:
-        """Draw the newest samples (rows of :data:`rehab_app.recording.SAMPLE_COLUMNS`).
+        """Draw the newest samples (rows of :data:`rehab_app.engine.layout.LAYOUT`).
 
         Does nothing unless there are new samples since the last call; returns whether
         the plots were updated.
@@ -97,14 +90,14 @@ class LivePlots:
             return False
         self.last_count = sample_count
         rows = decimate(samples, sample_count, MAX_POINTS)
-        t = rows[:, _T]
-        q = np.degrees(rows[:, _Q])
-        q_d = np.degrees(rows[:, _Q_D])
+        t = LAYOUT.of(rows, "t")
+        q = np.degrees(LAYOUT.of(rows, "q"))
+        q_d = np.degrees(LAYOUT.of(rows, "q_d"))
         # During a safe stop the reference is no longer followed: no q_d, no error.
-        q_d[rows[:, _MODE] != 0.0] = np.nan
+        q_d[LAYOUT.of(rows, "mode") != 0.0] = np.nan
         e = q_d - q
-        u = rows[:, _U]
-        s = rows[:, _S]
+        u = LAYOUT.of(rows, "u")
+        s = LAYOUT.of(rows, "s")
         ones = np.ones_like(t)
         angle_series, error_series, torque_series, s_series = [], [], [], []
         limits = []
@@ -118,7 +111,7 @@ class LivePlots:
         set_data(self.error, (t, *error_series))
         set_data(self.torque, (t, *torque_series, *limits))
         has_s = bool(np.isfinite(s).any())
-        gain = rows[:, _GAIN]
+        gain = LAYOUT.of(rows, "switching_gain")
         has_gain = bool(np.isfinite(gain).any())
         self.sliding.visible = has_s
         self.gain.visible = has_gain

@@ -2,15 +2,15 @@
 
 Threads:
 
-- the session runner's loop (1 kHz simulated time, paced to the wall clock), started by
-  :meth:`DashboardState.start`; no GUI call ever happens in it;
+- the live session runs in its own process (1 kHz, paced to the wall clock), started by
+  :meth:`DashboardState.start` (:mod:`rehab_app.engine.process`); a thread here reads its
+  state as it comes up the pipe;
 - viser's thread pool, where GUI callbacks run: they only submit commands to the state
   (which starts or commands the runner) and send notifications or downloads to the
   browser that asked;
 - the **UI tick** (:data:`TICK_HZ`): reads ``runner.snapshot()`` and the state, and
   pushes what changed to every browser inside ``server.atomic()``. It is the only thread
-  that updates the shared GUI and the 3D scene, and it keeps its work small because it
-  competes with the 1 kHz loop for the GIL: plots are sent only when there are new
+  that updates the shared GUI and the 3D scene; plots are sent only when there are new
   samples, the arm is posed by setting two frame rotations, text only when it changed.
 
 All browsers share one GUI (``server.gui``): they see and drive the same session, and a
@@ -38,11 +38,12 @@ from rehab_app.dashboard.fields import PROTOCOL_FIELDS
 from rehab_app.dashboard.plots import WINDOW_S, add_live_plots
 from rehab_app.dashboard.scene import ArmView, light_scene
 from rehab_app.dashboard.state import DashboardState, Validation
+from rehab_app.engine.layout import LAYOUT
+from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import InvalidInputError, RehabError, SessionStateError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
-from rehab_app.recording import COLUMN, RunInfo, columns_of
-from rehab_app.session import Snapshot, Status
+from rehab_app.recording import RunInfo
 from rehab_app.subject import Subject
 
 TICK_HZ = 30.0
@@ -59,9 +60,6 @@ ESTOP_REASON = "emergency stop pressed on the dashboard"
 SHUTDOWN_REASON = "the dashboard was shut down"
 
 _log = logging.getLogger(__name__)
-_Q = columns_of("q")
-_Q_D = columns_of("q_d")
-_MODE = COLUMN["mode"]
 
 class Client(Protocol):
     """What a callback needs of the browser that triggered it (a ``viser.ClientHandle``)."""
@@ -492,8 +490,9 @@ class Dashboard:
             self.plots.clear()
         last = snapshot.samples[-1]
         # During a safe stop the reference is no longer followed: no ghost.
-        self.arm_view.show(last[_Q], last[_Q_D], ghost=last[_MODE] == 0.0)
-        self.plots.show(snapshot.samples, snapshot.sample_count, runner.supervisor.torque_limit)
+        self.arm_view.show(LAYOUT.of(last, "q"), LAYOUT.of(last, "q_d"),
+                           ghost=LAYOUT.of(last, "mode") == 0.0)
+        self.plots.show(snapshot.samples, snapshot.sample_count, self.state.torque_limit)
         now = time.perf_counter()
         finished = snapshot.status.finished and runner.result is not None
         if finished and self._finished_run != self._run_revision:
@@ -542,10 +541,7 @@ class Dashboard:
         if self._closed:
             return
         self._closed = True
-        runner = self.state.runner
-        if runner is not None and not runner.status.finished:
-            runner.stop(reason)
-            runner.wait(timeout=SHUTDOWN_WAIT_S)
+        self.state.close(reason, SHUTDOWN_WAIT_S)
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)

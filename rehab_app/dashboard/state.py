@@ -8,8 +8,8 @@
 - its **validation**: the :class:`~rehab_app.protocols.Session` the form describes, or
   the problems, each naming the field path, the value and what is allowed (the same
   checks as a session file: ``session_from_data`` then ``check_session``);
-- the **runner** of the live session: at most one at a time, started here and never
-  twice; while it runs the form is locked.
+- the **live session**: at most one at a time, started here and never twice, in its own
+  process (:mod:`rehab_app.engine.process`); while it runs the form is locked.
 
 Every method may be called from any thread (viser runs GUI callbacks concurrently in a
 thread pool); one re-entrant lock guards the state.
@@ -25,6 +25,8 @@ import re
 import threading
 from typing import Any
 
+import numpy as np
+
 from rehab_app.controllers import CONTROLLER_NAMES, default_config
 from rehab_app.dashboard.fields import (
     CUSTOM_SUBJECT,
@@ -36,8 +38,10 @@ from rehab_app.dashboard.fields import (
     Field,
     Kind,
 )
+from rehab_app.engine.process import LiveSession, LiveSessions
+from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, Problem, SessionStateError, UnknownNameError
-from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
 from rehab_app.files import MAX_JSON_BYTES, dumps_json, parse_json, sanitize_name
 from rehab_app.human import CONDITION_KINDS, condition_from_kind
 from rehab_app.protocols import (
@@ -50,7 +54,7 @@ from rehab_app.protocols import (
     session_to_json_data,
 )
 from rehab_app.recording import RunInfo, list_runs
-from rehab_app.session import SessionRunner, Status
+from rehab_app.safety import torque_limits
 
 BUILTIN_SESSION = "paper-reproduction (built-in)"
 """Dropdown entry of the embedded default session."""
@@ -59,6 +63,7 @@ RUN_FILES = ("samples.csv", "metrics.json", "session.json")
 """Files of a run folder that can be downloaded."""
 
 _NUMBER_SPLIT = re.compile(r"[,;\s]+")
+DEFAULT_EXOSKELETON_EFFORT = np.array([j.effort_limit_nm for j in DEFAULT_EXOSKELETON.joints])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,7 +117,9 @@ class DashboardState:
         }
         self._validation = Validation(None, ())
         self._validated_revision = -1
-        self._runner: SessionRunner | None = None
+        self._runner: LiveSession | None = None
+        self._live = LiveSessions()
+        self._live.warm()
         self._started_by: int | None = None
         self._choices: dict[str, SessionChoice] = {}
         self.invalid_files: tuple[str, ...] = ()
@@ -401,8 +408,8 @@ class DashboardState:
     # -- the live session ---------------------------------------------------------------------
 
     @property
-    def runner(self) -> SessionRunner | None:
-        """The runner of the current (or last) live session."""
+    def runner(self) -> LiveSession | None:
+        """The current (or last) live session."""
         return self._runner
 
     @property
@@ -416,7 +423,7 @@ class DashboardState:
         """Client id of the browser that started the current session."""
         return self._started_by
 
-    def start(self, client_id: int | None = None) -> SessionRunner:
+    def start(self, client_id: int | None = None) -> LiveSession:
         """Start the session the form describes, live (paced to the wall clock).
 
         Raises :class:`SessionStateError` if one is already running (from any browser)
@@ -430,8 +437,7 @@ class DashboardState:
                     f"a session is already running{who}: stop it before starting another"
                 )
             session = self.valid_session()
-            runner = SessionRunner(session, runs_dir=self.runs_dir, keep_samples=False)
-            runner.start_background()
+            runner = self._live.start(session, self.runs_dir)
             self._runner = runner
             self._started_by = client_id
             self.run_revision += 1
@@ -467,6 +473,21 @@ class DashboardState:
             return False
         runner.emergency_stop(reason)
         return True
+
+    @property
+    def torque_limit(self) -> np.ndarray:
+        """The torque limits of the live (or last) session, N·m per joint."""
+        runner = self._runner
+        session = runner.session if runner is not None else paper_reproduction()
+        return torque_limits(session.safety, DEFAULT_EXOSKELETON_EFFORT)
+
+    def close(self, reason: str, wait_s: float) -> None:
+        """Stop the live session (its record is finished) and the warm process."""
+        runner = self._runner
+        if runner is not None and not runner.status.finished:
+            runner.stop(reason, source="dashboard")
+            runner.wait(timeout=wait_s)
+        self._live.close()
 
     # -- results ------------------------------------------------------------------------------
 

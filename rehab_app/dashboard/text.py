@@ -13,11 +13,11 @@ from typing import Any
 import numpy as np
 
 from rehab_app.dashboard.fields import describe, field_for_problem
+from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
 from rehab_app.recording import RunInfo
-from rehab_app.session import Snapshot, Status
 
 RED = "#e03131"
 ORANGE = "#e8590c"

@@ -37,6 +37,7 @@ from rehab_app.human import (
     Spastic,
 )
 from rehab_app.protocols import Session, soft_limits_rad
+from rehab_app.safety import torque_limits
 from rehab_app.trajectory import reference_record
 
 SAMPLING_MARGIN = 0.5
@@ -159,9 +160,7 @@ def _external(rec: np.void, items: tuple[ExternalTorque, ...]) -> None:
 
 def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
     config, limits, dt = session.safety, arm.limits, session.plant.dt_s
-    effort = limits.effort_nm
-    torque = (np.minimum(np.asarray(config.torque_limit_nm, dtype=float), effort)
-              if config.torque_limit_nm is not None else effort.copy())
+    torque = torque_limits(config, limits.effort_nm)
     soft_lower, soft_upper = soft_limits_rad(session)
     lower = np.maximum(soft_lower, limits.lower_rad)
     upper = np.minimum(soft_upper, limits.upper_rad)

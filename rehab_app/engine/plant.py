@@ -108,9 +108,13 @@ class SimulatedArms:
         self.n_arms = len(sessions)
         self.dt_s = dts.pop()
         self.realtime_critical = realtime_critical
-        self.model = records(np.concatenate([arm_record(s, a)
-                                             for s, a in zip(self.sessions, self.arms,
-                                                             strict=True)]))
+        # Allocated with the kernels' own record type (not by concatenating records):
+        # numba recognises a record type by the identity of its dtype object, and a new
+        # one costs a slow type check on every kernel call.
+        model = np.zeros(self.n_arms, sk.ARM)
+        for i, (session, arm) in enumerate(zip(self.sessions, self.arms, strict=True)):
+            model[i] = arm_record(session, arm)[0]
+        self.model = records(model)
         self.data = records(np.zeros(self.n_arms, sk.ARM_STATE))
         self.x = np.zeros((pk.ROWS, 2 * self.n_arms))
         for i, arm in enumerate(self.arms):
@@ -121,8 +125,8 @@ class SimulatedArms:
                 self.x[pk.COULOMB, c] = joint.coulomb_nm
                 self.x[pk.INV_VS, c] = 1.0 / exo.coulomb_smoothing_rad_s
         self.x[pk.H] = self.dt_s
-        self._pin_model = batch_model(self.arms)
-        self._pin_data = self._pin_model.createData()
+        self.pin_model = batch_model(self.arms)
+        self.pin_data = self.pin_model.createData()
         self._noisy = [i for i, s in enumerate(self.sessions)
                        if s.plant.encoder.noise_std_deg > 0.0]
         self._resisting = [i for i, s in enumerate(self.sessions)
@@ -179,20 +183,47 @@ class SimulatedArms:
             raise ValueError(f"steps must be in [1, {MAX_CHUNK}], got {steps}")
         self._refill(steps)
         model, data, x = self.model, self.data, self.x
-        aba, pin_model, pin_data = pin.aba, self._pin_model, self._pin_data
+        aba, pin_model, pin_data = pin.aba, self.pin_model, self.pin_data
         q_in, v_in, tau_in = x[pk.Q_IN], x[pk.V_IN], x[pk.TAU_IN]
+        world = pin.Convention.WORLD  # the same result, faster than the default here
         stage = sk.rk4_stage
         sk.begin(model, data, x, block, 0)
         for r in range(steps):
-            stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in), 1)
-            stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in), 2)
-            stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in), 3)
-            a = aba(pin_model, pin_data, q_in, v_in, tau_in)
+            stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in, world), 1)
+            stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in, world), 2)
+            stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in, world), 3)
+            a = aba(pin_model, pin_data, q_in, v_in, tau_in, world)
             if r == steps - 1:
                 sk.finish(model, data, x, a, block, r)
             elif sk.finish_and_begin(model, data, x, a, block, r):
                 return r + 1
         return steps
+
+    def apply(self, u: np.ndarray) -> np.ndarray:
+        """One step open loop: hold ``u`` (shape ``(n_arms, 2)``, N·m) on the arms, no
+        controller or supervisor; returns the torque the drives applied (after their
+        saturation). For tests of the plant and system identification."""
+        self._refill(1)
+        model, data, x = self.model, self.data, self.x
+        sk.open_loop_begin(model, data, x, np.ascontiguousarray(u, dtype=float).reshape(-1, 2))
+        aba, pin_model, pin_data = pin.aba, self.pin_model, self.pin_data
+        q_in, v_in, tau_in = x[pk.Q_IN], x[pk.V_IN], x[pk.TAU_IN]
+        for stage in (1, 2, 3):
+            sk.rk4_stage(x, aba(pin_model, pin_data, q_in, v_in, tau_in), stage)
+        sk.open_loop_finish(model, data, x, aba(pin_model, pin_data, q_in, v_in, tau_in))
+        return self.data["u_applied"].copy()
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the sensors say now: measured ``(q, q̇)``, shape ``(n_arms, 2)`` each."""
+        return self.data["q_m"].copy(), self.data["dq_m"].copy()
+
+    def set_state(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        """Put the arms at ``q`` (and ``dq``, default rest), shape ``(n_arms, 2)``, keeping
+        every other state (open-loop tests start where they need to)."""
+        self.x[pk.Q] = np.asarray(q, dtype=float).reshape(-1)
+        self.x[pk.DQ] = 0.0 if dq is None else np.asarray(dq, dtype=float).reshape(-1)
+        self.data["q_m"] = self.x[pk.Q].reshape(self.n_arms, 2)
+        self.data["dq_m"] = self.x[pk.DQ].reshape(self.n_arms, 2)
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         return (self.x[pk.Q].reshape(self.n_arms, 2).copy(),

@@ -232,7 +232,7 @@ class Runner:
         self._block = np.zeros((MAX_CHUNK, len(self.sessions), LAYOUT.width))
         if ring is True:
             ring = SampleRing(int(RING_SECONDS / (self.dt_s * RING_DECIMATION)) * 2, LAYOUT.width)
-        self.ring: SampleRing | None = ring or None
+        self.ring: SampleRing | None = ring if isinstance(ring, SampleRing) else None
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._hooks: list[tuple[int, Callable[[], None]]] = []
         self._lock = threading.Lock()
@@ -317,10 +317,12 @@ class Runner:
     # -- running ------------------------------------------------------------------------------
 
     def run(self, progress: Callable[[float, float], None] | None = None,
-            paced: bool = False) -> list[SessionResult]:
+            paced: bool = False, between: Callable[[], None] | None = None,
+            ) -> list[SessionResult]:
         """Run every arm to its end in this thread; headless (as fast as possible) or
         ``paced`` to the wall clock. ``progress(t, total)`` is called about once a
-        simulated second with arm 0's protocol time."""
+        simulated second with arm 0's protocol time; ``between()`` after every chunk
+        of steps (a live process reads its commands there)."""
         with self._lock:
             if self._started:
                 raise SessionStateError("this runner has already run")
@@ -328,7 +330,7 @@ class Runner:
         self.pacer = Pacer(self.dt_s, paced=paced)
         try:
             self._begin()
-            self._loop(progress)
+            self._loop(progress, between)
         except KeyboardInterrupt:  # Ctrl-C in the caller's thread: keep what was recorded
             self._end_all(Status.STOPPED, "interrupted (Ctrl-C)")
             raise
@@ -349,7 +351,8 @@ class Runner:
         self._wall_start = time.perf_counter()
         self.pacer.start()
 
-    def _loop(self, progress: Callable[[float, float], None] | None) -> None:
+    def _loop(self, progress: Callable[[float, float], None] | None,
+              between: Callable[[], None] | None) -> None:
         dt, data = self.dt_s, self.plant.data
         last_progress = 0.0
         while self._any_running():
@@ -365,6 +368,8 @@ class Runner:
                 self._k += steps
                 self._collect()
                 self._notice()
+            if between is not None:
+                between()
             if self.pacer.paced:
                 self._check_lag()
                 self.pacer.sleep(self._k)
@@ -587,8 +592,8 @@ class SessionRunner(Runner):
         self.duration_s = session.run_duration_s
 
     def run(self, progress: Callable[[float, float], None] | None = None,  # type: ignore[override]
-            paced: bool = False) -> SessionResult:
-        return super().run(progress, paced)[0]
+            paced: bool = False, between: Callable[[], None] | None = None) -> SessionResult:
+        return super().run(progress, paced, between)[0]
 
     @property
     def result(self) -> SessionResult | None:

@@ -1,14 +1,17 @@
 """Golden samples of the v0.1 engine (commit f8206a5)."""
-import json, pathlib, sys
+import json
+import pathlib
+
 import numpy as np
+from rehab_app.session import SessionRunner
+
 from rehab_app import load_session
 from rehab_app.controllers import default_config
-from rehab_app.human import condition_from_kind, Pulse
-from rehab_app.plant import PlantOptions, Encoder
-from rehab_app.subject import Subject
-from rehab_app.session import SessionRunner
-from rehab_app.recording import SAMPLE_COLUMNS
+from rehab_app.human import Pulse, condition_from_kind
+from rehab_app.plant import Encoder, PlantOptions
 from rehab_app.protocols import session_to_json_data
+from rehab_app.recording import SAMPLE_COLUMNS
+from rehab_app.subject import Subject
 
 OUT = pathlib.Path("tests/golden")
 S = pathlib.Path("sessions")

@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from rehab_app.engine.jit import kernel, struct
 from rehab_app.engine.kernels import dynamics
 from rehab_app.engine.kernels.maths import N_JOINTS, norm2, sig
@@ -78,8 +76,14 @@ CONTROLLER_STATE = struct(
     ("C_hat", "f8", (N_JOINTS, N_JOINTS)),
     ("H_hat", "f8", J),
     ("theta_hat", "f8", (N_PHI,)),
-    # Telemetry of the last step.
+    # Signals of the last step (telemetry; also the law's scratch space).
+    ("e", "f8", J),
+    ("de", "f8", J),
     ("s", "f8", J),
+    ("dq_r", "f8", J),
+    ("ddq_r", "f8", J),
+    ("phi", "f8", (N_PHI,)),
+    ("ddq_cmd", "f8", J),  # computed torque, smc: the commanded acceleration
     ("switching_gain", "f8"),
 )
 
@@ -206,19 +210,21 @@ def estimate_norm(c, cs) -> float:
 
 
 @kernel
-def aitsmc(c, cs, q, dq, q_d, dq_d, ddq_d, u) -> None:
-    e = np.empty(N_JOINTS)
-    de = np.empty(N_JOINTS)
+def _surface_and_regressor(c, cs, q, dq, q_d, dq_d, ddq_d) -> float:
+    """Errors, eqs. (10), (13) and (18) into ``cs``; returns ``‖s‖``."""
     for j in range(N_JOINTS):
-        e[j] = q_d[j] - q[j]
-        de[j] = dq_d[j] - dq[j]
-    s = cs.s
-    dq_r = np.empty(N_JOINTS)
-    ddq_r = np.empty(N_JOINTS)
-    surface(c, cs, e, de, dq, ddq_d, s, dq_r, ddq_r)
-    norm_s = norm2(s[0], s[1])
-    phi = np.empty(N_PHI)
-    regressor(norm_s, dq_r, ddq_r, phi)
+        cs.e[j] = q_d[j] - q[j]
+        cs.de[j] = dq_d[j] - dq[j]
+    surface(c, cs, cs.e, cs.de, dq, ddq_d, cs.s, cs.dq_r, cs.ddq_r)
+    norm_s = norm2(cs.s[0], cs.s[1])
+    regressor(norm_s, cs.dq_r, cs.ddq_r, cs.phi)
+    return norm_s
+
+
+@kernel
+def aitsmc(c, cs, q, dq, q_d, dq_d, ddq_d, u) -> None:
+    norm_s = _surface_and_regressor(c, cs, q, dq, q_d, dq_d, ddq_d)
+    s, dq_r, ddq_r, phi = cs.s, cs.dq_r, cs.ddq_r, cs.phi
     gain = 0.0
     for k in range(N_PHI):
         gain += cs.theta_hat[k] * phi[k]
@@ -233,18 +239,8 @@ def aitsmc(c, cs, q, dq, q_d, dq_d, ddq_d, u) -> None:
 
 @kernel
 def itsm(c, cs, nominal, q, dq, q_d, dq_d, ddq_d, u) -> None:
-    e = np.empty(N_JOINTS)
-    de = np.empty(N_JOINTS)
-    for j in range(N_JOINTS):
-        e[j] = q_d[j] - q[j]
-        de[j] = dq_d[j] - dq[j]
-    s = cs.s
-    dq_r = np.empty(N_JOINTS)
-    ddq_r = np.empty(N_JOINTS)
-    surface(c, cs, e, de, dq, ddq_d, s, dq_r, ddq_r)
-    norm_s = norm2(s[0], s[1])
-    phi = np.empty(N_PHI)
-    regressor(norm_s, dq_r, ddq_r, phi)
+    norm_s = _surface_and_regressor(c, cs, q, dq, q_d, dq_d, ddq_d)
+    s, dq_r, ddq_r, phi = cs.s, cs.dq_r, cs.ddq_r, cs.phi
     gain = 0.0
     for k in range(N_PHI):
         gain += c.theta[k] * phi[k]
@@ -273,12 +269,12 @@ def control(c, cs, nominal, q, dq, q_d, dq_d, ddq_d, u) -> None:
         u[0] = c.kp[0] * (q_d[0] - q[0]) + c.kd[0] * (dq_d[0] - dq[0]) + g1
         u[1] = c.kp[1] * (q_d[1] - q[1]) + c.kd[1] * (dq_d[1] - dq[1]) + g2
     elif c.kind == COMPUTED_TORQUE:
-        ddq_cmd = np.empty(N_JOINTS)
+        ddq_cmd = cs.ddq_cmd
         for j in range(N_JOINTS):
             ddq_cmd[j] = ddq_d[j] + c.kd[j] * (dq_d[j] - dq[j]) + c.kp[j] * (q_d[j] - q[j])
         dynamics.inverse_dynamics(nominal, q, dq, ddq_cmd, u)
     else:  # SMC
-        ddq_cmd = np.empty(N_JOINTS)
+        ddq_cmd = cs.ddq_cmd
         for j in range(N_JOINTS):
             de = dq_d[j] - dq[j]
             cs.s[j] = de + c.lam[j] * (q_d[j] - q[j])

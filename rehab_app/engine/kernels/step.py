@@ -85,6 +85,10 @@ ARM_STATE = struct(
     ("u_applied", "f8", J),  # after the actuators' saturation
     ("tau_hum", "f8", J),
     ("tau_ext", "f8", J),
+    ("e", "f8", J),  # measured tracking error of the step (the supervisor's)
+    ("q", "f8", J),  # true state at the start of the step (the patient model's)
+    ("dq", "f8", J),
+    ("tau", "f8", J),  # torque held over the step
     ("human", human.HUMAN_STATE),
     ("controller", controllers.CONTROLLER_STATE),
     ("supervisor", safety.SUPERVISOR_STATE),
@@ -199,7 +203,7 @@ def control(arm, st, t: float) -> None:
     _reference_now(arm, st, t)
     stop = st.safe_stop
     if not stop.active:
-        e = np.empty(N_JOINTS)
+        e = st.e
         for j in range(N_JOINTS):
             e[j] = st.q_d[j] - st.q_m[j]
         controllers.control(arm.controller, st.controller, arm.nominal, st.q_m, st.dq_m,
@@ -232,8 +236,7 @@ def control(arm, st, t: float) -> None:
 def _simulate(arm, st, x: np.ndarray, i: int, t: float) -> None:
     """The plant's side of the step: saturation, the patient's and external torques and
     the end stops (from the true state), held over the step as RK4's first stage."""
-    q = np.empty(N_JOINTS)
-    dq = np.empty(N_JOINTS)
+    q, dq, tau = st.q, st.dq, st.tau
     for j in range(N_JOINTS):
         q[j] = x[plant.Q, 2 * i + j]
         dq[j] = x[plant.DQ, 2 * i + j]
@@ -241,7 +244,6 @@ def _simulate(arm, st, x: np.ndarray, i: int, t: float) -> None:
         st.u_applied[j] = min(max(st.u_safe[j], -limit), limit)
     human.patient_torque(arm.human, st.human, t, q, dq, st.tau_hum)
     human.external_torque(arm.external, t, st.tau_ext)
-    tau = np.empty(N_JOINTS)
     for j in range(N_JOINTS):
         stop = human.end_stop_torque(q[j], dq[j], arm.plant.lower[j], arm.plant.upper[j])
         if stop != 0.0:
@@ -282,10 +284,11 @@ def _begin_arm(arm, st, x: np.ndarray, i: int, row) -> None:
 
 
 @kernel
-def _hold_frozen(x: np.ndarray, i: int) -> None:
+def _hold_frozen(st, x: np.ndarray, i: int) -> None:
     """An arm that has ended: no torque, and its state is not advanced."""
-    zero = np.zeros(N_JOINTS)
-    plant.load_step(x, i, zero)
+    for j in range(N_JOINTS):
+        st.tau[j] = 0.0
+    plant.load_step(x, i, st.tau)
 
 
 @kernel
@@ -293,7 +296,7 @@ def begin(model, data, x: np.ndarray, block: np.ndarray, r: int) -> None:
     """Start the step of every running arm; arm ``i``'s sample goes to ``block[r, i]``."""
     for i in range(model.shape[0]):
         if data[i].status >= COMPLETED or data[i].status == IDLE:
-            _hold_frozen(x, i)
+            _hold_frozen(data[i], x, i)
         else:
             _begin_arm(model[i], data[i], x, i, block[r, i])
 
@@ -361,3 +364,30 @@ def finish_and_begin(model, data, x: np.ndarray, a: np.ndarray, block: np.ndarra
     if ended == 0:
         begin(model, data, x, block, r + 1)
     return ended
+
+
+@kernel
+def open_loop_begin(model, data, x: np.ndarray, u: np.ndarray) -> None:
+    """Hold torque ``u[i]`` on each arm ``i`` over the next step, no controller
+    (saturation, patient, external torques and end stops as in a session)."""
+    for i in range(model.shape[0]):
+        arm, st = model[i], data[i]
+        for j in range(N_JOINTS):
+            st.u_safe[j] = u[i, j]
+        _simulate(arm, st, x, i, st.k * arm.dt_s)
+
+
+@kernel
+def open_loop_finish(model, data, x: np.ndarray, a: np.ndarray) -> None:
+    """Complete an open-loop step: RK4's result and the encoder."""
+    for i in range(model.shape[0]):
+        arm, st = model[i], data[i]
+        plant.rk4_finish(x, a, i)
+        if arm.plant.ideal_sensors:
+            for j in range(N_JOINTS):
+                st.q_m[j] = x[plant.Q, 2 * i + j]
+                st.dq_m[j] = x[plant.DQ, 2 * i + j]
+        else:
+            plant.encoder_update(arm.plant, x, i, st.noise[st.k % NOISE_ROWS], st.q_m,
+                                 st.dq_m, arm.dt_s)
+        st.k += 1

@@ -1,0 +1,377 @@
+"""The live session in its own process.
+
+The dashboard's process renders the page, serves websockets and may block, stall or be
+starved by the browsers; none of that may delay the 1 kHz loop. So a live session runs in
+a child process (``multiprocessing``, spawned), paced to the wall clock by the same
+:class:`rehab_app.engine.runner.SessionRunner` as a headless run:
+
+- commands (pause, resume, stop, emergency stop, gains) go down a pipe and are applied
+  between two wake-ups of the loop (within a millisecond);
+- the loop's state (status, reason, times, metrics, lag, warnings) comes back up the
+  pipe several times a second, and the sample rows through a :class:`SampleRing` in
+  shared memory that the dashboard reads without waiting for the child;
+- if the dashboard's process dies, the child notices within a tenth of a second, stops
+  the session safely (the supervisor's safe stop) and finishes its record;
+- the child runs one session and exits; :class:`LiveSessions` keeps the next one warm
+  (imported, kernels loaded) so that Start does not wait for Python to start.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import multiprocessing
+import multiprocessing.connection
+import pathlib
+import threading
+import time
+from multiprocessing import shared_memory
+from typing import Any
+
+import numpy as np
+
+from rehab_app.engine.layout import LAYOUT
+from rehab_app.engine.ring import SampleRing
+from rehab_app.engine.runner import (
+    RING_DECIMATION,
+    RING_SECONDS,
+    SessionResult,
+    Snapshot,
+    Status,
+)
+from rehab_app.errors import SessionStateError
+from rehab_app.protocols import Session, session_from_data, session_to_json_data
+from rehab_app.trajectory import repetition
+
+STATE_EVERY_S = 0.05
+"""How often the child sends its state up the pipe."""
+
+PARENT_CHECK_EVERY_S = 0.1
+"""How often the child checks that the dashboard's process is alive."""
+
+PARENT_GONE_REASON = "the dashboard's process ended: safe stop"
+
+START_TIMEOUT_S = 120.0
+"""How long a session waits for its process to be ready (the first start after an
+install compiles the kernels)."""
+
+
+def _ring_capacity(dt_s: float) -> int:
+    return int(RING_SECONDS / (dt_s * RING_DECIMATION)) * 2
+
+
+# -- the child ----------------------------------------------------------------------------------
+
+
+def _child_main(conn: multiprocessing.connection.Connection) -> None:
+    """The child process: warm up, wait for one session, run it paced, report, exit."""
+    from rehab_app.engine.runner import SessionRunner
+
+    _warm_up()
+    conn.send(("ready",))
+    try:
+        message = conn.recv()
+    except (EOFError, OSError):  # the dashboard went away before a session started
+        return
+    if message[0] != "start":
+        return
+    _, session_json, runs_dir, ring_name = message
+    session = session_from_data(json.loads(session_json))
+    shm = shared_memory.SharedMemory(name=ring_name)
+    try:
+        capacity = _ring_capacity(session.plant.dt_s)
+        size = SampleRing.size_for(capacity, LAYOUT.width)
+        ring = SampleRing(capacity, LAYOUT.width,
+                          np.ndarray((size,), dtype=np.float64, buffer=shm.buf))
+        runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False, ring=ring)
+        link = _ChildLink(conn, runner)
+        try:
+            result = runner.run(paced=True, between=link.between)
+        except BaseException as exc:  # the record says it; the dashboard is told
+            link.send_state()
+            with contextlib.suppress(OSError):
+                conn.send(("error", f"{type(exc).__name__}: {exc}", _result_of(runner)))
+            return
+        link.send_state()
+        with contextlib.suppress(OSError):
+            conn.send(("result", result))
+        del ring, runner, link
+    finally:
+        shm.close()
+
+
+def _result_of(runner) -> SessionResult | None:
+    return runner.result
+
+
+def _warm_up() -> None:
+    """Load every kernel (from the disk cache; compiled on the first run after an install)
+    by running a tenth of a second of a small session headless, recorded."""
+    import tempfile
+
+    from rehab_app.engine.runner import SessionRunner
+    from rehab_app.protocols import paper_reproduction
+
+    with tempfile.TemporaryDirectory(prefix="rehab-warm-up-") as folder:
+        SessionRunner(paper_reproduction().with_changes(duration_s=0.1), runs_dir=folder,
+                      keep_samples=False, ring=True).run()
+
+
+class _ChildLink:
+    """The child's end of the pipe, polled by the loop between two wake-ups."""
+
+    def __init__(self, conn: multiprocessing.connection.Connection, runner) -> None:
+        self.conn = conn
+        self.runner = runner
+        self.parent = multiprocessing.parent_process()
+        self._next_state = 0.0
+        self._next_parent_check = 0.0
+        self._parent_gone = False
+
+    def between(self) -> None:
+        now = time.perf_counter()
+        if now >= self._next_parent_check:
+            self._next_parent_check = now + PARENT_CHECK_EVERY_S
+            if not self._parent_gone and self.parent is not None and not self.parent.is_alive():
+                self._parent_gone = True
+                self.runner.stop(PARENT_GONE_REASON, source="watchdog")
+        try:
+            while self.conn.poll():
+                self._apply(self.conn.recv())
+        except (EOFError, OSError):  # the pipe is gone with the dashboard
+            if not self._parent_gone:
+                self._parent_gone = True
+                self.runner.stop(PARENT_GONE_REASON, source="watchdog")
+        if now >= self._next_state:
+            self._next_state = now + STATE_EVERY_S
+            self.send_state()
+
+    def _apply(self, message: tuple) -> None:
+        command, *args = message
+        runner = self.runner
+        if command == "pause":
+            runner.pause(source=args[0])
+        elif command == "resume":
+            runner.resume(source=args[0])
+        elif command == "stop":
+            runner.stop(args[0], source=args[1])
+        elif command == "estop":
+            runner.emergency_stop(args[0], source=args[1])
+        elif command == "gains":
+            runner.update_gains(args[0], source=args[1])
+
+    def send_state(self) -> None:
+        snapshot = self.runner.snapshot(window_s=0.0)
+        state = dataclasses.asdict(snapshot)
+        state.pop("samples")
+        with contextlib.suppress(OSError, EOFError):
+            self.conn.send(("state", state))
+
+
+# -- the dashboard's side ---------------------------------------------------------------------------
+
+
+class _Child:
+    """A started child process and the dashboard's end of its pipe."""
+
+    def __init__(self, context) -> None:
+        self.conn, child_conn = context.Pipe()
+        self.process = context.Process(target=_child_main, args=(child_conn,),
+                                       name="rehab-live-session", daemon=True)
+        self.process.start()
+        child_conn.close()
+        self.ready = False
+
+    def wait_ready(self, timeout: float) -> bool:
+        if not self.ready and self.conn.poll(timeout):
+            try:
+                self.ready = self.conn.recv()[0] == "ready"
+            except (EOFError, OSError):
+                return False
+        return self.ready
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.conn.close()
+        self.process.join(timeout=2.0)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(timeout=2.0)
+
+
+class LiveSession:
+    """A session running live in its own process (see the module docstring); the same
+    commands and reading as a :class:`rehab_app.engine.runner.SessionRunner`."""
+
+    def __init__(self, session: Session, runs_dir: pathlib.Path | str, child: _Child) -> None:
+        self.session = session
+        self.duration_s = session.run_duration_s
+        self._child = child
+        dt = session.plant.dt_s
+        capacity = _ring_capacity(dt)
+        size = SampleRing.size_for(capacity, LAYOUT.width)
+        self._shm = shared_memory.SharedMemory(create=True, size=size * 8)
+        buffer = np.ndarray((size,), dtype=np.float64, buffer=self._shm.buf)
+        buffer[:] = 0.0
+        self.ring = SampleRing(capacity, LAYOUT.width, buffer)
+        self._lock = threading.Lock()
+        self._state: dict[str, Any] = {
+            "status": Status.RUNNING, "reason": None, "t_s": 0.0, "protocol_t_s": 0.0,
+            "duration_s": self.duration_s, "repetition": repetition(session.protocol, 0.0),
+            "sample_count": 0, "metrics": {}, "lag_s": 0.0, "steps_per_s": 0.0,
+            "warnings": (), "run_dir": None,
+        }
+        self._result: SessionResult | None = None
+        self._done = threading.Event()
+        self._reader = threading.Thread(target=self._read, name="rehab-live-reader",
+                                        daemon=True)
+        if not child.wait_ready(START_TIMEOUT_S):
+            self._fail("the session's process did not start")
+            return
+        child.conn.send(("start", json.dumps(session_to_json_data(session)), str(runs_dir),
+                         self._shm.name))
+        self._reader.start()
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def _send(self, *message: Any) -> None:
+        if self._done.is_set():
+            return
+        with self._lock, contextlib.suppress(OSError):
+            self._child.conn.send(message)
+
+    def pause(self, source: str = "") -> None:
+        self._send("pause", source)
+
+    def resume(self, source: str = "") -> None:
+        self._send("resume", source)
+
+    def stop(self, reason: str = "stopped by the user", source: str = "") -> None:
+        self._send("stop", reason, source)
+
+    def emergency_stop(self, reason: str = "emergency stop", source: str = "") -> None:
+        self._send("estop", reason, source)
+
+    def update_gains(self, gains, source: str = "") -> None:
+        self._send("gains", gains, source)
+
+    # -- reading -----------------------------------------------------------------------------
+
+    @property
+    def status(self) -> Status:
+        return Status(self._state["status"])
+
+    @property
+    def reason(self) -> str | None:
+        return self._state["reason"]
+
+    @property
+    def result(self) -> SessionResult | None:
+        return self._result
+
+    @property
+    def run_dir(self) -> pathlib.Path | None:
+        return self._state["run_dir"]
+
+    def wait(self, timeout: float | None = None) -> SessionResult | None:
+        """Block until the session has ended (or ``timeout``) and return its result."""
+        self._done.wait(timeout)
+        return self._result
+
+    def snapshot(self, window_s: float = 10.0) -> Snapshot:
+        state = dict(self._state)
+        n = int(window_s / (self.session.plant.dt_s * RING_DECIMATION))
+        samples = self.ring.latest(n) if n > 0 else np.empty((0, LAYOUT.width))
+        state["sample_count"] = self.ring.count
+        state["status"] = Status(state["status"])
+        return Snapshot(samples=samples, **state)
+
+    def _read(self) -> None:
+        conn = self._child.conn
+        try:
+            while True:
+                kind, *payload = conn.recv()
+                if kind == "state":
+                    self._state = payload[0]
+                elif kind == "result":
+                    self._finish(payload[0])
+                    return
+                elif kind == "error":
+                    message, result = payload
+                    if result is not None:
+                        self._finish(result)
+                    else:
+                        self._fail(f"internal error in the session's process: {message}")
+                    return
+        except (EOFError, OSError):
+            code = self._child.process.exitcode
+            self._fail(f"the session's process ended unexpectedly (exit code {code})")
+
+    def _finish(self, result: SessionResult) -> None:
+        self._result = result
+        state = dict(self._state)
+        state.update(status=result.status, reason=result.reason, run_dir=result.run_dir)
+        self._state = state
+        self._close()
+
+    def _fail(self, reason: str) -> None:
+        state = dict(self._state)
+        state.update(status=Status.FAULT, reason=reason)
+        self._state = state
+        self._close()
+
+    def _close(self) -> None:
+        self._done.set()
+        self._child.close()
+        # The ring stays readable for the last plots; its memory is released on close().
+
+    def close(self) -> None:
+        """Release the shared memory (after the session has ended)."""
+        if not self._done.is_set():
+            raise SessionStateError("the live session is still running")
+        with contextlib.suppress(FileNotFoundError):
+            self._shm.close()
+            self._shm.unlink()
+
+
+class LiveSessions:
+    """Starts live sessions, keeping the next process warm (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self._context = multiprocessing.get_context("spawn")
+        self._warm: _Child | None = None
+        self._lock = threading.Lock()
+        self._last: LiveSession | None = None
+        self._closed = False
+
+    def warm(self) -> None:
+        """Start the next session's process now (it imports and loads in the background)."""
+        with self._lock:
+            if self._warm is None and not self._closed:
+                self._warm = _Child(self._context)
+
+    def start(self, session: Session, runs_dir: pathlib.Path | str) -> LiveSession:
+        """Start ``session`` live, recorded in ``runs_dir``."""
+        with self._lock:
+            if self._closed:
+                raise SessionStateError("the live sessions are closed")
+            child = self._warm if self._warm is not None else _Child(self._context)
+            self._warm = None
+        previous, self._last = self._last, None
+        if previous is not None and previous.result is not None:
+            previous.close()
+        live = LiveSession(session, runs_dir, child)
+        self._last = live
+        self.warm()
+        return live
+
+    def close(self) -> None:
+        """Stop the warm process (a running session must have been stopped first)."""
+        with self._lock:
+            self._closed = True
+            warm, self._warm = self._warm, None
+        if warm is not None:
+            warm.close()
+        if self._last is not None and self._last.result is not None:
+            self._last.close()

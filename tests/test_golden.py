@@ -1,0 +1,77 @@
+"""The compiled engine reproduces the samples of the v0.1 interpreted engine.
+
+``tests/golden`` holds every 100th sample (and the last 200) of the shipped sessions, the
+paper protocol with every controller, commands at fixed steps, a push that faults, a
+noisy encoder and a large subject, as v0.1 computed them (see its README). Each case is
+run again with the same commands at the same steps; the joint angles agree to 1e-9 rad.
+
+One case differs, and must: the paper's own adaptation law (``aitsmc-paper``) becomes
+unstable in the 1 kHz loop at about 18 s and chatters; a sampled loop that diverges
+amplifies rounding differences (operation order, FMA, libm) from 1e-16 to degrees
+within a tenth of a second. Up to 18 s it agrees to 1e-9 rad, and both engines stop it
+for the same reason within a few milliseconds.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rehab_app.engine.runner import SessionRunner
+from rehab_app.protocols import session_from_data
+from tests.conftest import REPO
+
+GOLDEN = REPO / "tests" / "golden"
+CASES = json.loads((GOLDEN / "golden.json").read_text())
+CHAOTIC = {"paper-aitsmc-paper": 18.0}
+"""Cases whose loop goes unstable: compared up to this time (s)."""
+
+ANGLE_TOL_RAD = 1e-9
+TORQUE_TOL_NM = 1e-6
+
+
+def _run(case: dict):
+    runner = SessionRunner(session_from_data(case["session"]), runs_dir=None)
+    commands = {
+        "pause": lambda: runner.pause(),
+        "resume": lambda: runner.resume(),
+        "stop": lambda: runner.stop("golden stop"),
+        "estop": lambda: runner.emergency_stop("golden emergency stop"),
+    }
+    for step, command in case["commands"]:
+        runner.call_at(step, commands[command])
+    return runner.run()
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_the_compiled_engine_reproduces_the_v01_samples(name):
+    case = CASES[name]
+    result = _run(case)
+    golden = np.load(GOLDEN / f"{name}.npz")
+    columns = [str(c) for c in golden["columns"]]
+    assert result.status.value == case["status"]
+    assert result.reason == case["reason"]
+    ours = np.column_stack([result.samples[c] for c in columns])
+    rows = golden["rows"]
+    until = CHAOTIC.get(name)
+    if until is None:
+        assert result.metrics["steps"] == case["steps"]
+        keep = np.ones(len(rows), dtype=bool)
+    else:
+        assert abs(result.metrics["stopped_at_s"] - case["metrics"]["stopped_at_s"]) < 0.1
+        keep = golden["samples"][:, columns.index("t")] <= until
+        rows = rows[keep]
+    theirs = golden["samples"][keep]
+    ours = ours[rows]
+    angles = [columns.index(f"{p}_{j}") for p in ("q", "q_d") for j in ("shoulder", "elbow")]
+    torques = [columns.index(f"u_{j}") for j in ("shoulder", "elbow")]
+    np.testing.assert_allclose(ours[:, angles], theirs[:, angles], rtol=0, atol=ANGLE_TOL_RAD)
+    np.testing.assert_allclose(ours[:, torques], theirs[:, torques], rtol=0, atol=TORQUE_TOL_NM)
+    np.testing.assert_array_equal(ours[:, columns.index("mode")],
+                                  theirs[:, columns.index("mode")])
+    if until is None:
+        for key in ("rmse_deg", "peak_torque_nm", "energy_j"):
+            np.testing.assert_allclose(result.metrics[key], case["metrics"][key],
+                                       rtol=1e-5, atol=2e-6)

@@ -1,0 +1,308 @@
+"""The runner: one loop for a session or a batch, commands in, samples out, records."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from rehab_app.controllers import AitsmcGains, PdGravityGains
+from rehab_app.engine.layout import LAYOUT
+from rehab_app.engine.ring import SampleRing
+from rehab_app.engine.runner import Runner, SessionRunner, Status, run_session
+from rehab_app.errors import InvalidInputError, SessionStateError
+from rehab_app.population import subjects
+from rehab_app.recording import load_samples, read_run
+from rehab_app.safety import SafetyConfig
+from rehab_app.timing import Pacer
+from tests.conftest import short_session
+
+RELAXED_LAG = SafetyConfig(lag_warning_s=5.0, lag_fault_s=60.0)
+"""Live tests that are not about timing must not fail on a busy machine."""
+
+
+def test_headless_run_completes_and_returns_arrays_and_metrics(short):
+    result = run_session(short, runs_dir=None)
+    assert result.status == Status.COMPLETED and result.reason is None
+    assert len(result.t) == 3000
+    np.testing.assert_allclose(np.diff(result.t), 0.001, atol=1e-12)
+    assert result.joint("q").shape == (3000, 2)
+    m = result.metrics
+    assert m["steps"] == 3000 and m["duration_s"] == pytest.approx(3.0)
+    assert m["wall_time_s"] > 0 and m["realtime_factor"] == pytest.approx(
+        3.0 / m["wall_time_s"], rel=1e-2)
+    assert max(m["max_abs_error_deg"]) < 2.0
+    assert result.run_dir is None
+
+
+def test_run_folder_has_the_three_files_with_the_required_fields(tmp_path, short):
+    result = run_session(short, runs_dir=tmp_path)
+    run = result.run_dir
+    assert run.parent == tmp_path and run.name.endswith("-short")
+    session = json.loads((run / "session.json").read_text())
+    assert session["session"]["name"] == "short"
+    assert session["seed"] == 0 and session["software"]["numba"]
+    assert session["columns"] == list(LAYOUT.columns)
+    assert session["units"]["q_elbow"] == "rad" and session["units"]["u_shoulder"] == "N·m"
+    metrics = json.loads((run / "metrics.json").read_text())
+    for key in ("status", "fault_reason", "duration_s", "steps", "wall_time_s",
+                "realtime_factor", "joints", "rmse_deg", "max_abs_error_deg", "peak_torque_nm",
+                "events"):
+        assert key in metrics
+    assert metrics["status"] == "completed" and metrics["fault_reason"] is None
+    assert metrics["joints"] == ["shoulder", "elbow"]
+    samples = load_samples(run)
+    assert list(samples) == list(LAYOUT.columns)
+    assert len(samples["t"]) == metrics["steps"] == 3000
+    for column in LAYOUT.columns:  # the CSV holds the values to nine digits
+        np.testing.assert_allclose(samples[column], result.samples[column], rtol=1e-8,
+                                   atol=1e-12)
+    # Metrics are those of the recorded samples.
+    e = np.degrees(samples["q_d_elbow"] - samples["q_elbow"])
+    assert metrics["rmse_deg"][1] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-5)
+    assert metrics["peak_torque_nm"][0] == pytest.approx(np.abs(samples["u_shoulder"]).max(),
+                                                          rel=1e-6)
+
+
+def test_runs_are_reproducible_from_the_seed():
+    session = short_session(condition={"kind": "resisting", "mean_interval_s": 0.5})
+    a = run_session(session, runs_dir=None)
+    b = run_session(session, runs_dir=None)
+    c = run_session(session.with_changes(seed=9), runs_dir=None)
+    np.testing.assert_array_equal(a.joint("u"), b.joint("u"))
+    assert not np.array_equal(a.joint("u"), c.joint("u"))
+
+
+def test_a_runner_starts_once(short):
+    runner = SessionRunner(short, runs_dir=None)
+    runner.run()
+    with pytest.raises(SessionStateError):
+        runner.run()
+
+
+def test_stop_brings_the_arm_to_rest_and_ends_stopped():
+    runner = SessionRunner(short_session(duration_s=10.0), runs_dir=None)
+    runner.call_at(1500, lambda: runner.stop("therapist pressed Stop", source="test"))
+    result = runner.run()
+    assert result.status == Status.STOPPED
+    assert result.reason == "therapist pressed Stop"
+    assert result.metrics["stop_reason"] == "therapist pressed Stop"
+    assert result.metrics["fault_reason"] is None
+    assert result.metrics["stopped_at_s"] == pytest.approx(1.5)
+    mode = result.samples["mode"]
+    assert mode[0] == 0 and mode[-1] == 1 and mode[1500] == 1 and mode[1499] == 0
+    assert result.metrics["duration_s"] < 5.0
+    assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
+    kinds = [(e.kind, e.source) for e in result.events]
+    assert ("stop", "test") in kinds and kinds[-1] == ("end", "")
+
+
+def test_emergency_stop_is_faster_than_stop():
+    def stop_duration(command: str):
+        runner = SessionRunner(short_session(duration_s=10.0), runs_dir=None)
+        runner.call_at(1500, getattr(runner, command))
+        result = runner.run()
+        return result.t[result.samples["mode"] == 1][0], result
+
+    t_stop, stopped = stop_duration("stop")
+    t_estop, estopped = stop_duration("emergency_stop")
+    assert estopped.status == Status.STOPPED and estopped.reason == "emergency stop"
+    decel = {}
+    for name, (t0, result) in {"stop": (t_stop, stopped), "estop": (t_estop, estopped)}.items():
+        speed = np.degrees(np.abs(result.joint("dq"))).max(axis=1)
+        after = result.t >= t0
+        decel[name] = result.t[after][np.argmax(speed[after] < 2.0)] - t0
+    assert decel["estop"] < decel["stop"]
+
+
+def test_pause_holds_the_arm_and_resume_continues_smoothly():
+    runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
+    runner.call_at(1000, runner.pause)
+    runner.call_at(2500, runner.resume)
+    result = runner.run()
+    assert result.status == Status.COMPLETED
+    t, q_d, dq_d = result.t, result.joint("q_d"), result.joint("dq_d")
+    # Protocol time stopped for a while, so the run is longer than 3 s.
+    assert t[-1] > 3.5
+    held = (t > 1.7) & (t < 2.4)
+    assert np.abs(dq_d[held]).max() < 1e-9
+    assert np.ptp(q_d[held], axis=0).max() < 1e-9
+    # The reference stays continuous through both transitions.
+    assert np.abs(np.diff(q_d, axis=0)).max() < 1e-3
+    assert np.abs(np.diff(dq_d, axis=0)).max() < 5e-3
+    assert max(result.metrics["max_abs_error_deg"]) < 2.0
+
+
+def test_the_arm_is_paused_once_protocol_time_has_stopped():
+    runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
+    seen = {}
+    runner.call_at(1000, runner.pause)
+    runner.call_at(1200, lambda: seen.setdefault("pausing", runner.status()))
+    runner.call_at(1800, lambda: seen.setdefault("paused", runner.status()))
+    runner.call_at(1900, runner.resume)
+    runner.call_at(2000, lambda: seen.setdefault("resumed", runner.status()))
+    runner.run()
+    assert seen == {"pausing": Status.RUNNING, "paused": Status.PAUSED,
+                    "resumed": Status.RUNNING}
+
+
+def test_gains_update_between_steps_reaches_the_controller(short):
+    runner = SessionRunner(short, runs_dir=None)
+    runner.call_at(100, lambda: runner.update_gains(AitsmcGains(alpha=4.0), source="test"))
+    before, after = {}, {}
+    runner.call_at(99, lambda: before.update(alpha=runner.plant.model["controller"]["alpha"][0]
+                                             .copy()))
+    runner.call_at(101, lambda: after.update(alpha=runner.plant.model["controller"]["alpha"][0]
+                                             .copy()))
+    result = runner.run()
+    np.testing.assert_array_equal(before["alpha"], [3.0, 3.0])
+    np.testing.assert_array_equal(after["alpha"], [4.0, 4.0])
+    gains = [e for e in result.events if e.kind == "gains"]
+    assert len(gains) == 1 and gains[0].t_s == pytest.approx(0.1) and '"alpha":4.0' in \
+        gains[0].detail
+    with pytest.raises(InvalidInputError, match="AitsmcGains"):
+        runner.update_gains(PdGravityGains())
+
+
+def test_a_paced_run_follows_the_wall_clock_and_its_ring_grows():
+    runner = SessionRunner(short_session(duration_s=1.5, safety=RELAXED_LAG), runs_dir=None,
+                           keep_samples=False, ring=True)
+    counts = []
+    thread = threading.Thread(target=lambda: runner.run(paced=True))
+    thread.start()
+    while thread.is_alive():
+        counts.append(runner.snapshot().sample_count)
+        thread.join(0.2)
+    result = runner.result
+    assert result is not None and result.status == Status.COMPLETED
+    assert result.metrics["wall_time_s"] >= 1.4  # paced, not as fast as possible
+    last = runner.snapshot()
+    assert last.sample_count == 150  # every 10th step of 1500
+    assert counts[0] < last.sample_count
+    assert last.samples.shape[1] == LAYOUT.width
+    assert last.status == Status.COMPLETED
+    assert "lag" in result.metrics and result.metrics["lag"]["samples"] > 100
+
+
+def test_the_same_loop_gives_the_same_numbers_paced_and_headless():
+    session = short_session(duration_s=1.0, safety=RELAXED_LAG)
+    headless = run_session(session, runs_dir=None)
+    live = SessionRunner(session, runs_dir=None).run(paced=True)
+    np.testing.assert_array_equal(headless.joint("u"), live.joint("u"))
+
+
+def test_a_batch_gives_each_arm_what_it_would_give_alone():
+    sessions = [short_session(subject=s, seed=i, condition={"kind": kind})
+                for i, (s, kind) in enumerate(zip(subjects(4, seed=1),
+                                                  ["relaxed", "spastic", "rigid", "resisting"],
+                                                  strict=True))]
+    together = Runner(sessions, keep_samples=True).run()
+    for session, result in zip(sessions, together, strict=True):
+        alone = run_session(session, runs_dir=None)
+        assert result.status == alone.status == Status.COMPLETED
+        np.testing.assert_allclose(result.joint("q"), alone.joint("q"), rtol=0, atol=1e-12)
+        assert result.metrics["rmse_deg"] == alone.metrics["rmse_deg"]
+
+
+def test_one_arms_fault_stops_that_arm_only(tmp_path):
+    calm = short_session(duration_s=3.0)
+    weak = short_session(duration_s=3.0, safety=SafetyConfig(torque_limit_nm=(40.0, 1.5),
+                                                            saturation_fault_s=10.0))
+    results = Runner([calm, weak, calm], runs_dir=tmp_path, keep_samples=True).run()
+    assert [r.status for r in results] == [Status.COMPLETED, Status.FAULT, Status.COMPLETED]
+    assert results[1].reason.startswith("tracking error ")
+    assert len(results[1].t) < len(results[0].t) == len(results[2].t) == 3000
+    for result in results:  # each arm's record has exactly its own rows
+        assert read_run(result.run_dir).metrics["steps"] == len(result.t) == len(
+            load_samples(result.run_dir)["t"])
+    np.testing.assert_array_equal(results[0].joint("q"), results[2].joint("q"))
+
+
+def test_steps_always_equal_the_recorded_rows_even_when_interrupted(tmp_path):
+    """A KeyboardInterrupt anywhere in a chunk: the record keeps every finished step."""
+    runner = SessionRunner(short_session(duration_s=5.0), runs_dir=tmp_path)
+
+    def interrupt():
+        raise KeyboardInterrupt
+
+    runner.call_at(1234, interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run()
+    info = read_run(runner.run_dir)
+    assert info.status == "stopped" and info.metrics["stop_reason"] == "interrupted (Ctrl-C)"
+    assert info.metrics["steps"] == len(load_samples(runner.run_dir)["t"]) == 1234
+
+
+def test_sample_ring_returns_the_latest_rows_in_order():
+    ring = SampleRing(capacity=8, width=2)
+    for i in range(11):
+        ring.extend(np.array([[i, -i]]))
+    rows = ring.latest(3)
+    np.testing.assert_array_equal(rows[:, 0], [8, 9, 10])
+    assert ring.latest().shape == (4, 2)  # at most half the capacity
+    assert ring.count == 11 and len(ring) == 8
+
+
+def test_sample_ring_reader_never_sees_torn_windows():
+    ring = SampleRing(capacity=1000, width=3)
+    stop = threading.Event()
+
+    def writer():
+        i = 0
+        while not stop.is_set():
+            ring.extend(np.array([[i, i, i], [i + 1, i + 1, i + 1]], dtype=float))
+            i += 2
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    try:
+        for _ in range(200):
+            rows = ring.latest(200)
+            if len(rows) > 1:
+                assert (np.diff(rows[:, 0]) == 1).all()
+                assert (rows[:, 0] == rows[:, 2]).all()
+    finally:
+        stop.set()
+        thread.join()
+
+
+def test_interrupted_runs_are_marked_incomplete(tmp_path):
+    runner = SessionRunner(short_session(duration_s=2.0), runs_dir=tmp_path)
+    seen = {}
+
+    def peek():
+        seen["status"] = read_run(runner.run_dir).status
+        seen["rows"] = len(load_samples(runner.run_dir)["t"])
+
+    runner.call_at(1200, peek)
+    runner.run()
+    assert seen["status"] == "incomplete"
+    assert 750 <= seen["rows"] <= 1200  # handed to the OS every 0.25 s of simulated time
+    assert read_run(runner.run_dir).status == "completed"
+
+
+def test_protocol_time_and_repetition_progress(short):
+    runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
+    runner.run()
+    snap = runner.snapshot()
+    assert snap.progress == 1.0 and snap.repetition == (1, 1)
+    assert math.isclose(snap.protocol_t_s, 3.0)
+
+
+def test_pacer_lag_statistics_cover_every_wake_up():
+    now = [0.0]
+    pacer = Pacer(0.001, paced=True, clock=lambda: now[0])
+    pacer.start()
+    lags_ms = [0.0] * 980 + [2.0] * 15 + [30.0] * 4 + [1500.0]
+    for k, lag_ms in enumerate(lags_ms, start=1):
+        now[0] = k * 0.001 + lag_ms / 1000
+        pacer.record_lag(k)
+    stats = pacer.lag_stats()
+    assert stats["samples"] == 1000
+    assert stats["p50_s"] <= Pacer.LAG_BIN_S
+    assert 0.002 <= stats["p99_s"] <= 0.002 + Pacer.LAG_BIN_S
+    assert stats["max_s"] == pytest.approx(1.5)
+    assert pacer.recent_max_lag_s() == pytest.approx(1.5)

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -181,8 +182,9 @@ def test_kill_9_mid_run_leaves_earlier_runs_intact_and_the_partial_run_readable(
     (earlier,) = runs.iterdir()
     earlier_files = _tree(earlier)
 
-    proc = subprocess.Popen([*cli, str(SESSIONS / "gentle-elbow.json")], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # An hour of simulated time: still running when it is killed, whatever the machine.
+    proc = subprocess.Popen([*cli, str(SESSIONS / "gentle-elbow.json"), "--duration", "3600"],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
         partial = None
@@ -204,7 +206,7 @@ def test_kill_9_mid_run_leaves_earlier_runs_intact_and_the_partial_run_readable(
     assert info.status == "incomplete" and not info.complete
     samples = load_samples(partial)
     t = samples["t"]
-    assert len(t) > 1000 and t[-1] < 61.0
+    assert len(t) > 1000 and t[-1] < 3600.0
     assert (abs(t[1:] - t[:-1] - 0.001) < 1e-9).all()  # every line up to the last is whole
     assert json.loads((partial / "session.json").read_text())["session"]["name"] == \
         "gentle-elbow"
@@ -214,7 +216,7 @@ def test_ctrl_c_on_a_headless_run_finishes_the_record_as_stopped(tmp_path):
     runs = tmp_path / "runs"
     proc = subprocess.Popen(
         [sys.executable, "-m", "rehab_app.cli", "run", str(SESSIONS / "gentle-elbow.json"),
-         "--out", str(runs), "--quiet"],
+         "--duration", "3600", "--out", str(runs), "--quiet"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     deadline = time.monotonic() + 60
@@ -229,7 +231,10 @@ def test_ctrl_c_on_a_headless_run_finishes_the_record_as_stopped(tmp_path):
     (run,) = runs.iterdir()
     info = read_run(run)
     assert info.status == "stopped" and info.metrics["stop_reason"] == "interrupted (Ctrl-C)"
-    assert len(load_samples(run)["t"]) == info.metrics["steps"]
+    samples = load_samples(run)
+    assert len(samples["t"]) == info.metrics["steps"]
+    assert samples["mode"][-1] == 1.0  # ended like Stop: through the safe stop
+    assert np.degrees(np.abs([samples["dq_shoulder"][-1], samples["dq_elbow"][-1]])).max() < 2.0
 
 
 # -- random protocol objects ----------------------------------------------------------------

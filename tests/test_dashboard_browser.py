@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from rehab_app.session import Status
+from rehab_app.engine.runner import Status
 
 from rehab_app.dashboard import Dashboard
 from tests.dashboard_helpers import (

@@ -7,7 +7,7 @@ import pytest
 import viser
 
 from rehab_app.dashboard.plots import MAX_POINTS, LivePlots, add_live_plots, decimate, set_data
-from rehab_app.recording import COLUMN, N_COLUMNS, columns_of
+from rehab_app.engine.layout import LAYOUT
 
 
 @pytest.fixture(scope="module")
@@ -25,16 +25,16 @@ def plots(server) -> LivePlots:
 
 def samples(n: int, first: int = 0, mode: float = 0.0) -> np.ndarray:
     """``n`` rows at 100 Hz from absolute row ``first``: q_d a sine, q lagging by 0.01 rad."""
-    rows = np.zeros((n, N_COLUMNS))
+    rows = np.zeros((n, LAYOUT.width))
     t = (first + np.arange(n)) * 0.01
-    rows[:, COLUMN["t"]] = t
+    rows[:, LAYOUT.index("t")] = t
     q_d = np.column_stack([np.sin(t), 0.5 * np.sin(t)])
-    rows[:, columns_of("q_d")] = q_d
-    rows[:, columns_of("q")] = q_d - 0.01
-    rows[:, columns_of("u")] = np.column_stack([10 * np.cos(t), 5 * np.cos(t)])
-    rows[:, columns_of("s")] = np.column_stack([0.1 * t, -0.1 * t])
-    rows[:, COLUMN["switching_gain"]] = 2.0
-    rows[:, COLUMN["mode"]] = mode
+    rows[:, LAYOUT.span("q_d")] = q_d
+    rows[:, LAYOUT.span("q")] = q_d - 0.01
+    rows[:, LAYOUT.span("u")] = np.column_stack([10 * np.cos(t), 5 * np.cos(t)])
+    rows[:, LAYOUT.span("s")] = np.column_stack([0.1 * t, -0.1 * t])
+    rows[:, LAYOUT.index("switching_gain")] = 2.0
+    rows[:, LAYOUT.index("mode")] = mode
     return rows
 
 
@@ -51,7 +51,7 @@ def test_decimation_picks_the_same_absolute_samples_as_the_window_slides():
     all_rows = samples(2000)
     a = decimate(all_rows[0:1000], 1000, MAX_POINTS)
     b = decimate(all_rows[37:1037], 1037, MAX_POINTS)
-    shared = np.intersect1d(a[:, COLUMN["t"]], b[:, COLUMN["t"]])
+    shared = np.intersect1d(a[:, LAYOUT.index("t")], b[:, LAYOUT.index("t")])
     assert len(shared) >= len(a) - 10, "a sliding window must not make the points jitter"
 
 
@@ -91,8 +91,8 @@ def test_no_desired_angle_and_error_during_a_safe_stop(plots):
 
 def test_controllers_without_a_sliding_variable_hide_its_plots(plots):
     rows = samples(300)
-    rows[:, columns_of("s")] = np.nan
-    rows[:, COLUMN["switching_gain"]] = np.nan
+    rows[:, LAYOUT.span("s")] = np.nan
+    rows[:, LAYOUT.index("switching_gain")] = np.nan
     plots.show(rows, 300, np.array([40.0, 25.0]))
     assert not plots.sliding.visible and not plots.gain.visible and plots.note.visible
 

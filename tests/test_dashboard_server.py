@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 import viser
-from rehab_app.session import Status
+from rehab_app.engine.runner import Status
 from viser import _messages as viser_messages
 
 from rehab_app.dashboard import Dashboard
@@ -427,9 +427,9 @@ def test_urls_are_openable():
 def test_the_engine_imports_and_runs_without_viser():
     code = (
         "import sys; sys.modules['viser'] = None\n"
-        "import rehab_app.cli, rehab_app.session, rehab_app.recording\n"
+        "import rehab_app.cli, rehab_app.engine.runner, rehab_app.recording\n"
         "from rehab_app.protocols import paper_reproduction\n"
-        "from rehab_app.session import run_session\n"
+        "from rehab_app.engine.runner import run_session\n"
         "s = paper_reproduction().with_changes(duration_s=0.2)\n"
         "print(run_session(s, runs_dir=None).status.value)\n"
     )

@@ -10,7 +10,7 @@ import threading
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from rehab_app.session import Status
+from rehab_app.engine.runner import Status
 
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
 from rehab_app.dashboard.state import BUILTIN_SESSION, DashboardState

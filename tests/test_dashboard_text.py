@@ -5,7 +5,7 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
-from rehab_app.session import Snapshot, Status
+from rehab_app.engine.runner import Snapshot, Status
 
 from rehab_app.dashboard.text import (
     RED,
@@ -17,13 +17,14 @@ from rehab_app.dashboard.text import (
     status_text,
 )
 from rehab_app.errors import Problem
-from rehab_app.recording import N_COLUMNS, RunInfo
+from rehab_app.engine.layout import LAYOUT
+from rehab_app.recording import RunInfo
 
 
 def snapshot(status: Status, reason: str | None = None, **metrics) -> Snapshot:
     return Snapshot(
         status=status, reason=reason, t_s=12.5, protocol_t_s=12.0, duration_s=31.0,
-        repetition=(2, 3), samples=np.zeros((0, N_COLUMNS)), sample_count=0,
+        repetition=(2, 3), samples=np.zeros((0, LAYOUT.width)), sample_count=0,
         metrics=metrics, lag_s=0.0004, steps_per_s=999.0, warnings=(),
         run_dir=pathlib.Path("runs/20250101-120000-paper"),
     )

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from rehab_app.errors import InvalidInputError
+from rehab_app import trajectory
 from rehab_app.protocols import (
     JointMotion,
     Protocol,
-    Reference,
     Session,
     list_sessions,
     load_session,
@@ -27,7 +27,7 @@ DT = 0.001
 
 def _sample(protocol: Protocol, dt: float = DT):
     t = np.arange(0.0, protocol.duration_s + 1.0, dt)
-    return (t, *Reference(protocol).sample(t))
+    return (t, *trajectory.sample(protocol, t))
 
 
 @pytest.mark.parametrize("hold_s", [0.0, 1.5])
@@ -78,10 +78,9 @@ def test_duration_and_repetition_counting():
         settle_s=2.0,
     )
     assert protocol.duration_s == pytest.approx(2 * 12 + 2.0)
-    ref = Reference(protocol)
-    assert ref.repetition(0.0) == (1, 2)
-    assert ref.repetition(12.5) == (2, 2)
-    assert ref.repetition(100.0) == (2, 2)
+    assert trajectory.repetition(protocol, 0.0) == (1, 2)
+    assert trajectory.repetition(protocol, 12.5) == (2, 2)
+    assert trajectory.repetition(protocol, 100.0) == (2, 2)
 
 
 def test_shipped_sessions_are_valid_and_the_paper_file_is_the_embedded_default():
@@ -246,3 +245,48 @@ def test_with_changes_validates_again(short):
     with pytest.raises(InvalidInputError):
         short.with_changes(seed=-3)
     assert isinstance(short.with_changes(duration_s=1.0), Session)
+
+
+PEAK_CASES = [
+    Protocol(elbow=JointMotion(range_deg=(5, 85), period_s=10, repetitions=3, ramp_s=2)),
+    Protocol(shoulder=JointMotion(range_deg=(0, 90), period_s=16, repetitions=3, ramp_s=3,
+                                  hold_s=1)),
+    Protocol(elbow=JointMotion(range_deg=(10, 60), period_s=2, repetitions=4, ramp_s=4,
+                               hold_s=0.5)),  # the ramps cover everything
+    Protocol(elbow=JointMotion(range_deg=(30, 120), period_s=8, repetitions=1, ramp_s=3)),
+    Protocol(shoulder=JointMotion(range_deg=(0, 40), period_s=1, repetitions=50, ramp_s=10,
+                                  hold_s=5)),
+]
+
+
+@pytest.mark.parametrize("protocol", PEAK_CASES, ids=range(len(PEAK_CASES)))
+def test_peak_speed_and_acceleration_match_a_dense_sampling_of_the_whole_protocol(protocol):
+    """The validation's peaks come from the ramps (sampled) and one cycle (closed form);
+    a 0.1 ms sampling of the whole protocol finds the same peaks."""
+    peaks = trajectory.peaks(protocol)
+    t = np.arange(0.0, protocol.duration_s, 1e-4)
+    _, dq, ddq = trajectory.sample(protocol, t)
+    np.testing.assert_allclose(peaks.speed_rad_s, np.abs(dq).max(axis=0), rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(peaks.acceleration_rad_s2, np.abs(ddq).max(axis=0), rtol=1e-4,
+                               atol=1e-9)
+
+
+def test_validating_a_long_protocol_costs_what_a_short_one_costs():
+    """1000 repetitions of a 600 s cycle (about a week) validate with the same samples as
+    one repetition: the check looks at the ramps and one cycle, never at the whole length."""
+    import tracemalloc
+
+    short = Protocol(elbow=JointMotion(range_deg=(5, 85), period_s=600, repetitions=1,
+                                       ramp_s=60))
+    long = Protocol(elbow=JointMotion(range_deg=(5, 85), period_s=600, repetitions=1000,
+                                      ramp_s=60))
+    sizes = []
+    for protocol in (short, long):
+        tracemalloc.start()
+        trajectory.peaks(protocol)
+        sizes.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    assert sizes[1] <= 1.5 * sizes[0] + 1e5
+    assert sizes[1] < 20e6  # bytes
+    np.testing.assert_allclose(trajectory.peaks(long).speed_rad_s,
+                               trajectory.peaks(short).speed_rad_s, rtol=1e-6)

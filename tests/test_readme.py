@@ -29,17 +29,21 @@ def test_the_readmes_first_command_starts_the_dashboard():
     assert first.endswith("rehab-app serve")
 
 
-def test_the_readmes_python_example_runs(tmp_path):
+def test_the_readmes_python_example_runs_and_prints_what_it_says(tmp_path):
     example = re.search(r"```python\n(.*?)```", README, flags=re.S).group(1)
+    said = [m.group(1).strip() for m in re.finditer(r"^print\(.*#(.*)$", example, flags=re.M)]
+    assert said, "the example says what its first print shows"
     example = example.replace('runs_dir="runs"', f'runs_dir="{tmp_path}"')
     proc = subprocess.run([sys.executable, "-c", example], cwd=REPO, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith("completed")
+    printed = proc.stdout.splitlines()
+    assert printed[0] == said[0]
+    assert len(printed) == 3 and all(line.startswith("completed ") for line in printed)
 
 
 def test_the_core_imports_without_viser():
-    code = ("import sys; sys.modules['viser'] = None; import rehab_app, rehab_app.session, "
+    code = ("import sys; sys.modules['viser'] = None; import rehab_app, rehab_app.engine.runner, "
             "rehab_app.cli; assert 'viser' not in {m for m in sys.modules if sys.modules[m]}")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -10,7 +10,7 @@ import shutil
 
 import numpy as np
 import pytest
-from rehab_app.session import SessionRunner, Status, run_session
+from rehab_app.engine.runner import SessionRunner, Status, run_session
 
 from rehab_app.cli import main
 from rehab_app.errors import InvalidInputError

@@ -13,7 +13,10 @@ a child process (``multiprocessing``, spawned), paced to the wall clock by the s
 - if the dashboard's process dies, the child notices within a tenth of a second, stops
   the session safely (the supervisor's safe stop) and finishes its record;
 - the child runs one session and exits; :class:`LiveSessions` keeps the next one warm
-  (imported, kernels loaded) so that Start does not wait for Python to start.
+  (imported, kernels loaded) so that Start does not wait for Python to start;
+- the child asks for real-time scheduling (:func:`request_realtime_scheduling`), so that
+  busy browsers on the same machine do not make it wait for a core; the record says
+  what it got.
 """
 
 from __future__ import annotations
@@ -23,7 +26,9 @@ import dataclasses
 import json
 import multiprocessing
 import multiprocessing.connection
+import os
 import pathlib
+import signal
 import threading
 import time
 from multiprocessing import shared_memory
@@ -65,12 +70,17 @@ def _ring_capacity(dt_s: float) -> int:
 
 
 def _child_main(conn: multiprocessing.connection.Connection) -> None:
-    """The child process: warm up, wait for one session, run it paced, report, exit."""
+    """The child process: warm up, wait for one session, run it paced, report, exit.
+
+    Ctrl-C in a terminal reaches every process of the group: the child ignores it, and
+    stops when the dashboard says so or when the dashboard is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from rehab_app.engine.runner import SessionRunner
 
     _warm_up()
-    conn.send(("ready",))
+    scheduling = request_realtime_scheduling()
     try:
+        conn.send(("ready", scheduling))
         message = conn.recv()
     except (EOFError, OSError):  # the dashboard went away before a session started
         return
@@ -84,7 +94,8 @@ def _child_main(conn: multiprocessing.connection.Connection) -> None:
         size = SampleRing.size_for(capacity, LAYOUT.width)
         ring = SampleRing(capacity, LAYOUT.width,
                           np.ndarray((size,), dtype=np.float64, buffer=shm.buf))
-        runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False, ring=ring)
+        runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False, ring=ring,
+                               record_info={"scheduling": scheduling})
         link = _ChildLink(conn, runner)
         try:
             result = runner.run(paced=True, between=link.between)
@@ -99,6 +110,39 @@ def _child_main(conn: multiprocessing.connection.Connection) -> None:
         del ring, runner, link
     finally:
         shm.close()
+
+
+REALTIME_PRIORITY = 10
+"""``SCHED_FIFO`` priority the live loop asks for (1–99; modest: above every ordinary
+process, below the kernel's own real-time threads)."""
+
+NICE_FALLBACK = -10
+
+
+def request_realtime_scheduling() -> str:
+    """Ask the operating system to run this process before ordinary ones, and say what
+    it got.
+
+    The loop sleeps most of each millisecond; what delays it is waiting for a core while
+    other processes (browsers rendering the page in software, above all) use them all.
+    ``SCHED_FIFO`` removes that wait where the OS allows it (root, ``CAP_SYS_NICE``, or an
+    ``rtprio`` limit); Linux still keeps 5 % of every second for ordinary processes
+    (``sched_rt_runtime_us``), so a loop that could not keep up would not lock the
+    machine. Otherwise a raised priority (nice −10) if allowed, else the normal one.
+    ``REHAB_APP_REALTIME=0`` in the environment asks for nothing.
+    """
+    if os.environ.get("REHAB_APP_REALTIME", "1") == "0":
+        return "normal (REHAB_APP_REALTIME=0)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+        return f"real-time (SCHED_FIFO, priority {REALTIME_PRIORITY})"
+    except (AttributeError, PermissionError, OSError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, NICE_FALLBACK)
+        return f"raised priority (nice {NICE_FALLBACK}; real-time scheduling not permitted)"
+    except (AttributeError, PermissionError, OSError):
+        return "normal (raising the priority is not permitted)"
 
 
 def _result_of(runner) -> SessionResult | None:
@@ -182,13 +226,16 @@ class _Child:
         self.process.start()
         child_conn.close()
         self.ready = False
+        self.scheduling = ""
 
     def wait_ready(self, timeout: float) -> bool:
         if not self.ready and self.conn.poll(timeout):
             try:
-                self.ready = self.conn.recv()[0] == "ready"
+                message = self.conn.recv()
             except (EOFError, OSError):
                 return False
+            self.ready = message[0] == "ready"
+            self.scheduling = message[1]
         return self.ready
 
     def close(self) -> None:
@@ -226,9 +273,12 @@ class LiveSession:
         self._done = threading.Event()
         self._reader = threading.Thread(target=self._read, name="rehab-live-reader",
                                         daemon=True)
+        self.scheduling = ""
         if not child.wait_ready(START_TIMEOUT_S):
             self._fail("the session's process did not start")
             return
+        self.scheduling = child.scheduling
+        """How the operating system schedules the loop's process (real-time or not)."""
         child.conn.send(("start", json.dumps(session_to_json_data(session)), str(runs_dir),
                          self._shm.name))
         self._reader.start()

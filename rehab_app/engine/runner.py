@@ -209,6 +209,7 @@ class Runner:
         plant: Replace the simulated arms (a real device would plug in here).
         arms: The arms to use (built from the sessions' subjects if not given).
         ring: Keep a live ring of arm 0's samples (for :meth:`snapshot`).
+        record_info: More fields for every arm's ``metrics.json`` (how it was run).
     """
 
     def __init__(
@@ -219,6 +220,7 @@ class Runner:
         plant: Plant | None = None,
         arms: Sequence[Arm] | None = None,
         ring: SampleRing | bool = False,
+        record_info: dict[str, Any] | None = None,
     ) -> None:
         for session in sessions:
             check_session(session)
@@ -233,6 +235,7 @@ class Runner:
         if ring is True:
             ring = SampleRing(int(RING_SECONDS / (self.dt_s * RING_DECIMATION)) * 2, LAYOUT.width)
         self.ring: SampleRing | None = ring if isinstance(ring, SampleRing) else None
+        self.record_info = dict(record_info or {})
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         self._hooks: list[tuple[int, Callable[[], None]]] = []
         self._lock = threading.Lock()
@@ -546,6 +549,7 @@ class Runner:
                                        first_cycle_s(session)))
         if self.pacer.paced:
             metrics["lag"] = self.pacer.lag_stats()
+        metrics.update(self.record_info)
         return metrics
 
     # -- reading (any thread) -----------------------------------------------------------------
@@ -585,9 +589,10 @@ class SessionRunner(Runner):
 
     def __init__(self, session: Session, runs_dir: pathlib.Path | str | None = "runs",
                  keep_samples: bool = True, plant: Plant | None = None,
-                 arm: Arm | None = None, ring: SampleRing | bool = False) -> None:
+                 arm: Arm | None = None, ring: SampleRing | bool = False,
+                 record_info: dict[str, Any] | None = None) -> None:
         super().__init__([session], runs_dir=runs_dir, keep_samples=keep_samples, plant=plant,
-                         arms=None if arm is None else [arm], ring=ring)
+                         arms=None if arm is None else [arm], ring=ring, record_info=record_info)
         self.session = session
         self.duration_s = session.run_duration_s
 

@@ -130,6 +130,7 @@ class Dashboard:
     ) -> None:
         check_bindable(host, port)
         self.state = DashboardState(sessions_dir, runs_dir, session)
+        self.state.warm()
         self.host = host
         self.server = viser.ViserServer(host=host, port=port, label="rehab_app", verbose=False)
         # Any client may ask viser to open a public share tunnel (through an outside

@@ -119,7 +119,6 @@ class DashboardState:
         self._validated_revision = -1
         self._runner: LiveSession | None = None
         self._live = LiveSessions()
-        self._live.warm()
         self._started_by: int | None = None
         self._choices: dict[str, SessionChoice] = {}
         self.invalid_files: tuple[str, ...] = ()
@@ -480,6 +479,10 @@ class DashboardState:
         runner = self._runner
         session = runner.session if runner is not None else paper_reproduction()
         return torque_limits(session.safety, DEFAULT_EXOSKELETON_EFFORT)
+
+    def warm(self) -> None:
+        """Start the next live session's process now, so that Start does not wait for it."""
+        self._live.warm()
 
     def close(self, reason: str, wait_s: float) -> None:
         """Stop the live session (its record is finished) and the warm process."""

@@ -86,8 +86,8 @@ def test_first_steps_of_the_paper_law_match_hand_computed_values():
     np.testing.assert_allclose(ctl.state["int_e"], [DT * _hand(x, b) for x in e], rtol=1e-12)
 
     # Second step, same measurement: u = M̂q̈_r + Ĉq̇_r + Ĥ + θ̂ᵀφ s/(‖s‖ + ε).
-    M_hat, C_hat, H_hat, theta = ctl.state["M_hat"].copy(), ctl.state["C_hat"].copy(), ctl.state["H_hat"].copy(), \
-        ctl.state["theta_hat"].copy()
+    M_hat, C_hat, H_hat, theta = (ctl.state[name].copy()
+                                  for name in ("M_hat", "C_hat", "H_hat", "theta_hat"))
     s2 = [de[i] + 3.0 * ctl.state["int_de"][i] + 1.0 * ctl.state["int_e"][i] + eta[i]
           for i in range(2)]
     dq_r2 = [s2[i] + dq[i] for i in range(2)]

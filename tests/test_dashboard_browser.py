@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from rehab_app.engine.runner import Status
 
 from rehab_app.dashboard import Dashboard
+from rehab_app.engine.runner import Status
 from tests.dashboard_helpers import (
     ARTIFACTS,
     CHROMIUM,

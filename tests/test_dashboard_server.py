@@ -12,11 +12,11 @@ from typing import Any
 
 import pytest
 import viser
-from rehab_app.engine.runner import Status
 from viser import _messages as viser_messages
 
 from rehab_app.dashboard import Dashboard
 from rehab_app.dashboard.server import check_bindable, is_loopback, url_of
+from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
 from rehab_app.protocols import load_session, session_from_data
 from rehab_app.recording import read_run

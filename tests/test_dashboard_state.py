@@ -10,10 +10,10 @@ import threading
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from rehab_app.engine.runner import Status
 
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
 from rehab_app.dashboard.state import BUILTIN_SESSION, DashboardState
+from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError
 from rehab_app.files import MAX_JSON_BYTES
 from rehab_app.protocols import (

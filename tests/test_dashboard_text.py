@@ -5,7 +5,6 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
-from rehab_app.engine.runner import Snapshot, Status
 
 from rehab_app.dashboard.text import (
     RED,
@@ -16,8 +15,9 @@ from rehab_app.dashboard.text import (
     run_summary,
     status_text,
 )
-from rehab_app.errors import Problem
 from rehab_app.engine.layout import LAYOUT
+from rehab_app.engine.runner import Snapshot, Status
+from rehab_app.errors import Problem
 from rehab_app.recording import RunInfo
 
 

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from rehab_app.errors import InvalidInputError
 from rehab_app import trajectory
+from rehab_app.errors import InvalidInputError
 from rehab_app.protocols import (
     JointMotion,
     Protocol,

@@ -103,16 +103,17 @@ def mujoco_trajectory(arm: Arm, torques: np.ndarray, dt: float = 1e-3) -> np.nda
     out = []
     for tau in torques:
         v = data.qvel.copy()
-        data.qfrc_applied[:] = [tau[i] - j.coulomb_nm * math.tanh(v[i] / exo.coulomb_smoothing_rad_s)
+        v_s = exo.coulomb_smoothing_rad_s
+        data.qfrc_applied[:] = [tau[i] - j.coulomb_nm * math.tanh(v[i] / v_s)
                                 for i, j in enumerate(exo.joints)]
         mj.mj_step(model, data)
         out.append(np.concatenate([data.qpos, data.qvel]))
     return np.array(out)
 
 
-def without_coulomb_friction(subject: Subject = Subject()) -> Arm:
+def without_coulomb_friction() -> Arm:
     exo = DEFAULT_EXOSKELETON
-    return Arm(subject, dataclasses.replace(
+    return Arm(Subject(), dataclasses.replace(
         exo, shoulder=dataclasses.replace(exo.shoulder, coulomb_nm=0.0),
         elbow=dataclasses.replace(exo.elbow, coulomb_nm=0.0)))
 

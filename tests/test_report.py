@@ -10,9 +10,9 @@ import shutil
 
 import numpy as np
 import pytest
-from rehab_app.engine.runner import SessionRunner, Status, run_session
 
 from rehab_app.cli import main
+from rehab_app.engine.runner import SessionRunner, Status, run_session
 from rehab_app.errors import InvalidInputError
 from rehab_app.human import Pulse
 from rehab_app.plant import PlantOptions

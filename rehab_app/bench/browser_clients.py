@@ -4,55 +4,18 @@
 (``/usr/bin/chromium``, driven by Playwright) on the dashboard's page, waits until each has
 drawn the 3D view, prints ``connected N`` and keeps them rendering until its standard input
 is closed; then it prints one JSON line. Each tab renders WebGL in software, as a
-machine without a graphics card does.
+machine without a graphics card does. :class:`rehab_app.bench.live.ClientProcess` runs it.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
-import threading
-from typing import Any
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update",
                  "--disable-sync"]
-
-
-class BrowserProcess:
-    """``n`` Chromium tabs on ``url`` in a child process (see the module docstring)."""
-
-    def __init__(self, url: str, n: int) -> None:
-        self.n = n
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rehab_app.bench.browser_clients", url, str(n)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-        )
-
-    def wait_connected(self, timeout_s: float) -> str | None:
-        assert self.proc.stdout is not None
-        result: list[str] = []
-        reader = threading.Thread(target=lambda: result.append(self.proc.stdout.readline()),
-                                  daemon=True)
-        reader.start()
-        reader.join(timeout_s)
-        line = result[0].strip() if result else ""
-        return None if line == f"connected {self.n}" else f"tabs did not open: {line or 'timeout'}"
-
-    def finish(self) -> dict[str, Any]:
-        try:
-            out, _ = self.proc.communicate(input="", timeout=30.0)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, _ = self.proc.communicate()
-        for line in reversed(out.strip().splitlines()):
-            try:
-                return json.loads(line)
-            except json.JSONDecodeError:
-                continue
-        return {"error": f"no report from the tabs (exit code {self.proc.returncode})"}
 
 
 def main(url: str, n: int) -> None:

@@ -108,12 +108,15 @@ def open_server(session: Session, folder: pathlib.Path) -> LiveServer:
 
 
 class ClientProcess:
-    """``n`` raw websocket clients in a child process (:mod:`rehab_app.bench.ws_clients`)."""
+    """``n`` clients in a child process: raw websocket clients
+    (:mod:`rehab_app.bench.ws_clients`, the default) or Chromium tabs
+    (:mod:`rehab_app.bench.browser_clients`). The child prints ``connected N`` once they
+    are, reads them until its input is closed, then prints a JSON report."""
 
-    def __init__(self, url: str, n: int) -> None:
+    def __init__(self, url: str, n: int, module: str = "rehab_app.bench.ws_clients") -> None:
         self.n = n
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rehab_app.bench.ws_clients", url, str(n)],
+            [sys.executable, "-m", module, url, str(n)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
         )
 
@@ -201,9 +204,8 @@ def measure_one(
             if n_clients:
                 clients = ClientProcess(server.url, n_clients)
             elif browsers:
-                from rehab_app.bench.browser_clients import BrowserProcess
-
-                clients = BrowserProcess(server.url.replace("ws://", "http://"), browsers)
+                clients = ClientProcess(server.url.replace("ws://", "http://"), browsers,
+                                        module="rehab_app.bench.browser_clients")
             if clients is not None:
                 result.error = clients.wait_connected(CONNECT_TIMEOUT_S * max(browsers, 1))
                 deadline = time.monotonic() + CONNECT_TIMEOUT_S
@@ -280,7 +282,8 @@ def live_markdown(results: list[LiveResult]) -> str:
     if not results:
         return "## Live loop\n\nNot measured."
     servers = sorted({r.server for r in results})
-    rows = [[f"{r.browsers} tabs" if r.browsers else r.clients, f"{r.p50_ms:.3f}", f"{r.p99_ms:.3f}", f"{r.max_ms:.2f}",
+    rows = [[f"{r.browsers} tabs" if r.browsers else r.clients, f"{r.p50_ms:.3f}",
+             f"{r.p99_ms:.3f}", f"{r.max_ms:.2f}",
              f"{r.sampled_p99_ms:.3f}", f"{r.drift_ms_per_min:+.4f}", f"{r.measured_s:.0f}",
              r.wakeups,
              ", ".join(f"{k:g}" for k in r.kib_per_s_per_client) or "–",

@@ -75,7 +75,7 @@ def say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-# -- headless -----------------------------------------------------------------------------------
+# -- headless --------------------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,7 +161,7 @@ def measure_headless(session: Session, repeats: int, tmp: pathlib.Path) -> dict[
     return out
 
 
-# -- population and first run (as commands) --------------------------------------------------------
+# -- population and first run (as commands) --------------------------------------------------
 
 
 def _command(args: list[str], cache: pathlib.Path | None = None) -> tuple[float, str]:
@@ -205,7 +205,7 @@ def measure_first_run(tmp: pathlib.Path) -> dict[str, float]:
     return {"cold_s": cold, "warm_s": warm, "compile_s": cold - warm}
 
 
-# -- the command ------------------------------------------------------------------------------------
+# -- the command -----------------------------------------------------------------------------
 
 
 def bench_speed(duration_s: float = 60.0, repeats: int = 3, live_seconds: float = 60.0,
@@ -271,7 +271,8 @@ def make_targets(headless: dict[str, Any], population: dict[str, Any],
     if first is not None:
         targets.append(Target(
             "first run after an install (empty kernel cache)",
-            f"+{first['compile_s']:.1f} s ({first['cold_s']:.1f} s against {first['warm_s']:.1f} s)",
+            f"+{first['compile_s']:.1f} s ({first['cold_s']:.1f} s against "
+            f"{first['warm_s']:.1f} s)",
             f"< {FIRST_RUN_TARGET_S:g} s", first["compile_s"] < FIRST_RUN_TARGET_S,
             "rehab-app run of 1 s, cold then warm",
         ))

@@ -66,7 +66,7 @@ def _ring_capacity(dt_s: float) -> int:
     return int(RING_SECONDS / (dt_s * RING_DECIMATION)) * 2
 
 
-# -- the child ----------------------------------------------------------------------------------
+# -- the child -------------------------------------------------------------------------------
 
 
 def _child_main(conn: multiprocessing.connection.Connection) -> None:
@@ -213,7 +213,7 @@ class _ChildLink:
             self.conn.send(("state", state))
 
 
-# -- the dashboard's side ---------------------------------------------------------------------------
+# -- the dashboard's side --------------------------------------------------------------------
 
 
 class _Child:
@@ -283,7 +283,7 @@ class LiveSession:
                          self._shm.name))
         self._reader.start()
 
-    # -- commands ----------------------------------------------------------------------------
+    # -- commands -----------------------------------------------------------------------------
 
     def _send(self, *message: Any) -> None:
         if self._done.is_set():
@@ -306,7 +306,7 @@ class LiveSession:
     def update_gains(self, gains, source: str = "") -> None:
         self._send("gains", gains, source)
 
-    # -- reading -----------------------------------------------------------------------------
+    # -- reading ------------------------------------------------------------------------------
 
     @property
     def status(self) -> Status:

@@ -70,7 +70,7 @@ def load_step(x: np.ndarray, i: int, tau) -> None:
         x[TAU, c] = tau[j]
         x[Q_IN, c] = x[Q, c]
         x[V_IN, c] = v
-        x[TAU_IN, c] = tau[j] - x[VISCOUS, c] * v - x[COULOMB, c] * math.tanh(v * x[INV_VS, c])
+        x[TAU_IN, c] = tau[j] - friction(x, c, v)
 
 
 @kernel
@@ -98,7 +98,7 @@ def rk4_stage(x: np.ndarray, a: np.ndarray, stage: int) -> None:
             v = x[DQ, c] + h * a[c]
             x[Q_IN, c] = x[Q, c] + h * x[V3, c]
         x[V_IN, c] = v
-        x[TAU_IN, c] = x[TAU, c] - x[VISCOUS, c] * v - x[COULOMB, c] * math.tanh(v * x[INV_VS, c])
+        x[TAU_IN, c] = x[TAU, c] - friction(x, c, v)
 
 
 @kernel

@@ -32,7 +32,7 @@ from rehab_app.engine.kernels import (
     reference,
     safety,
 )
-from rehab_app.engine.kernels.maths import N_JOINTS
+from rehab_app.engine.kernels.maths import N_JOINTS, smoothstep5
 
 J = (N_JOINTS,)
 
@@ -182,8 +182,8 @@ def _reference_now(arm, st, t: float) -> None:
     rho = st.rate
     rho_dot = 0.0
     if st.rate_from != st.rate_to:
-        x = min(max((t - st.rate_t0) / PAUSE_RAMP_S, 0.0), 1.0)
-        rho_dot = (st.rate_to - st.rate_from) * (30.0 * x * x * (1.0 - x) ** 2) / PAUSE_RAMP_S
+        _, ds, _ = smoothstep5((t - st.rate_t0) / PAUSE_RAMP_S)
+        rho_dot = (st.rate_to - st.rate_from) * ds / PAUSE_RAMP_S
     for j in range(N_JOINTS):
         q, dq, ddq = reference.joint_reference(arm.reference, j, tau)
         st.q_d[j] = q
@@ -318,7 +318,7 @@ def _advance_protocol_time(arm, st) -> None:
         if st.rate == 0.0 and not st.safe_stop.active:
             st.status = PAUSED
     else:
-        s = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)  # quintic smoothstep
+        s, _, _ = smoothstep5(x)
         st.rate = st.rate_from + (st.rate_to - st.rate_from) * s
     st.tau_steps += st.rate
 

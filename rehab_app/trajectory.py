@@ -10,6 +10,7 @@ are those of the smooth start, one cycle and the smooth end.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -71,8 +72,10 @@ def cycle_peaks(a_rad: float, b_rad: float, period_s: float, hold_s: float):
     return 2.0 * delta / half, 2.0 * math.pi * delta / (half * half)
 
 
+@functools.lru_cache(maxsize=256)
 def peaks(protocol: Protocol) -> Peaks:
-    """The peak speed and acceleration of each joint over the whole protocol.
+    """The peak speed and acceleration of each joint over the whole protocol (cached:
+    protocols are immutable, and a sweep checks the same one for every run).
 
     Between the smooth start and end the reference is the cycle itself, whose peaks are
     exact (:func:`cycle_peaks`); the start and end (at most ``ramp_s`` each) are sampled.

@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import json
 import multiprocessing
 import multiprocessing.connection
 import os
 import pathlib
 import signal
+import sys
 import threading
 import time
 from multiprocessing import shared_memory
@@ -97,13 +99,21 @@ def _child_main(conn: multiprocessing.connection.Connection) -> None:
         runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False, ring=ring,
                                record_info={"scheduling": scheduling})
         link = _ChildLink(conn, runner)
+        # Everything allocated so far (the libraries, the kernels) is kept for good: a
+        # full collection during the session then never walks it (tens of milliseconds).
+        gc.collect()
+        gc.freeze()
+        sys.setswitchinterval(0.0005)  # the reporter thread hands the interpreter back fast
+        link.start()
         try:
             result = runner.run(paced=True, between=link.between)
         except BaseException as exc:  # the record says it; the dashboard is told
+            link.stop()
             link.send_state()
             with contextlib.suppress(OSError):
                 conn.send(("error", f"{type(exc).__name__}: {exc}", _result_of(runner)))
             return
+        link.stop()
         link.send_state()
         with contextlib.suppress(OSError):
             conn.send(("result", result))
@@ -151,45 +161,65 @@ def _result_of(runner) -> SessionResult | None:
 
 def _warm_up() -> None:
     """Load every kernel (from the disk cache; compiled on the first run after an install)
-    by running a tenth of a second of a small session headless, recorded."""
+    by running a small session headless, recorded, for longer than one chunk of steps (so
+    that every entry point of the step has been called once)."""
     import tempfile
 
     from rehab_app.engine.runner import SessionRunner
     from rehab_app.protocols import paper_reproduction
 
     with tempfile.TemporaryDirectory(prefix="rehab-warm-up-") as folder:
-        SessionRunner(paper_reproduction().with_changes(duration_s=0.1), runs_dir=folder,
+        SessionRunner(paper_reproduction().with_changes(duration_s=0.6), runs_dir=folder,
                       keep_samples=False, ring=True).run()
 
 
 class _ChildLink:
-    """The child's end of the pipe, polled by the loop between two wake-ups."""
+    """The child's end of the pipe.
+
+    The loop calls :meth:`between` after every chunk: it only polls for commands, which
+    never waits. The state goes up the pipe from a reporter thread: when the dashboard
+    reads late and the pipe is full, only that thread waits, never the loop. The reporter
+    also watches the dashboard's process.
+    """
 
     def __init__(self, conn: multiprocessing.connection.Connection, runner) -> None:
         self.conn = conn
         self.runner = runner
         self.parent = multiprocessing.parent_process()
-        self._next_state = 0.0
-        self._next_parent_check = 0.0
-        self._parent_gone = False
+        self._parent_gone = threading.Event()
+        self._done = threading.Event()
+        self._reporter = threading.Thread(target=self._report, name="rehab-live-reporter",
+                                          daemon=True)
+
+    def start(self) -> None:
+        self._reporter.start()
+
+    def stop(self) -> None:
+        self._done.set()
+        self._reporter.join(timeout=5.0)
 
     def between(self) -> None:
-        now = time.perf_counter()
-        if now >= self._next_parent_check:
-            self._next_parent_check = now + PARENT_CHECK_EVERY_S
-            if not self._parent_gone and self.parent is not None and not self.parent.is_alive():
-                self._parent_gone = True
-                self.runner.stop(PARENT_GONE_REASON, source="watchdog")
         try:
             while self.conn.poll():
                 self._apply(self.conn.recv())
         except (EOFError, OSError):  # the pipe is gone with the dashboard
-            if not self._parent_gone:
-                self._parent_gone = True
-                self.runner.stop(PARENT_GONE_REASON, source="watchdog")
-        if now >= self._next_state:
-            self._next_state = now + STATE_EVERY_S
-            self.send_state()
+            self._lost_parent()
+
+    def _lost_parent(self) -> None:
+        if not self._parent_gone.is_set():
+            self._parent_gone.set()
+            self.runner.stop(PARENT_GONE_REASON, source="watchdog")
+
+    def _report(self) -> None:
+        next_check = 0.0
+        while not self._done.wait(STATE_EVERY_S):
+            now = time.perf_counter()
+            if now >= next_check:
+                next_check = now + PARENT_CHECK_EVERY_S
+                if self.parent is not None and not self.parent.is_alive():
+                    self._lost_parent()
+            if not self._parent_gone.is_set():
+                self.send_state()
 
     def _apply(self, message: tuple) -> None:
         command, *args = message

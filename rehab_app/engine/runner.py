@@ -373,7 +373,7 @@ class Runner:
                 self._notice()
             if between is not None:
                 between()
-            if self.pacer.paced:
+            if self.pacer.paced and self._any_running():  # after the end, lag means nothing
                 self._check_lag()
                 self.pacer.sleep(self._k)
             if progress is not None and self._k * dt - last_progress >= 1.0:

@@ -99,15 +99,17 @@ def run_batch(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
 
 def batches(runs: Sequence[SweepRun], workers: int,
             max_batch: int = MAX_BATCH) -> list[list[SweepRun]]:
-    """Runs grouped by length, cut into batches: about two per worker (so that the last
-    ones balance the load), at most ``max_batch`` arms each; the longest first."""
+    """Runs grouped by length, cut into batches, the longest first: as few batches as
+    keep every worker busy (the Python around each step is shared by more arms in a
+    larger batch), at most ``max_batch`` arms each."""
     by_length: dict[float, list[SweepRun]] = {}
     for run in runs:
         by_length.setdefault(run.duration_s, []).append(run)
-    size = max(1, min(max_batch, math.ceil(len(runs) / (2 * max(workers, 1)))))
     out = []
     for length in sorted(by_length, reverse=True):
         group = by_length[length]
+        count = max(min(max(workers, 1), len(group)), math.ceil(len(group) / max_batch))
+        size = math.ceil(len(group) / count)
         out += [group[k:k + size] for k in range(0, len(group), size)]
     return out
 

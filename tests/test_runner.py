@@ -306,3 +306,31 @@ def test_pacer_lag_statistics_cover_every_wake_up():
     assert 0.002 <= stats["p99_s"] <= 0.002 + Pacer.LAG_BIN_S
     assert stats["max_s"] == pytest.approx(1.5)
     assert pacer.recent_max_lag_s() == pytest.approx(1.5)
+
+
+def test_the_kernels_run_as_plain_python_with_the_same_numbers(tmp_path):
+    """With NUMBA_DISABLE_JIT=1 every kernel runs as the Python it is written in (for a
+    debugger); a short session gives the compiled engine's numbers."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    code = (
+        "import numpy as np, sys\n"
+        "from rehab_app.engine.runner import run_session\n"
+        "from tests.conftest import short_session\n"
+        "s = short_session(duration_s=0.3, condition={'kind': 'resisting', "
+        "'mean_interval_s': 0.2}, plant={'encoder': {'resolution_deg': 0.01}})\n"
+        f"r = run_session(s, runs_dir={str(tmp_path)!r})\n"
+        f"np.save({str(tmp_path / 'q.npy')!r}, r.joint('q'))\n"
+    )
+    env = {**__import__("os").environ, "NUMBA_DISABLE_JIT": "1"}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    plain = np.load(tmp_path / "q.npy")
+    compiled = run_session(short_session(duration_s=0.3, condition={
+        "kind": "resisting", "mean_interval_s": 0.2}, plant={"encoder": {"resolution_deg": 0.01}}),
+        runs_dir=None).joint("q")
+    np.testing.assert_allclose(plain, compiled, rtol=0, atol=1e-12)

@@ -47,11 +47,22 @@ TorqueNm = Annotated[float, Field(ge=-500.0, le=500.0)]
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+
+# Bounds of the patient's parameters. Beyond being plausible, they keep the simulation
+# finite: the stiffest and most damped patient (severity included) stays well inside what
+# RK4 integrates at the longest step (5 ms) on the lightest joint (the 0.2 kg·m² reflected
+# inertia): damping b·dt/m ≤ (20 + 3·20)·0.005/0.2 = 2 < 2.78, stiffness k·dt²/m ≤ 0.025.
+MAX_STIFFNESS_NM_PER_RAD = 200.0
+MAX_DAMPING_NMS_PER_RAD = 20.0
+MAX_TORQUE_NM = 20.0
+MAX_END_RANGE_RATE_PER_RAD = 50.0
+MAX_REFLEX_THRESHOLD_DEG_S = 360.0
 
 
 class PerJoint(_Frozen):
-    """One non-negative number per joint."""
+    """One non-negative number per joint (subclasses bound it)."""
 
     shoulder: float = Field(ge=0.0, le=1e4)
     elbow: float = Field(ge=0.0, le=1e4)
@@ -60,21 +71,61 @@ class PerJoint(_Frozen):
         return np.array([getattr(self, name) for name in JOINT_NAMES])
 
 
-def _pj(shoulder: float, elbow: float) -> PerJoint:
-    return PerJoint(shoulder=shoulder, elbow=elbow)
+class Stiffness(PerJoint):
+    """N·m/rad per joint."""
+
+    shoulder: float = Field(ge=0.0, le=MAX_STIFFNESS_NM_PER_RAD)
+    elbow: float = Field(ge=0.0, le=MAX_STIFFNESS_NM_PER_RAD)
+
+
+class Damping(PerJoint):
+    """N·m·s/rad per joint."""
+
+    shoulder: float = Field(ge=0.0, le=MAX_DAMPING_NMS_PER_RAD)
+    elbow: float = Field(ge=0.0, le=MAX_DAMPING_NMS_PER_RAD)
+
+
+class Torque(PerJoint):
+    """N·m per joint."""
+
+    shoulder: float = Field(ge=0.0, le=MAX_TORQUE_NM)
+    elbow: float = Field(ge=0.0, le=MAX_TORQUE_NM)
+
+
+class Rate(PerJoint):
+    """1/rad per joint."""
+
+    shoulder: float = Field(ge=0.0, le=MAX_END_RANGE_RATE_PER_RAD)
+    elbow: float = Field(ge=0.0, le=MAX_END_RANGE_RATE_PER_RAD)
+
+
+class Speed(PerJoint):
+    """°/s per joint."""
+
+    shoulder: float = Field(ge=0.0, le=MAX_REFLEX_THRESHOLD_DEG_S)
+    elbow: float = Field(ge=0.0, le=MAX_REFLEX_THRESHOLD_DEG_S)
+
+
+class RestAngle(PerJoint):
+    """Degrees per joint, inside the anatomical range of motion."""
+
+    shoulder: float = Field(ge=ANATOMICAL_ROM_DEG["shoulder"][0],
+                            le=ANATOMICAL_ROM_DEG["shoulder"][1])
+    elbow: float = Field(ge=ANATOMICAL_ROM_DEG["elbow"][0], le=ANATOMICAL_ROM_DEG["elbow"][1])
 
 
 class PassiveTissue(_Frozen):
     """Passive joint moment of a relaxed limb (shared by every condition)."""
 
-    stiffness_nm_per_rad: PerJoint = _pj(0.5, 0.3)
-    damping_nms_per_rad: PerJoint = _pj(0.2, 0.1)
-    rest_angle_deg: PerJoint = _pj(0.0, 10.0)
-    end_range_torque_nm: PerJoint = Field(
-        _pj(0.5, 0.5), description="Passive torque at the anatomical limit"
+    stiffness_nm_per_rad: Stiffness = Stiffness(shoulder=0.5, elbow=0.3)
+    damping_nms_per_rad: Damping = Damping(shoulder=0.2, elbow=0.1)
+    rest_angle_deg: RestAngle = RestAngle(shoulder=0.0, elbow=10.0)
+    end_range_torque_nm: Torque = Field(
+        Torque(shoulder=0.5, elbow=0.5), description="Passive torque at the anatomical limit"
     )
-    end_range_rate_per_rad: PerJoint = Field(
-        _pj(10.0, 10.0), description="Exponential growth rate past the anatomical limit"
+    end_range_rate_per_rad: Rate = Field(
+        Rate(shoulder=10.0, elbow=10.0),
+        description="Exponential growth rate past the anatomical limit",
     )
 
 
@@ -94,8 +145,8 @@ class Spastic(_Frozen):
     kind: Literal["spastic"] = "spastic"
     passive: PassiveTissue = PassiveTissue()
     severity: float = Field(1.0, ge=0.0, le=3.0)
-    gain_nms_per_rad: PerJoint = _pj(1.0, 3.0)
-    threshold_deg_s: PerJoint = _pj(30.0, 20.0)
+    gain_nms_per_rad: Damping = Damping(shoulder=1.0, elbow=3.0)
+    threshold_deg_s: Speed = Speed(shoulder=30.0, elbow=20.0)
     resists: Literal["extension", "flexion", "both"] = "extension"
 
     def summary(self) -> str:
@@ -107,10 +158,11 @@ class Rigid(_Frozen):
 
     kind: Literal["rigid"] = "rigid"
     passive: PassiveTissue = PassiveTissue(
-        stiffness_nm_per_rad=_pj(2.0, 1.5), damping_nms_per_rad=_pj(0.6, 0.4)
+        stiffness_nm_per_rad=Stiffness(shoulder=2.0, elbow=1.5),
+        damping_nms_per_rad=Damping(shoulder=0.6, elbow=0.4),
     )
     severity: float = Field(1.0, ge=0.0, le=3.0)
-    resistance_nm: PerJoint = _pj(3.0, 2.0)
+    resistance_nm: Torque = Torque(shoulder=3.0, elbow=2.0)
     smoothing_deg_s: float = Field(3.0, gt=0.0, le=90.0)
 
     def summary(self) -> str:
@@ -123,7 +175,7 @@ class Resisting(_Frozen):
     kind: Literal["resisting"] = "resisting"
     passive: PassiveTissue = PassiveTissue()
     severity: float = Field(1.0, ge=0.0, le=3.0)
-    peak_torque_nm: PerJoint = _pj(6.0, 4.0)
+    peak_torque_nm: Torque = Torque(shoulder=6.0, elbow=4.0)
     mean_interval_s: float = Field(6.0, gt=0.1, le=600.0)
     duration_s: tuple[float, float] = Field((0.5, 1.5), description="Burst length range")
 

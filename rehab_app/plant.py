@@ -20,12 +20,12 @@ class Encoder(BaseModel):
     low-pass at ``velocity_cutoff_hz``, as on a drive.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     resolution_deg: float = Field(0.0, ge=0.0, le=1.0, description="Quantization step")
     noise_std_deg: float = Field(0.0, ge=0.0, le=1.0, description="White noise on the angle")
     velocity_cutoff_hz: float = Field(
-        50.0, gt=0.0, le=500.0, description="Low-pass on the differentiated angle"
+        50.0, ge=5.0, le=500.0, description="Low-pass on the differentiated angle"
     )
 
     @property
@@ -36,7 +36,7 @@ class Encoder(BaseModel):
 class PlantOptions(BaseModel):
     """Options of the simulated plant (part of a session file)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     dt_s: float = Field(0.001, ge=0.0002, le=0.005, description="Control and integration step")
     encoder: Encoder = Encoder()

@@ -17,6 +17,7 @@ finishes, plus ``settle_s``.
 from __future__ import annotations
 
 import dataclasses
+import json
 import pathlib
 from typing import Any, TypeVar
 
@@ -43,7 +44,7 @@ from rehab_app.files import (
 )
 from rehab_app.human import Condition, Relaxed
 from rehab_app.plant import PlantOptions
-from rehab_app.safety import SafetyConfig
+from rehab_app.safety import SafetyConfig, loosening, over
 from rehab_app.subject import Subject
 from rehab_app.trajectory import peaks
 
@@ -52,7 +53,7 @@ BaseModelT = TypeVar("BaseModelT", bound=BaseModel)
 FORMAT_VERSION = 1
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class JointMotion(_Frozen):
@@ -176,11 +177,17 @@ class Session(_Frozen):
 def check_session(session: Session) -> None:
     """Checks that need the device and the trajectory (pydantic has done the rest).
 
+    - the session's safety settings only tighten the device profile's;
     - the start posture and every range inside the device's hard joint limits;
     - peak reference speed and acceleration under the session's safety limits.
     """
+    from rehab_app.device import current
+
+    device = current()
+    problems: list[Problem] = loosening(device.safety, session.safety)
+    if problems:
+        raise InvalidInputError(problems)
     limits = DEFAULT_EXOSKELETON.joints
-    problems: list[Problem] = []
     protocol = session.protocol
     posture = protocol.start_posture_deg
     for name, joint in zip(JOINT_NAMES, limits, strict=True):
@@ -208,7 +215,7 @@ def check_session(session: Session) -> None:
     if problems:
         raise InvalidInputError(problems)
 
-    safety = session.safety
+    safety = over(device.safety, session.safety)
     peak = peaks(protocol)
     peak_speed = np.degrees(peak.speed_rad_s)
     peak_accel = np.degrees(peak.acceleration_rad_s2)
@@ -238,7 +245,9 @@ def check_session(session: Session) -> None:
 
 def soft_limits_rad(session: Session) -> tuple[np.ndarray, np.ndarray]:
     """Range-of-motion window of a session: its range and start posture ± the margin."""
-    margin = session.safety.soft_limit_margin_deg
+    from rehab_app.device import limits_of
+
+    margin = limits_of(session).soft_limit_margin_deg
     protocol = session.protocol
     lower, upper = [], []
     for name, motion in zip(JOINT_NAMES, protocol.motions(), strict=True):
@@ -288,16 +297,29 @@ def pydantic_problems(exc: ValidationError, data: Any) -> list[Problem]:
 
 def parse_model(model: type[BaseModelT], data: Any, prefix: str = "",
                 source: str | None = None) -> BaseModelT:
-    """``model.model_validate(data)`` with errors as :class:`InvalidInputError` whose field
-    paths start with ``prefix`` (e.g. ``"subject"``)."""
+    """Validate ``data`` (parsed JSON, or the same built in Python) as ``model``, strictly:
+    as JSON text, so that ``true`` is not a number and ``"10"`` not an integer. Errors are
+    an :class:`InvalidInputError` whose field paths start with ``prefix``."""
     try:
-        return model.model_validate(data)
+        return model.model_validate_json(_json_text(data))
     except ValidationError as exc:
         problems = pydantic_problems(exc, data)
         if prefix:
             for p in problems:
                 p.field = f"{prefix}.{p.field}" if p.field else prefix
         raise InvalidInputError(problems, source=source) from None
+
+
+def _json_text(data: Any) -> str:
+    """``data`` as JSON text for strict validation (non-finite numbers stay literals for
+    pydantic to refuse by name)."""
+    return json.dumps(data, allow_nan=True, ensure_ascii=False, default=_not_json)
+
+
+def _not_json(value: Any) -> Any:
+    if isinstance(value, BaseModel):
+        return value.model_dump(mode="json")
+    raise TypeError(f"not JSON data: {type(value).__name__}")
 
 
 def _field_path(loc: tuple, data: Any) -> str:
@@ -348,7 +370,7 @@ def session_from_data(data: Any, source: str | None = None) -> Session:
             source=source,
         )
     try:
-        session = Session.model_validate(data)
+        session = Session.model_validate_json(_json_text(data))
     except ValidationError as exc:
         raise InvalidInputError(pydantic_problems(exc, data), source=source) from None
     try:

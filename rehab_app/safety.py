@@ -33,59 +33,121 @@ that explain them; :func:`fault_message` words them.
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from rehab_app.engine.kernels import safety as codes
+from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
 
 Gain = Annotated[float, Field(gt=0.0, le=1e4)]
 
+AT_MOST, AT_LEAST, EQUAL = "at_most", "at_least", "equal"
+"""How a session may set a limit the device profile fixes: no higher, no lower, or only
+to the device's own value."""
+
+
+def _limit(direction: str, *, description: str = "", **bounds) -> Any:
+    """A field of the safety settings: optional (``None``: the device's value), with its
+    sanity bounds and the direction a session may move it."""
+    return Field(None, description=description, json_schema_extra={"tighten": direction},
+                 **bounds)
+
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class SafeStopConfig(_Frozen):
-    """How the arm is brought to rest after a fault or a stop."""
+    """How the arm is brought to rest after a fault or a stop (the device's; a session may
+    only make it stop sooner or hold longer)."""
 
-    decel_s: float = Field(0.5, gt=0.0, le=5.0, description="Time to decelerate to rest")
-    emergency_decel_s: float = Field(0.2, gt=0.0, le=5.0, description="Same, emergency stop")
-    hold_s: float = Field(0.5, ge=0.0, le=10.0, description="Hold at rest before ending")
-    kp_nm_per_rad: tuple[Gain, Gain] = (80.0, 40.0)
-    kd_nms_per_rad: tuple[Gain, Gain] = (12.0, 6.0)
-    rest_speed_deg_s: float = Field(2.0, gt=0.0, le=90.0, description="At rest below this speed")
-    max_duration_s: float = Field(5.0, gt=0.0, le=60.0, description="Give up holding after this")
+    decel_s: float | None = _limit(AT_MOST, gt=0.05, le=5.0,
+                                   description="Time to decelerate to rest")
+    emergency_decel_s: float | None = _limit(AT_MOST, gt=0.05, le=5.0,
+                                             description="Same, emergency stop")
+    hold_s: float | None = _limit(AT_LEAST, ge=0.1, le=10.0,
+                                  description="Hold at rest before ending")
+    kp_nm_per_rad: tuple[Gain, Gain] | None = _limit(EQUAL)
+    kd_nms_per_rad: tuple[Gain, Gain] | None = _limit(EQUAL)
+    rest_speed_deg_s: float | None = _limit(AT_MOST, ge=0.1, le=10.0,
+                                            description="At rest below this speed")
+    max_duration_s: float | None = _limit(
+        EQUAL, ge=1.0, le=60.0,
+        description="Not at rest by then: the fault 'not brought to rest'")
 
 
 class SafetyConfig(_Frozen):
-    """Limits of a session (conservative defaults; IEC 80601-2-78 sets no numbers)."""
+    """Limits and thresholds of the supervisor (IEC 80601-2-78 sets no numbers).
 
-    torque_limit_nm: tuple[Gain, Gain] | None = Field(
-        None, description="Per joint, at most the device's effort limit; default: the URDF's"
-    )
-    saturation_fault_s: float = Field(0.5, gt=0.0, le=60.0)
-    soft_limit_margin_deg: float = Field(10.0, ge=0.0, le=45.0)
-    velocity_limit_deg_s: float = Field(120.0, gt=0.0, le=360.0)
-    acceleration_limit_deg_s2: float = Field(50_000.0, gt=0.0, le=1e6)
-    tracking_error_deg: float = Field(10.0, gt=0.0, le=90.0)
-    tracking_error_window_s: float = Field(0.25, gt=0.0, le=10.0)
-    estimate_norm_max: float = Field(1_000.0, gt=0.0, le=1e9)
-    torque_rate_limit_nm_s: float = Field(1_000.0, gt=0.0, le=1e7)
-    chattering_window_s: float = Field(0.05, gt=0.0, le=10.0)
-    lag_warning_s: float = Field(0.05, gt=0.0, le=10.0)
-    lag_fault_s: float = Field(0.5, gt=0.0, le=60.0)
-    max_reference_speed_deg_s: float = Field(
-        90.0, gt=0.0, le=360.0, description="Protocol check: peak reference speed"
-    )
-    max_reference_accel_deg_s2: float = Field(
-        360.0, gt=0.0, le=10_000.0, description="Protocol check: peak reference acceleration"
-    )
+    The device profile (:mod:`rehab_app.device`) sets every field; a session's ``safety``
+    sets only those it tightens (each field says how: ``tighten`` in its schema), and
+    every field it leaves out is the device's.
+    """
+
+    torque_limit_nm: tuple[Gain, Gain] | None = _limit(
+        AT_MOST, description="Per joint, at most the device's effort limit (the URDF's)")
+    saturation_fault_s: float | None = _limit(AT_MOST, gt=0.0, le=60.0)
+    soft_limit_margin_deg: float | None = _limit(AT_MOST, ge=0.0, le=45.0)
+    velocity_limit_deg_s: float | None = _limit(AT_MOST, gt=0.0, le=360.0)
+    acceleration_limit_deg_s2: float | None = _limit(AT_MOST, gt=0.0, le=1e6)
+    tracking_error_deg: float | None = _limit(AT_MOST, gt=0.0, le=90.0)
+    tracking_error_window_s: float | None = _limit(AT_MOST, gt=0.0, le=10.0)
+    estimate_norm_max: float | None = _limit(AT_MOST, gt=0.0, le=1e9)
+    torque_rate_limit_nm_s: float | None = _limit(AT_MOST, gt=0.0, le=1e7)
+    chattering_window_s: float | None = _limit(EQUAL, gt=0.0, le=10.0)
+    lag_warning_s: float | None = _limit(AT_MOST, gt=0.0, le=10.0)
+    lag_fault_s: float | None = _limit(AT_MOST, gt=0.0, le=60.0)
+    max_reference_speed_deg_s: float | None = _limit(
+        AT_MOST, gt=0.0, le=360.0, description="Protocol check: peak reference speed")
+    max_reference_accel_deg_s2: float | None = _limit(
+        AT_MOST, gt=0.0, le=10_000.0, description="Protocol check: peak reference acceleration")
     safe_stop: SafeStopConfig = SafeStopConfig()
 
+    def unset(self, prefix: str = "safety") -> list[str]:
+        """Paths of the fields left to the device (all must be set in a device profile)."""
+        out = [f"{prefix}.{name}" for name in type(self).model_fields
+               if name != "safe_stop" and getattr(self, name) is None]
+        return out + [f"{prefix}.safe_stop.{name}" for name in SafeStopConfig.model_fields
+                      if getattr(self.safe_stop, name) is None]
 
+
+def over(device: SafetyConfig, session: SafetyConfig) -> SafetyConfig:
+    """The device's settings with the session's (tighter) values on top."""
+    stop = device.safe_stop.model_copy(update={
+        k: v for k, v in session.safe_stop.model_dump().items() if v is not None})
+    values = {k: v for k, v in session.model_dump(exclude={"safe_stop"}).items()
+              if v is not None}
+    return device.model_copy(update={**values, "safe_stop": stop})
+
+
+def loosening(device: SafetyConfig, session: SafetyConfig) -> list[Problem]:
+    """Every value of ``session`` that loosens ``device`` (each naming the field, the value
+    and the device's bound)."""
+    problems = []
+    pairs = [("safety", SafetyConfig, device, session),
+             ("safety.safe_stop", SafeStopConfig, device.safe_stop, session.safe_stop)]
+    for prefix, model, limits, wanted in pairs:
+        for name, info in model.model_fields.items():
+            if name == "safe_stop":
+                continue
+            value, bound = getattr(wanted, name), getattr(limits, name)
+            if value is None or bound is None:
+                continue
+            direction = (info.json_schema_extra or {}).get("tighten")
+            a, b = np.atleast_1d(np.asarray(value, float)), np.atleast_1d(np.asarray(bound, float))
+            loose = {AT_MOST: (a > b).any(), AT_LEAST: (a < b).any(),
+                     EQUAL: not np.array_equal(a, b)}[direction]
+            if loose:
+                shown = list(bound) if isinstance(bound, tuple) else bound
+                rule = {AT_MOST: "at most", AT_LEAST: "at least", EQUAL: "exactly"}[direction]
+                problems.append(Problem(
+                    f"{prefix}.{name}", list(value) if isinstance(value, tuple) else value,
+                    f"must be {rule} the device's {shown!r} (a session may only tighten the "
+                    "device's limits; change the device profile to change them)"))
+    return problems
 
 
 def torque_limits(config: SafetyConfig, effort_nm: np.ndarray) -> np.ndarray:
@@ -97,7 +159,7 @@ def torque_limits(config: SafetyConfig, effort_nm: np.ndarray) -> np.ndarray:
 
 
 URGENT_FAULTS = frozenset({codes.NONFINITE_STATE, codes.RANGE_OF_MOTION, codes.SPEED,
-                           codes.ACCELERATION})
+                           codes.ACCELERATION, codes.NOT_AT_REST, codes.SIMULATION_UNSTABLE})
 """Faults that get the emergency deceleration: the arm is already where or how it must
 not be."""
 
@@ -140,4 +202,10 @@ def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
                 f"{limit:.2g} N·m per step {count} times within {config.chattering_window_s:g} s")
     if code == codes.SATURATION:
         return f"torque saturated on {joint} (|u| ≥ {limit:.1f} N·m) for {count * dt_s:.2f} s"
+    if code == codes.NOT_AT_REST:
+        return (f"not brought to rest: {joint} still at {deg(value):.1f}°/s after the safe "
+                f"stop's {config.safe_stop.max_duration_s:g} s (at rest below {deg(limit):g}°/s)")
+    if code == codes.SIMULATION_UNSTABLE:
+        return (f"simulation unstable: the {joint} diverged ({value:.3g} rad/s); the patient "
+                "or plant parameters are beyond what the step can integrate")
     raise ValueError(f"not a supervisor fault: code {code}")

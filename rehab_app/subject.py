@@ -105,7 +105,7 @@ class Subject(BaseModel):
     The default is the paper's subject (section 4: 1.69 m, 73 kg).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     height_m: float = Field(
         1.69, ge=HEIGHT_RANGE_M[0], le=HEIGHT_RANGE_M[1], description="Standing height"

@@ -41,3 +41,33 @@ def short_session(duration_s: float = 3.0, **changes) -> Session:
 @pytest.fixture
 def short() -> Session:
     return short_session()
+
+
+def device_profile(folder: pathlib.Path, **safety) -> pathlib.Path:
+    """A device profile like the shipped one with some ``safety`` values changed (a test
+    rig whose limits are looser or tighter); returns its path."""
+    import json
+
+    from rehab_app.device import SHIPPED
+
+    data = json.loads(SHIPPED.read_text())
+    stop = safety.pop("safe_stop", {})
+    data["safety"].update(safety)
+    data["safety"]["safe_stop"].update(stop)
+    data["name"] = "test rig"
+    path = folder / "test-rig.device.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+@pytest.fixture
+def rig(tmp_path, monkeypatch):
+    """Use a device profile with the given limits for this test: ``rig(tracking_error_deg=45)``."""
+    from rehab_app.device import ENV
+
+    def use(**safety) -> pathlib.Path:
+        path = device_profile(tmp_path, **safety)
+        monkeypatch.setenv(ENV, str(path))
+        return path
+
+    return use

@@ -10,6 +10,10 @@ unstable in the 1 kHz loop at about 18 s and chatters; a sampled loop that diver
 amplifies rounding differences (operation order, FMA, libm) from 1e-16 to degrees
 within a tenth of a second. Up to 18 s it agrees to 1e-9 rad, and both engines stop it
 for the same reason within a few milliseconds.
+
+And a safe stop may end up to :data:`STOP_END_LATER_STEPS` later than v0.1's: "at rest"
+now also needs the speed from the angle's difference (which no velocity filter can
+hide) to have settled. Every sample up to v0.1's end still agrees.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ CASES = json.loads((GOLDEN / "golden.json").read_text())
 CHAOTIC = {"paper-aitsmc-paper": 18.0}
 """Cases whose loop goes unstable: compared up to this time (s)."""
 
+STOP_END_LATER_STEPS = 40
 ANGLE_TOL_RAD = 1e-9
 TORQUE_TOL_NM = 1e-6
 
@@ -57,8 +62,10 @@ def test_the_compiled_engine_reproduces_the_v01_samples(name):
     rows = golden["rows"]
     until = CHAOTIC.get(name)
     if until is None:
-        assert result.metrics["steps"] == case["steps"]
-        keep = np.ones(len(rows), dtype=bool)
+        extra = result.metrics["steps"] - case["steps"]
+        ended_by_a_safe_stop = case["status"] != "completed"
+        assert extra == 0 or (ended_by_a_safe_stop and 0 < extra <= STOP_END_LATER_STEPS)
+        keep = np.ones(len(rows), dtype=bool)  # up to v0.1's last step, every sample agrees
     else:
         assert abs(result.metrics["stopped_at_s"] - case["metrics"]["stopped_at_s"]) < 0.1
         keep = golden["samples"][:, columns.index("t")] <= until
@@ -71,7 +78,7 @@ def test_the_compiled_engine_reproduces_the_v01_samples(name):
     np.testing.assert_allclose(ours[:, torques], theirs[:, torques], rtol=0, atol=TORQUE_TOL_NM)
     np.testing.assert_array_equal(ours[:, columns.index("mode")],
                                   theirs[:, columns.index("mode")])
-    if until is None:
+    if until is None and result.metrics["steps"] == case["steps"]:
         for key in ("rmse_deg", "peak_torque_nm", "energy_j"):
             np.testing.assert_allclose(result.metrics[key], case["metrics"][key],
                                        rtol=1e-5, atol=2e-6)

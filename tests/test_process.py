@@ -15,12 +15,8 @@ import pytest
 from rehab_app.engine.process import PARENT_GONE_REASON, LiveSessions
 from rehab_app.engine.runner import Status
 from rehab_app.recording import load_samples, read_run
-from rehab_app.safety import SafetyConfig
 from tests.conftest import REPO, short_session
 from tests.dashboard_helpers import wait_until
-
-RELAXED_LAG = SafetyConfig(lag_warning_s=5.0, lag_fault_s=60.0)
-
 
 @pytest.fixture
 def live():
@@ -30,7 +26,7 @@ def live():
 
 
 def test_a_live_session_runs_in_another_process_and_obeys_its_commands(live, tmp_path):
-    session = live.start(short_session(duration_s=30.0, safety=RELAXED_LAG), tmp_path)
+    session = live.start(short_session(duration_s=30.0), tmp_path)
     wait_until(lambda: session.snapshot().sample_count > 20, 60)
     assert session._child.process.pid != os.getpid()
     session.pause(source="test")
@@ -58,7 +54,7 @@ def test_a_live_session_runs_in_another_process_and_obeys_its_commands(live, tmp
 def test_the_loop_keeps_time_while_the_dashboards_process_is_busy(live, tmp_path):
     """The viser process may block or be starved; the loop in its own process does not
     notice: here this process holds its interpreter for a second of pure Python."""
-    session = live.start(short_session(duration_s=4.0, safety=RELAXED_LAG), tmp_path)
+    session = live.start(short_session(duration_s=4.0), tmp_path)
     wait_until(lambda: session.snapshot().sample_count > 20, 60)
     t0 = time.perf_counter()
     total = 0
@@ -76,10 +72,8 @@ def test_when_the_dashboards_process_dies_the_session_stops_safely(tmp_path):
         import sys, time
         from rehab_app.engine.process import LiveSessions
         from tests.conftest import short_session
-        from rehab_app.safety import SafetyConfig
         live = LiveSessions()
-        s = live.start(short_session(duration_s=60.0, safety=SafetyConfig(
-            lag_warning_s=5.0, lag_fault_s=60.0)), {str(tmp_path)!r})
+        s = live.start(short_session(duration_s=60.0), {str(tmp_path)!r})
         while s.snapshot().sample_count < 100:
             time.sleep(0.05)
         print("running", flush=True)

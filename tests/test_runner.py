@@ -20,10 +20,6 @@ from rehab_app.safety import SafetyConfig
 from rehab_app.timing import Pacer
 from tests.conftest import short_session
 
-RELAXED_LAG = SafetyConfig(lag_warning_s=5.0, lag_fault_s=60.0)
-"""Live tests that are not about timing must not fail on a busy machine."""
-
-
 def test_headless_run_completes_and_returns_arrays_and_metrics(short):
     result = run_session(short, runs_dir=None)
     assert result.status == Status.COMPLETED and result.reason is None
@@ -168,7 +164,7 @@ def test_gains_update_between_steps_reaches_the_controller(short):
 
 
 def test_a_paced_run_follows_the_wall_clock_and_its_ring_grows():
-    runner = SessionRunner(short_session(duration_s=1.5, safety=RELAXED_LAG), runs_dir=None,
+    runner = SessionRunner(short_session(duration_s=1.5), runs_dir=None,
                            keep_samples=False, ring=True)
     counts = []
     thread = threading.Thread(target=lambda: runner.run(paced=True))
@@ -188,7 +184,7 @@ def test_a_paced_run_follows_the_wall_clock_and_its_ring_grows():
 
 
 def test_the_same_loop_gives_the_same_numbers_paced_and_headless():
-    session = short_session(duration_s=1.0, safety=RELAXED_LAG)
+    session = short_session(duration_s=1.0)
     headless = run_session(session, runs_dir=None)
     live = SessionRunner(session, runs_dir=None).run(paced=True)
     np.testing.assert_array_equal(headless.joint("u"), live.joint("u"))
@@ -207,10 +203,10 @@ def test_a_batch_gives_each_arm_what_it_would_give_alone():
         assert result.metrics["rmse_deg"] == alone.metrics["rmse_deg"]
 
 
-def test_one_arms_fault_stops_that_arm_only(tmp_path):
+def test_one_arms_fault_stops_that_arm_only(tmp_path, rig):
+    rig(saturation_fault_s=10.0)  # let the tracking error grow instead
     calm = short_session(duration_s=3.0)
-    weak = short_session(duration_s=3.0, safety=SafetyConfig(torque_limit_nm=(40.0, 1.5),
-                                                            saturation_fault_s=10.0))
+    weak = short_session(duration_s=3.0, safety=SafetyConfig(torque_limit_nm=(40.0, 1.5)))
     results = Runner([calm, weak, calm], runs_dir=tmp_path, keep_samples=True).run()
     assert [r.status for r in results] == [Status.COMPLETED, Status.FAULT, Status.COMPLETED]
     assert results[1].reason.startswith("tracking error ")

@@ -73,25 +73,25 @@ def test_diverging_adaptation_is_caught_by_the_estimate_bound(paper_session):
     assert 8.0 < result.metrics["stopped_at_s"] < 18.0  # before it starts to chatter
 
 
-def test_an_external_torque_pulse_that_saturates_the_actuators_is_a_fault():
-    # Someone leans on the arm harder than the shoulder drive can resist.
+def test_an_external_torque_pulse_that_saturates_the_actuators_is_a_fault(rig):
+    # Someone leans on the arm harder than the shoulder drive can resist (on a test rig
+    # whose tracking and range limits are wide, so that saturation is what trips).
+    rig(tracking_error_deg=45.0, soft_limit_margin_deg=45.0)
     push = Pulse(start_s=1.0, duration_s=3.0, torque_nm=(-40.0, 0.0))
     session = short_session(duration_s=6.0).with_changes(
-        plant=PlantOptions(external=(push,)),
-        safety=SafetyConfig(tracking_error_deg=45.0, soft_limit_margin_deg=45.0,
-                            saturation_fault_s=0.3),
-    )
+        plant=PlantOptions(external=(push,)), safety=SafetyConfig(saturation_fault_s=0.3))
     result = SessionRunner(session, runs_dir=None).run()
     _check_safe_stop(result, Status.FAULT, "torque saturated on shoulder")
     t_fault = result.metrics["stopped_at_s"]
     assert 1.3 <= t_fault < 2.0  # 0.3 s of sustained saturation after the push starts
 
 
-def test_a_tracking_error_runaway_is_a_fault_that_names_joint_angle_and_duration():
-    # Drives limited to 1.5 N·m on the elbow: the arm cannot follow and falls behind.
+def test_a_tracking_error_runaway_is_a_fault_that_names_joint_angle_and_duration(rig):
+    # Drives limited to 1.5 N·m on the elbow: the arm cannot follow and falls behind (on a
+    # rig that tolerates long saturation, so that the tracking error is what trips).
+    rig(saturation_fault_s=10.0)
     session = short_session(duration_s=6.0).with_changes(
-        safety=SafetyConfig(torque_limit_nm=(40.0, 1.5), saturation_fault_s=10.0)
-    )
+        safety=SafetyConfig(torque_limit_nm=(40.0, 1.5)))
     result = SessionRunner(session, runs_dir=None).run()
     assert result.status == Status.FAULT
     assert result.reason.startswith("tracking error ") and "on elbow for 0.25 s" in result.reason
@@ -187,5 +187,124 @@ def test_soft_limits_are_the_protocol_range_plus_margin_inside_the_hard_limits()
     np.testing.assert_allclose(np.degrees(supervisor["soft_lower"]), [-10.0, -5.0])  # hard −5°
     np.testing.assert_allclose(np.degrees(supervisor["soft_upper"]), [40.0, 60.0])
     assert math.isclose(supervisor["torque_limit"][0], 40.0)
-    lower = SimulatedArms([short_session(safety=SafetyConfig(torque_limit_nm=(20, 100)))])
+    lower = SimulatedArms([short_session(safety=SafetyConfig(torque_limit_nm=(20, 25)))])
     np.testing.assert_allclose(lower.model["supervisor"]["torque_limit"][0], [20.0, 25.0])
+
+
+@pytest.mark.parametrize(("field", "value", "device"), [
+    ("torque_limit_nm", (20.0, 100.0), "[40.0, 25.0]"),
+    ("velocity_limit_deg_s", 360.0, "120.0"),
+    ("soft_limit_margin_deg", 45.0, "10.0"),
+    ("tracking_error_window_s", 5.0, "0.25"),
+    ("lag_fault_s", 60.0, "0.5"),
+])
+def test_a_session_cannot_loosen_the_devices_limits(field, value, device):
+    from rehab_app.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError) as refused:
+        short_session(safety=SafetyConfig(**{field: value}))
+    (problem,) = refused.value.problems
+    assert problem.field == f"safety.{field}"
+    assert f"the device's {device}" in problem.allowed
+    short_session(safety=SafetyConfig(**{field: None}))  # leaving it out: the device's
+
+
+@pytest.mark.parametrize("stop", [{"max_duration_s": 1.0}, {"kp_nm_per_rad": (1e-3, 1e-3)},
+                                  {"rest_speed_deg_s": 9.0}, {"hold_s": 0.2},
+                                  {"decel_s": 4.0}])
+def test_a_session_cannot_weaken_the_safe_stop(stop):
+    from rehab_app.errors import InvalidInputError
+    from rehab_app.safety import SafeStopConfig
+
+    with pytest.raises(InvalidInputError) as refused:
+        short_session(safety=SafetyConfig(safe_stop=SafeStopConfig(**stop)))
+    assert refused.value.problems[0].field == f"safety.safe_stop.{next(iter(stop))}"
+
+
+def test_a_session_may_tighten_the_devices_limits():
+    from rehab_app.device import limits_of
+    from rehab_app.safety import SafeStopConfig
+
+    session = short_session(safety=SafetyConfig(
+        velocity_limit_deg_s=60.0, safe_stop=SafeStopConfig(emergency_decel_s=0.1, hold_s=1.0)))
+    limits = limits_of(session)
+    assert limits.velocity_limit_deg_s == 60.0 and limits.tracking_error_deg == 10.0
+    assert limits.safe_stop.emergency_decel_s == 0.1 and limits.safe_stop.hold_s == 1.0
+    assert limits.safe_stop.decel_s == 0.5
+
+
+def test_a_safe_stop_that_cannot_bring_the_arm_to_rest_is_a_fault_that_says_so(rig):
+    """Someone keeps shaking the arm harder than the drives can hold it: the safe stop runs
+    out of time with the arm moving, and the record says so (it never ends 'stopped' on
+    time alone)."""
+    rig(tracking_error_deg=90.0, soft_limit_margin_deg=45.0)
+    shake = tuple(Pulse(start_s=1.0 + 0.4 * k, duration_s=0.4,
+                        torque_nm=(60.0 if k % 2 else -60.0, 0.0)) for k in range(16))
+    session = short_session(duration_s=8.0).with_changes(plant=PlantOptions(external=shake))
+    runner = SessionRunner(session, runs_dir=None)
+    runner.call_at(1200, lambda: runner.stop("therapist pressed Stop"))
+    result = runner.run()
+    assert result.status == Status.FAULT, result.reason
+    assert result.reason.startswith("not brought to rest: ")
+    assert "after the safe stop's 5 s" in result.reason
+    assert "safe stop after: " in result.reason  # and why the stop began
+    assert result.metrics["duration_s"] == pytest.approx(
+        result.metrics["stopped_at_s"] + 5.0, abs=0.01)
+
+
+def test_the_speed_check_sees_through_a_slow_velocity_filter():
+    """A 5 Hz velocity filter (the lowest allowed) lags the true speed by tens of ms; the
+    speed from the angle's difference trips the limit anyway, within 20 ms of crossing it."""
+    session = short_session(duration_s=4.0).with_changes(
+        plant=PlantOptions(encoder={"resolution_deg": 0.001, "velocity_cutoff_hz": 5.0}),
+        safety=SafetyConfig(velocity_limit_deg_s=15.0))
+    result = SessionRunner(session, runs_dir=None).run()
+    assert result.status == Status.FAULT and "speed" in result.reason
+    speed = np.degrees(np.abs(result.joint("dq"))).max(axis=1)
+    crossed = result.t[np.argmax(speed > 15.0)]
+    assert result.metrics["stopped_at_s"] - crossed < 0.03
+
+
+def test_a_velocity_filter_that_would_blind_the_speed_check_is_refused():
+    from rehab_app.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError) as refused:
+        short_session(plant={"encoder": {"velocity_cutoff_hz": 1e-300}})
+    assert refused.value.problems[0].field == "plant.encoder.velocity_cutoff_hz"
+
+
+def test_a_diverging_simulation_is_named_as_such():
+    runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
+    runner.call_at(1000, lambda: runner.plant.set_state(np.radians([[20.0, 30.0]]),
+                                                        np.array([[0.0, 5000.0]])))
+    result = runner.run()
+    assert result.status == Status.FAULT
+    assert result.reason.startswith("simulation unstable: the elbow diverged")
+
+
+@pytest.mark.parametrize("condition", [
+    {"kind": "spastic", "severity": 3.0, "gain_nms_per_rad": {"shoulder": 20.0, "elbow": 20.0},
+     "passive": {"damping_nms_per_rad": {"shoulder": 20.0, "elbow": 20.0},
+                 "stiffness_nm_per_rad": {"shoulder": 200.0, "elbow": 200.0}}},
+    {"kind": "rigid", "severity": 3.0, "resistance_nm": {"shoulder": 20.0, "elbow": 20.0}},
+])
+def test_the_most_extreme_patient_allowed_stays_finite(condition):
+    """The patient's bounds keep the simulation integrable (the session may fault: the
+    point is that it says why, and never 'simulation unstable')."""
+    session = short_session(duration_s=3.0, condition=condition,
+                            plant=PlantOptions(dt_s=0.005))
+    result = SessionRunner(session, runs_dir=None).run()
+    assert np.isfinite(result.joint("q")).all()
+    assert "simulation unstable" not in (result.reason or "")
+
+
+def test_a_patient_beyond_what_the_simulation_can_integrate_is_refused():
+    from rehab_app.errors import InvalidInputError
+
+    for bad in ({"kind": "spastic", "gain_nms_per_rad": {"shoulder": 1e4, "elbow": 1}},
+                {"kind": "relaxed", "passive": {"stiffness_nm_per_rad": {"shoulder": 1e4,
+                                                                         "elbow": 1}}}):
+        with pytest.raises(InvalidInputError) as refused:
+            short_session(condition=bad)
+        assert refused.value.problems[0].field.startswith("condition.")
+        assert "less than or equal to" in refused.value.problems[0].allowed

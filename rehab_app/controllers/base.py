@@ -19,4 +19,4 @@ JointGain = PositiveGain | tuple[PositiveGain, PositiveGain]
 class Gains(BaseModel):
     """Base of every controller's gains: immutable, no unknown fields, no NaN/inf."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)

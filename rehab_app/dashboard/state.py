@@ -54,6 +54,7 @@ from rehab_app.protocols import (
     session_to_json_data,
 )
 from rehab_app.recording import RunInfo, list_runs
+from rehab_app.device import limits_of
 from rehab_app.safety import torque_limits
 
 BUILTIN_SESSION = "paper-reproduction (built-in)"
@@ -478,7 +479,7 @@ class DashboardState:
         """The torque limits of the live (or last) session, N·m per joint."""
         runner = self._runner
         session = runner.session if runner is not None else paper_reproduction()
-        return torque_limits(session.safety, DEFAULT_EXOSKELETON_EFFORT)
+        return torque_limits(limits_of(session), DEFAULT_EXOSKELETON_EFFORT)
 
     def warm(self) -> None:
         """Start the next live session's process now, so that Start does not wait for it."""

@@ -23,6 +23,7 @@ from rehab_app.controllers import (
     SmcGains,
 )
 from rehab_app.controllers.nominal import nominal_model
+from rehab_app.device import limits_of
 from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels import human as hk
 from rehab_app.engine.kernels.step import ARM
@@ -159,7 +160,7 @@ def _external(rec: np.void, items: tuple[ExternalTorque, ...]) -> None:
 
 
 def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
-    config, limits, dt = session.safety, arm.limits, session.plant.dt_s
+    config, limits, dt = limits_of(session), arm.limits, session.plant.dt_s
     torque = torque_limits(config, limits.effort_nm)
     soft_lower, soft_upper = soft_limits_rad(session)
     lower = np.maximum(soft_lower, limits.lower_rad)
@@ -182,7 +183,7 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
 
 
 def _safe_stop(rec: np.void, session: Session, arm: Arm) -> None:
-    config = session.safety.safe_stop
+    config = limits_of(session).safe_stop
     rec["decel_s"] = config.decel_s
     rec["emergency_decel_s"] = config.emergency_decel_s
     rec["hold_s"] = config.hold_s

@@ -59,6 +59,9 @@ PARENT_CHECK_EVERY_S = 0.1
 
 PARENT_GONE_REASON = "the dashboard's process ended: safe stop"
 
+FIRST_STATE_TIMEOUT_S = 10.0
+"""How long Start waits for the session's first report (a warm process: milliseconds)."""
+
 START_TIMEOUT_S = 120.0
 """How long a session waits for its process to be ready (the first start after an
 install compiles the kernels)."""
@@ -301,6 +304,7 @@ class LiveSession:
         }
         self._result: SessionResult | None = None
         self._done = threading.Event()
+        self._reported = threading.Event()
         self._reader = threading.Thread(target=self._read, name="rehab-live-reader",
                                         daemon=True)
         self.scheduling = ""
@@ -312,6 +316,8 @@ class LiveSession:
         child.conn.send(("start", json.dumps(session_to_json_data(session)), str(runs_dir),
                          self._shm.name))
         self._reader.start()
+        # The first state says the session runs, and where it is recorded.
+        self._reported.wait(FIRST_STATE_TIMEOUT_S)
 
     # -- commands -----------------------------------------------------------------------------
 
@@ -374,6 +380,7 @@ class LiveSession:
                 kind, *payload = conn.recv()
                 if kind == "state":
                     self._state = payload[0]
+                    self._reported.set()
                 elif kind == "result":
                     self._finish(payload[0])
                     return
@@ -402,6 +409,7 @@ class LiveSession:
         self._close()
 
     def _close(self) -> None:
+        self._reported.set()
         self._done.set()
         self._child.close()
         # The ring stays readable for the last plots; its memory is released on close().

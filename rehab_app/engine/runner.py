@@ -35,6 +35,7 @@ import numpy as np
 
 from rehab_app.arm import Arm
 from rehab_app.controllers import CONFIGS, Gains
+from rehab_app.device import limits_of
 from rehab_app.engine.kernels import safety as fault_codes
 from rehab_app.engine.kernels import step as sk
 from rehab_app.engine.layout import LAYOUT, T
@@ -59,6 +60,10 @@ RING_DECIMATION = 10
 
 RING_SECONDS = 30.0
 """History the live ring keeps."""
+
+
+_ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNSTABLE})
+"""Faults that can end a safe stop already under way."""
 
 
 class Status(enum.StrEnum):
@@ -184,6 +189,7 @@ class _Arm:
     def __init__(self, index: int, session: Session) -> None:
         self.index = index
         self.session = session
+        self.limits = limits_of(session)  # the device's, tightened by the session
         self.recorder: RunRecorder | None = None
         self.run_dir: pathlib.Path | None = None
         self.kept: list[np.ndarray] = []
@@ -452,12 +458,18 @@ class Runner:
             key = (int(fault["code"]), float(fault["t_s"]))
             if key[0] != fault_codes.NO_FAULT and key != arm.fault_seen:
                 arm.fault_seen = key
-                arm.stopped_at_s = key[1]
                 if key[0] in (fault_codes.STOP_REQUESTED, fault_codes.EMERGENCY_STOP_REQUESTED,
                               fault_codes.EXTERNAL_FAULT):
                     arm.reason = arm.stop_reason
+                    arm.stopped_at_s = key[1]
+                elif key[0] in _ENDING_A_STOP and arm.reason is not None:
+                    # The stop under way could not finish: say both.
+                    message = fault_message(fault, arm.limits, self.dt_s)
+                    arm.events.append(Event(key[1], "fault", message))
+                    arm.reason = f"{message} (safe stop after: {arm.reason})"
                 else:
-                    arm.reason = fault_message(fault, arm.session.safety, self.dt_s)
+                    arm.reason = fault_message(fault, arm.limits, self.dt_s)
+                    arm.stopped_at_s = key[1]
                     arm.events.append(Event(key[1], "fault", arm.reason))
             if arm.result is None and Status.of(data["status"][i]).finished:
                 self._finish_arm(arm)
@@ -465,7 +477,7 @@ class Runner:
     def _check_lag(self) -> None:
         lag = self.pacer.record_lag(self._k)
         t = self._k * self.dt_s
-        config = self._arms[0].session.safety
+        config = self._arms[0].limits
         if self.plant.realtime_critical and lag > config.lag_fault_s:
             if self._lag_faulted:
                 return

@@ -30,10 +30,20 @@ ESTIMATE_CHECK_EVERY = 10
 
 (NO_FAULT, NONFINITE_STATE, NONFINITE_TORQUE, NONFINITE_ESTIMATES, ESTIMATE_BOUND,
  RANGE_OF_MOTION, SPEED, ACCELERATION, TRACKING_ERROR, CHATTERING, SATURATION,
- STOP_REQUESTED, EMERGENCY_STOP_REQUESTED, EXTERNAL_FAULT) = range(14)
+ STOP_REQUESTED, EMERGENCY_STOP_REQUESTED, EXTERNAL_FAULT, NOT_AT_REST,
+ SIMULATION_UNSTABLE) = range(16)
 """Fault codes. ``STOP_REQUESTED`` and ``EMERGENCY_STOP_REQUESTED`` are the operator's;
 ``EXTERNAL_FAULT`` is a fault found outside the step (the loop fell behind a real-time
-plant, a component failed): the runner holds its reason."""
+plant, a component failed): the runner holds its reason. ``NOT_AT_REST``: the safe stop
+ran out of time with the arm still moving. ``SIMULATION_UNSTABLE``: the simulated state
+diverged."""
+
+SPEED_WINDOW_STEPS = 20
+"""Steps over which the speed is also measured as the angle's difference: a speed no
+velocity filter can hide (a filter set to a near-zero cutoff would read 0)."""
+
+UNSTABLE_SPEED_RAD_S = 1000.0
+"""A simulated joint faster than this has diverged (no drive moves a limb this fast)."""
 
 SUPERVISOR = struct(
     ("torque_limit", "f8", J),
@@ -130,10 +140,11 @@ def _any(values) -> bool:
 
 
 @kernel
-def supervise(sup, ss, fault, t: float, dt: float, q, dq, e, u, estimates: float,
-              u_safe) -> bool:
+def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
+              estimates: float, u_safe) -> bool:
     """Limit ``u`` into ``u_safe`` and look for a fault (recorded in ``fault``); returns
-    whether there is one. ``estimates`` is the controller's estimate norm."""
+    whether there is one. ``estimates`` is the controller's estimate norm; ``raw_speed``
+    the speed from the angle's difference (the speed check takes the larger)."""
     if not ss.started:
         ss.started = True
         for j in range(N_JOINTS):
@@ -158,7 +169,8 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, e, u, estimates: float
 
     ok_q = (abs(q[0] - sup.soft_centre[0]) <= sup.soft_half_width[0],
             abs(q[1] - sup.soft_centre[1]) <= sup.soft_half_width[1])
-    ok_dq = (abs(dq[0]) <= sup.velocity_limit[0], abs(dq[1]) <= sup.velocity_limit[1])
+    speed = (max(abs(dq[0]), raw_speed[0]), max(abs(dq[1]), raw_speed[1]))
+    ok_dq = (speed[0] <= sup.velocity_limit[0], speed[1] <= sup.velocity_limit[1])
     ok_ddq = (abs(ddq[0]) <= sup.acceleration_limit, abs(ddq[1]) <= sup.acceleration_limit)
     ok_e = (abs(e[0]) <= sup.error_limit, abs(e[1]) <= sup.error_limit)
     ok_u = (abs(u[0]) <= sup.torque_limit[0], abs(u[1]) <= sup.torque_limit[1])
@@ -199,7 +211,7 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, e, u, estimates: float
             set_fault(fault, RANGE_OF_MOTION, j, q[j], limit, 0, t, True)
             return True
         if not ok_dq[j]:
-            set_fault(fault, SPEED, j, abs(dq[j]), sup.velocity_limit[j], 0, t, True)
+            set_fault(fault, SPEED, j, speed[j], sup.velocity_limit[j], 0, t, True)
             return True
         if not ok_ddq[j]:
             set_fault(fault, ACCELERATION, j, abs(ddq[j]), sup.acceleration_limit, 0, t,
@@ -268,13 +280,22 @@ def enter_safe_stop(sup, stop, st, q, dq, emergency: bool, end_status: int) -> N
     safe_stop_target(sup, st, 0.0)
 
 
+STOPPING_ON, AT_REST, OUT_OF_TIME = 0, 1, 2
+"""What :func:`safe_stop_torque` says of the safe stop."""
+
+
 @kernel
-def safe_stop_torque(sup, stop, st, q, dq, dt: float, u) -> bool:
+def safe_stop_torque(sup, stop, st, q, dq, raw_speed, dt: float, u) -> int:
     """The safe stop's torque now into ``u`` (clipped to the limits); advances its clock.
-    Returns whether it is done: at rest for ``hold_s``, or out of time."""
+
+    Returns ``AT_REST`` once the arm has been at rest for ``hold_s`` — measured speed and
+    the angle's difference both below ``rest_speed`` — or ``OUT_OF_TIME`` if
+    ``max_duration_s`` passes first (the arm was not brought to rest), else
+    ``STOPPING_ON``."""
     safe_stop_target(sup, st, st.elapsed_s)
     st.elapsed_s += dt
-    if st.elapsed_s >= st.decel_s and max(abs(dq[0]), abs(dq[1])) < stop.rest_speed:
+    moving = max(abs(dq[0]), abs(dq[1]), raw_speed[0], raw_speed[1])
+    if st.elapsed_s >= st.decel_s and moving < stop.rest_speed:
         st.rest_s += dt
     else:
         st.rest_s = 0.0
@@ -283,4 +304,8 @@ def safe_stop_torque(sup, stop, st, q, dq, dt: float, u) -> bool:
     u[1] = g2 + stop.kp[1] * (st.q_ref[1] - q[1]) + stop.kd[1] * (st.dq_ref[1] - dq[1])
     for j in range(N_JOINTS):
         u[j] = min(max(u[j], -sup.torque_limit[j]), sup.torque_limit[j])
-    return st.rest_s >= stop.hold_s or st.elapsed_s >= stop.max_duration_s
+    if st.rest_s >= stop.hold_s:
+        return AT_REST
+    if st.elapsed_s >= stop.max_duration_s:
+        return OUT_OF_TIME
+    return STOPPING_ON

@@ -86,6 +86,9 @@ ARM_STATE = struct(
     ("tau_hum", "f8", J),
     ("tau_ext", "f8", J),
     ("e", "f8", J),  # measured tracking error of the step (the supervisor's)
+    ("q_mark", "f8", J),  # measured angle at k_mark, for the speed from its difference
+    ("k_mark", "i8"),
+    ("raw_speed", "f8", J),  # |Δq|/Δt over the last SPEED_WINDOW_STEPS
     ("q", "f8", J),  # true state at the start of the step (the patient model's)
     ("dq", "f8", J),
     ("tau", "f8", J),  # torque held over the step
@@ -127,6 +130,10 @@ def reset(model, data, x: np.ndarray) -> None:
             _, dq_d, _ = reference.joint_reference(arm.reference, j, 0.0)
             de0[j] = dq_d - st.dq_m[j]
         controllers.reset(arm.controller, st.controller, de0)
+        for j in range(N_JOINTS):
+            st.q_mark[j] = st.q_m[j]
+            st.raw_speed[j] = 0.0
+        st.k_mark = 0
         st.supervisor.started = False
         st.supervisor.counting = False
         st.supervisor.quiet_steps = 0
@@ -196,11 +203,23 @@ def _reference_now(arm, st, t: float) -> None:
 
 
 @kernel
+def _difference_speed(arm, st) -> None:
+    """Every :data:`SPEED_WINDOW_STEPS`, the speed from the measured angle's difference."""
+    steps = st.k - st.k_mark
+    if steps >= safety.SPEED_WINDOW_STEPS:
+        for j in range(N_JOINTS):
+            st.raw_speed[j] = abs(st.q_m[j] - st.q_mark[j]) / (steps * arm.dt_s)
+            st.q_mark[j] = st.q_m[j]
+        st.k_mark = st.k
+
+
+@kernel
 def control(arm, st, t: float) -> None:
     """Reference, controller or safe stop, and supervisor: ``st.u_safe`` for this step
     from the measurement ``st.q_m, st.dq_m``. May start a safe stop, or end the arm."""
     _apply_requests(arm, st, t)
     _reference_now(arm, st, t)
+    _difference_speed(arm, st)
     stop = st.safe_stop
     if not stop.active:
         e = st.e
@@ -210,7 +229,7 @@ def control(arm, st, t: float) -> None:
                             st.q_d, st.dq_d, st.ddq_d, st.u)
         estimates = controllers.estimate_norm(arm.controller, st.controller)
         if safety.supervise(arm.supervisor, st.supervisor, st.fault, t, arm.dt_s, st.q_m,
-                            st.dq_m, e, st.u, estimates, st.u_safe):
+                            st.dq_m, st.raw_speed, e, st.u, estimates, st.u_safe):
             safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
                                    st.fault.urgent, FAULT)
             st.status = STOPPING
@@ -220,9 +239,16 @@ def control(arm, st, t: float) -> None:
             if not (math.isfinite(st.q_m[j]) and math.isfinite(st.dq_m[j])):
                 finite = False
         if finite:
-            if safety.safe_stop_torque(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
-                                       arm.dt_s, st.u_safe):
+            outcome = safety.safe_stop_torque(arm.supervisor, arm.safe_stop, stop, st.q_m,
+                                              st.dq_m, st.raw_speed, arm.dt_s, st.u_safe)
+            if outcome == safety.AT_REST:
                 st.ending = stop.end_status
+            elif outcome == safety.OUT_OF_TIME:
+                j = 0 if abs(st.dq_m[0]) >= abs(st.dq_m[1]) else 1
+                moving = max(abs(st.dq_m[j]), st.raw_speed[j])
+                safety.set_fault(st.fault, safety.NOT_AT_REST, j, moving,
+                                 arm.safe_stop.rest_speed, 0, t, True)
+                st.ending = FAULT
             for j in range(N_JOINTS):  # what the arm is asked to do now
                 st.q_d[j] = stop.q_ref[j]
                 st.dq_d[j] = stop.dq_ref[j]
@@ -328,6 +354,15 @@ def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
     """Complete the step (``row``: its sample); returns whether the arm has ended."""
     plant.rk4_finish(x, a, i)
     metrics.add_sample(st.metrics, row, arm.dt_s, arm.steady_after_s)
+    for j in range(N_JOINTS):
+        speed = abs(x[plant.DQ, 2 * i + j])
+        if st.ending == 0 and not (speed < safety.UNSTABLE_SPEED_RAD_S
+                                   and math.isfinite(x[plant.Q, 2 * i + j])):
+            safety.set_fault(st.fault, safety.SIMULATION_UNSTABLE, j, speed,
+                             safety.UNSTABLE_SPEED_RAD_S, 0, st.k * arm.dt_s, True)
+            st.k += 1
+            st.status = FAULT
+            return True
     if not arm.plant.ideal_sensors:
         plant.encoder_update(arm.plant, x, i, st.noise[st.k % NOISE_ROWS], st.q_m, st.dq_m,
                              arm.dt_s)

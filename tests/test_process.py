@@ -18,6 +18,7 @@ from rehab_app.recording import load_samples, read_run
 from tests.conftest import REPO, short_session
 from tests.dashboard_helpers import wait_until
 
+
 @pytest.fixture
 def live():
     sessions = LiveSessions()

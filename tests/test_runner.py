@@ -20,6 +20,7 @@ from rehab_app.safety import SafetyConfig
 from rehab_app.timing import Pacer
 from tests.conftest import short_session
 
+
 def test_headless_run_completes_and_returns_arrays_and_metrics(short):
     result = run_session(short, runs_dir=None)
     assert result.status == Status.COMPLETED and result.reason is None

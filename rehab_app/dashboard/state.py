@@ -38,6 +38,7 @@ from rehab_app.dashboard.fields import (
     Field,
     Kind,
 )
+from rehab_app.device import limits_of
 from rehab_app.engine.process import LiveSession, LiveSessions
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, Problem, SessionStateError, UnknownNameError
@@ -54,7 +55,6 @@ from rehab_app.protocols import (
     session_to_json_data,
 )
 from rehab_app.recording import RunInfo, list_runs
-from rehab_app.device import limits_of
 from rehab_app.safety import torque_limits
 
 BUILTIN_SESSION = "paper-reproduction (built-in)"

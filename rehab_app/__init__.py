@@ -1,46 +1,51 @@
 """rehab_app: upper-limb rehabilitation sessions with a simulated wearable robot.
 
-The core (everything but :mod:`rehab_app.dashboard`) never imports viser.
+The public names below are imported on first use, so that ``import rehab_app`` (and the
+command line) starts without loading the engine. The core (everything but
+:mod:`rehab_app.dashboard`) never imports viser.
 """
 
-from rehab_app.arm import Arm
-from rehab_app.controllers import CONTROLLER_NAMES, default_config
-from rehab_app.engine.layout import LAYOUT
-from rehab_app.engine.plant import Plant, SimulatedArms
-from rehab_app.engine.runner import Runner, SessionResult, SessionRunner, Status, run_session
-from rehab_app.errors import InvalidInputError, RehabError
-from rehab_app.protocols import (
-    JointMotion,
-    Protocol,
-    Session,
-    load_session,
-    paper_reproduction,
-    save_session,
-)
-from rehab_app.subject import Subject
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
 
 __version__ = "0.2.0"
 
-__all__ = [
-    "CONTROLLER_NAMES",
-    "LAYOUT",
-    "Arm",
-    "InvalidInputError",
-    "JointMotion",
-    "Plant",
-    "Protocol",
-    "RehabError",
-    "Runner",
-    "Session",
-    "SessionResult",
-    "SessionRunner",
-    "SimulatedArms",
-    "Status",
-    "Subject",
-    "__version__",
-    "default_config",
-    "load_session",
-    "paper_reproduction",
-    "run_session",
-    "save_session",
-]
+_EXPORTS = {
+    "Arm": "rehab_app.arm",
+    "CONTROLLER_NAMES": "rehab_app.controllers",
+    "default_config": "rehab_app.controllers",
+    "LAYOUT": "rehab_app.engine.layout",
+    "Plant": "rehab_app.engine.plant",
+    "SimulatedArms": "rehab_app.engine.plant",
+    "Runner": "rehab_app.engine.runner",
+    "SessionResult": "rehab_app.engine.runner",
+    "SessionRunner": "rehab_app.engine.runner",
+    "Status": "rehab_app.engine.runner",
+    "run_session": "rehab_app.engine.runner",
+    "InvalidInputError": "rehab_app.errors",
+    "RehabError": "rehab_app.errors",
+    "JointMotion": "rehab_app.protocols",
+    "Protocol": "rehab_app.protocols",
+    "Session": "rehab_app.protocols",
+    "load_session": "rehab_app.protocols",
+    "paper_reproduction": "rehab_app.protocols",
+    "save_session": "rehab_app.protocols",
+    "Subject": "rehab_app.subject",
+}
+
+__all__ = sorted([*_EXPORTS, "__version__"])
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'rehab_app' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

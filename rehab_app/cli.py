@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import pathlib
 import signal
 import sys
@@ -16,6 +17,7 @@ import time
 from collections.abc import Iterator, Sequence
 
 from rehab_app.errors import InvalidInputError, RehabError
+from rehab_app.files import printable
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -55,6 +57,13 @@ def _integer(low: int, high: int, note: str = ""):
 
 _seed = _integer(0, 2**32 - 1)
 _port = _integer(0, 65535, " (0: any free port)")
+
+
+def _folder(text: str) -> pathlib.Path:
+    """An argparse type: a folder path, not empty (``""`` would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder (it is empty)")
+    return pathlib.Path(text)
 
 
 def _names(names: Sequence[str], what: str):
@@ -235,6 +244,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
+    from rehab_app.files import printable
     from rehab_app.protocols import list_sessions
     from rehab_app.recording import list_runs
 
@@ -243,17 +253,20 @@ def _cmd_list(args: argparse.Namespace) -> int:
     width = max((len(e.name) for e in entries), default=0)
     for entry in entries:
         if entry.session is not None:
-            print(f"  {entry.name:<{width}}  {entry.session.summary()}")
+            print(f"  {entry.name:<{width}}  {printable(entry.session.summary())}")
         else:
             print(f"  {entry.name:<{width}}  INVALID: {entry.error}")
     runs = list_runs(args.runs, limit=args.runs_limit)
     if runs:
         print(f"Recent runs in {args.runs}/:")
         for run in runs:
-            rmse = run.metrics.get("rmse_deg")
+            if run.damaged:
+                print(f"  {run.label}  damaged: {run.problem}")
+                continue
+            rmse = [v for v in run.metrics.get("rmse_deg") or [] if v is not None]
             detail = f"RMSE {', '.join(f'{v:.2f}' for v in rmse)}°" if rmse else ""
             reason = run.metrics.get("fault_reason") or run.metrics.get("stop_reason") or ""
-            print(f"  {run.path.name}  {run.status}  {detail}  {reason}".rstrip())
+            print(f"  {run.label}  {run.status}  {detail}  {printable(reason)}".rstrip())
     return EXIT_OK
 
 
@@ -322,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Run a session file headless (faster than real time) "
                          "and record it in a run folder.")
     run.add_argument("session", type=pathlib.Path, help="session file (JSON)")
-    run.add_argument("--out", type=pathlib.Path, default=DEFAULT_RUNS,
+    run.add_argument("--out", type=_folder, default=DEFAULT_RUNS,
                      help="folder for run folders (default: runs/)")
     run.add_argument("--controller", type=_choice(CONTROLLER_NAMES, "controller"),
                      help="use this controller with its default gains: "
@@ -336,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--report", action="store_true",
                      help="also write the HTML/PNG report into the run folder")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                       help="device profile (safety limits) instead of the shipped one")
     run.set_defaults(func=_cmd_run)
 
     sweep = sub.add_parser("sweep", help="run a session over a population of subjects",
@@ -356,14 +371,18 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--duration", type=_positive_seconds,
                        help="seconds per run instead of the protocol's length")
     sweep.add_argument("--workers", type=_integer(1, 256), help="processes (default: all cores)")
-    sweep.add_argument("--out", type=pathlib.Path, required=True, help="output folder")
+    sweep.add_argument("--out", type=_folder, required=True, help="output folder")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                       help="device profile (safety limits) instead of the shipped one")
     sweep.set_defaults(func=_cmd_sweep, controller=None, condition=None)
 
     validate = sub.add_parser("validate", help="check session files",
                               description="Validate session files; exit code 2 if any is "
                               "invalid, with one line per problem.")
     validate.add_argument("files", nargs="+", type=pathlib.Path, metavar="FILE")
+    validate.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                       help="device profile (safety limits) instead of the shipped one")
     validate.set_defaults(func=_cmd_validate)
 
     lst = sub.add_parser("list", help="list saved sessions and recent runs",
@@ -381,8 +400,10 @@ def build_parser() -> argparse.ArgumentParser:
                            "authentication, so only expose it on a trusted network.")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=_port, default=8080, help="port (default 8080)")
-    serve.add_argument("--sessions", type=pathlib.Path, default=DEFAULT_SESSIONS)
-    serve.add_argument("--runs", type=pathlib.Path, default=DEFAULT_RUNS)
+    serve.add_argument("--sessions", type=_folder, default=DEFAULT_SESSIONS)
+    serve.add_argument("--runs", type=_folder, default=DEFAULT_RUNS)
+    serve.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                       help="device profile (safety limits) instead of the shipped one")
     serve.set_defaults(func=_cmd_serve)
 
     urdf = sub.add_parser("urdf", help="write the arm URDF of a subject",
@@ -414,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     controllers.add_argument("--sessions", type=pathlib.Path, default=DEFAULT_SESSIONS)
     controllers.add_argument("--workers", type=_integer(1, 256),
                              help="processes (default: all cores)")
-    controllers.add_argument("--out", type=pathlib.Path, default=pathlib.Path("bench-out"))
+    controllers.add_argument("--out", type=_folder, default=pathlib.Path("bench-out"))
     speed = bench_sub.add_parser("speed", help="engine cost per step and live-loop lag")
     speed.add_argument("--duration", type=_positive_seconds, default=60.0,
                        help="simulated seconds of the headless session (default 60)")
@@ -429,15 +450,19 @@ def build_parser() -> argparse.ArgumentParser:
                        help="subjects of the population sweep (default 100)")
     speed.add_argument("--warm-only", action="store_true",
                        help="skip the cold-cache measurements (they compile the kernels)")
-    speed.add_argument("--out", type=pathlib.Path, default=pathlib.Path("bench-out"))
+    speed.add_argument("--out", type=_folder, default=pathlib.Path("bench-out"))
     bench.set_defaults(func=_cmd_bench)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "device", None) is not None:
+            from rehab_app.device import use
+
+            use(args.device)
         return args.func(args)
     except InvalidInputError as exc:
         for line in exc.lines():
@@ -447,11 +472,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rehab-app: error: {exc}", file=sys.stderr)
         return EXIT_INVALID
     except RehabError as exc:
-        print(f"rehab-app: error: {exc}", file=sys.stderr)
+        print(f"rehab-app: error: {printable(str(exc))}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("rehab-app: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: one line, the traceback on request
+        if os.environ.get("REHAB_APP_DEBUG"):
+            raise
+        print(f"rehab-app: internal error: {type(exc).__name__}: {printable(str(exc))[:300]} "
+              "(a bug: please report it with the command that caused it; "
+              "REHAB_APP_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return EXIT_FAILED
 
 
 @contextlib.contextmanager

@@ -41,7 +41,7 @@ class InvalidInputError(RehabError, ValueError):
         return tuple(p.field for p in self.problems)
 
     def _format(self) -> str:
-        prefix = f"{self.source}: " if self.source else ""
+        prefix = f"{_printable(self.source)}: " if self.source else ""
         first = str(self.problems[0])
         more = len(self.problems) - 1
         suffix = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
@@ -49,7 +49,7 @@ class InvalidInputError(RehabError, ValueError):
 
     def lines(self) -> list[str]:
         """All problems, one per line (the message shows only the first)."""
-        prefix = f"{self.source}: " if self.source else ""
+        prefix = f"{_printable(self.source)}: " if self.source else ""
         return [prefix + str(p) for p in self.problems]
 
 
@@ -64,12 +64,13 @@ class Problem:
         self.allowed = allowed
 
     def __str__(self) -> str:
-        where = self.field or "(file)"
+        where = _printable(self.field or "(file)")
+        allowed = _printable(self.allowed)
         if self.value is _MISSING:
-            return f"{where}: missing; {self.allowed}"
+            return f"{where}: missing; {allowed}"
         if self.value is WHOLE:
-            return f"{where}: {self.allowed}"
-        return f"{where} = {_short_repr(self.value)}: {self.allowed}"
+            return f"{where}: {allowed}"
+        return f"{where} = {_short_repr(self.value)}: {allowed}"
 
     def __repr__(self) -> str:
         return f"Problem({self.field!r}, {self.value!r}, {self.allowed!r})"
@@ -107,3 +108,8 @@ class RecordingError(RehabError, OSError):
 def _short_repr(value: Any, limit: int = 60) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters escaped: a message may be echoed to a terminal."""
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in str(text))

@@ -6,13 +6,15 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import pathlib
 import re
+import stat
 import tempfile
 from typing import Any
 
-from rehab_app.errors import InvalidInputError
+from rehab_app.errors import WHOLE, InvalidInputError, Problem
 
 MAX_JSON_BYTES = 1_000_000
 """Largest protocol/session file accepted (real ones are a few kB)."""
@@ -102,8 +104,70 @@ def write_json(path: pathlib.Path, data: Any) -> None:
     atomic_write_text(path, dumps_json(data))
 
 
+MAX_INTEGER_DIGITS = 30
+"""Longest integer literal accepted (Python refuses more than 4300 digits, with a traceback)."""
+
+
+class _Object(dict):
+    """A JSON object that remembers the keys it saw twice."""
+
+    duplicates: tuple[str, ...] = ()
+
+
+class _Bad:
+    """A JSON value refused while parsing (kept to name its field afterwards)."""
+
+    def __init__(self, text: str, why: str) -> None:
+        self.text = text
+        self.why = why
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> _Object:
+    obj = _Object()
+    seen = []
+    for key, value in pairs:
+        if key in obj:
+            seen.append(key)
+        obj[key] = value
+    obj.duplicates = tuple(seen)
+    return obj
+
+
+def _constant(name: str) -> _Bad:
+    return _Bad(name, "must be a finite number (NaN and Infinity are not JSON numbers)")
+
+
+def _float(text: str) -> float | _Bad:
+    value = float(text)
+    return value if math.isfinite(value) else _Bad(text, "is too large a number")
+
+
+def _int(text: str) -> int | _Bad:
+    if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
+        return _Bad(text[:12] + "…", f"must have at most {MAX_INTEGER_DIGITS} digits")
+    return int(text)
+
+
+def _refusals(node: Any, path: str, out: list[Problem]) -> None:
+    """The values refused while parsing, each with its field path."""
+    if isinstance(node, _Bad):
+        out.append(Problem(path or "(file)", node.text, node.why))
+    elif isinstance(node, dict):
+        for key in getattr(node, "duplicates", ()):
+            field = f"{path}.{key}" if path else key
+            out.append(Problem(field, WHOLE, "appears twice in the same object (a JSON key "
+                                             "may appear once: which would count?)"))
+        for key, value in node.items():
+            _refusals(value, f"{path}.{key}" if path else str(key), out)
+    elif isinstance(node, list):
+        for k, value in enumerate(node):
+            _refusals(value, f"{path}[{k}]", out)
+
+
 def parse_json(data: bytes | str, source: str | None = None) -> Any:
-    """Parse JSON strictly: size-capped, UTF-8, and no ``NaN``/``Infinity`` literals."""
+    """Parse JSON strictly: size-capped, UTF-8; duplicate keys, ``NaN``/``Infinity``,
+    numbers beyond float range and integers of more than :data:`MAX_INTEGER_DIGITS` digits
+    refused, each naming its field."""
     if len(data) > MAX_JSON_BYTES:
         raise InvalidInputError.single(
             "(file)", f"{len(data)} bytes", f"must be at most {MAX_JSON_BYTES} bytes",
@@ -116,15 +180,9 @@ def parse_json(data: bytes | str, source: str | None = None) -> Any:
             raise InvalidInputError.single(
                 "(file)", f"byte {exc.start}", "must be UTF-8 text (JSON)", source=source
             ) from None
-
-    def reject_constant(name: str) -> Any:
-        raise InvalidInputError.single(
-            "(file)", name, "must be a finite number (NaN and Infinity are not JSON)",
-            source=source,
-        )
-
     try:
-        return json.loads(data, parse_constant=reject_constant)
+        parsed = json.loads(data, object_pairs_hook=_pairs, parse_constant=_constant,
+                            parse_float=_float, parse_int=_int)
     except json.JSONDecodeError as exc:
         raise InvalidInputError.single(
             "(file)", f"line {exc.lineno} column {exc.colno}",
@@ -134,24 +192,66 @@ def parse_json(data: bytes | str, source: str | None = None) -> Any:
         raise InvalidInputError.single(
             "(file)", "nesting", "must not be nested this deeply", source=source
         ) from None
+    problems: list[Problem] = []
+    _refusals(parsed, "", problems)
+    if problems:
+        raise InvalidInputError(problems, source=source)
+    return parsed
+
+
+def read_capped(path: pathlib.Path, limit: int = MAX_JSON_BYTES) -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them (checked while
+    reading: a file that grows, or lies about its size, cannot exceed it). A FIFO, a
+    device or a folder is refused without waiting for it."""
+    source = str(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)
+                     | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise InvalidInputError.single("(file)", source, "no such file") from None
+    except PermissionError:
+        raise InvalidInputError.single("(file)", source, "is not readable") from None
+    except OSError as exc:
+        raise InvalidInputError.single("(file)", source,
+                                       f"cannot be opened ({exc.strerror})") from None
+    try:
+        kind = os.fstat(fd).st_mode
+        if stat.S_ISDIR(kind):
+            raise InvalidInputError.single("(file)", source, "is a folder, not a file")
+        if not stat.S_ISREG(kind):
+            raise InvalidInputError.single("(file)", source,
+                                           "is not a regular file (a pipe or a device?)")
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > limit:
+            raise InvalidInputError.single("(file)", f"more than {limit} bytes",
+                                           f"must be at most {limit} bytes", source=source)
+        return b"".join(chunks)
+    except OSError as exc:
+        raise InvalidInputError.single("(file)", source,
+                                       f"cannot be read ({exc.strerror})") from None
+    finally:
+        os.close(fd)
 
 
 def read_json_file(path: pathlib.Path) -> Any:
     """Read and strictly parse a JSON file, with errors naming the file."""
     path = pathlib.Path(path)
-    source = str(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_JSON_BYTES:
-            raise InvalidInputError.single(
-                "(file)", f"{size} bytes", f"must be at most {MAX_JSON_BYTES} bytes",
-                source=source,
-            )
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InvalidInputError.single("(file)", source, "no such file") from None
-    except IsADirectoryError:
-        raise InvalidInputError.single("(file)", source, "is a folder, not a file") from None
-    except PermissionError:
-        raise InvalidInputError.single("(file)", source, "is not readable") from None
-    return parse_json(data, source=source)
+    return parse_json(read_capped(path), source=str(path))
+
+
+def display_name(name: str) -> str:
+    """A file name as text that can be shown anywhere: bytes that are not UTF-8 (kept by
+    the operating system as surrogates) and control characters escaped."""
+    text = name.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+    return printable(text)
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters (a terminal's escape sequences) escaped."""
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)

@@ -37,6 +37,7 @@ from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
 from rehab_app.files import (
     NAME_RE,
     NAME_RULE,
+    display_name,
     inside,
     is_reserved,
     read_json_file,
@@ -418,13 +419,18 @@ class SessionFile:
 
     @property
     def name(self) -> str:
-        return self.path.stem
+        """The file's name without ``.json``, as text that can be shown anywhere."""
+        return display_name(self.path.stem)
 
 
 def list_sessions(folder: pathlib.Path) -> list[SessionFile]:
     """Every ``*.json`` in ``folder``, sorted by name, each loaded or with its error."""
     entries = []
-    for path in sorted(pathlib.Path(folder).glob("*.json")):
+    try:
+        paths = sorted(pathlib.Path(folder).glob("*.json"))
+    except OSError:
+        return []
+    for path in paths:
         try:
             entries.append(SessionFile(path, load_session(path), None))
         except InvalidInputError as exc:

@@ -29,9 +29,16 @@ import numpy as np
 
 from rehab_app.engine.kernels.text import format_rows
 from rehab_app.engine.layout import LAYOUT
-from rehab_app.errors import RecordingError
+from rehab_app.errors import InvalidInputError, RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.files import check_name, read_json_file, sanitize_name, write_json
+from rehab_app.files import (
+    check_name,
+    display_name,
+    printable,
+    read_json_file,
+    sanitize_name,
+    write_json,
+)
 
 FLUSH_EVERY_S = 0.25
 """Samples reach the operating system at least this often (simulated time)."""
@@ -161,50 +168,110 @@ class RunRecorder:
         write_json(self.run_dir / "metrics.json", metrics)
 
 
+RUN_STATUSES = ("completed", "stopped", "fault", "incomplete")
+PER_JOINT_METRICS = ("rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm",
+                     "rms_torque_nm", "chattering_nm_per_s", "energy_j")
+
+
 @dataclasses.dataclass(frozen=True)
 class RunInfo:
-    """A run folder as found on disk."""
+    """A run folder as found on disk.
+
+    Attributes:
+        path: The folder.
+        label: Its name as text that can be shown anywhere (escaped).
+        name: The session's name (the folder's label if it cannot be read).
+        status: ``completed``, ``stopped``, ``fault``, ``incomplete`` (interrupted) or
+            ``damaged`` (its ``metrics.json`` cannot be trusted: ``problem`` says why).
+        metrics: The metrics (empty if damaged).
+        problem: Why the run is damaged, or ``None``.
+    """
 
     path: pathlib.Path
     name: str
     status: str
     metrics: dict[str, Any]
+    problem: str | None = None
+    label: str = ""
 
     @property
     def complete(self) -> bool:
-        return self.status != "incomplete"
+        return self.status not in ("incomplete", "damaged")
+
+    @property
+    def damaged(self) -> bool:
+        return self.problem is not None
+
+
+def metrics_problem(metrics: Any) -> str | None:
+    """Why ``metrics`` (parsed ``metrics.json``) is not a run's metrics, or ``None``."""
+    if not isinstance(metrics, dict):
+        return f"metrics.json holds {type(metrics).__name__}, not an object"
+    status = metrics.get("status", "incomplete")
+    if status not in RUN_STATUSES:
+        return f"metrics.json: status {printable(repr(status))[:40]} is not one of " + \
+            ", ".join(RUN_STATUSES)
+    for key in PER_JOINT_METRICS:
+        value = metrics.get(key)
+        if value is None:
+            continue
+        if not (isinstance(value, list) and len(value) == len(JOINT_NAMES) and all(
+                v is None or (isinstance(v, int | float) and not isinstance(v, bool))
+                for v in value)):
+            return f"metrics.json: {key} is not one number (or null) per joint"
+    for key in ("fault_reason", "stop_reason"):
+        if metrics.get(key) is not None and not isinstance(metrics[key], str):
+            return f"metrics.json: {key} is not text"
+    for key in ("duration_s", "steps", "wall_time_s", "stopped_at_s"):
+        value = metrics.get(key)
+        if value is not None and (isinstance(value, bool)
+                                  or not isinstance(value, int | float)):
+            return f"metrics.json: {key} is not a number"
+    return None
 
 
 def read_run(path: pathlib.Path) -> RunInfo:
-    """Read a run folder's metrics (``incomplete`` if it was interrupted)."""
+    """Read a run folder's metrics: ``incomplete`` if it was interrupted, ``damaged``
+    (with why) if they cannot be trusted. Never raises."""
     path = pathlib.Path(path)
+    label = display_name(path.name)
     metrics_path = path / "metrics.json"
-    if not metrics_path.exists():
-        metrics: dict[str, Any] = {"status": "incomplete"}
-    else:
-        metrics = read_json_file(metrics_path)
-    name = path.name
-    with contextlib.suppress(Exception):  # a damaged run still lists under its folder name
-        name = read_json_file(path / "session.json")["session"]["name"]
-    return RunInfo(path, name, str(metrics.get("status", "incomplete")), metrics)
+    problem = None
+    metrics: Any = {"status": "incomplete"}
+    if metrics_path.exists():
+        try:
+            metrics = read_json_file(metrics_path)
+        except InvalidInputError as exc:
+            problem = f"metrics.json: {exc.problems[0]}"
+    problem = problem or metrics_problem(metrics)
+    name = label
+    with contextlib.suppress(InvalidInputError, KeyError, TypeError, AttributeError):
+        session_name = read_json_file(path / "session.json")["session"]["name"]
+        if isinstance(session_name, str):
+            name = printable(session_name)
+    if problem is not None:
+        return RunInfo(path, name, "damaged", {}, problem=problem, label=label)
+    return RunInfo(path, name, str(metrics.get("status", "incomplete")), metrics, label=label)
 
 
 def list_runs(runs_dir: pathlib.Path, limit: int | None = None) -> list[RunInfo]:
-    """Run folders in ``runs_dir``, newest first."""
+    """Run folders in ``runs_dir`` (those with a ``session.json``), newest first; damaged
+    ones included, as such."""
     runs_dir = pathlib.Path(runs_dir)
-    if not runs_dir.is_dir():
+    try:
+        entries = list(runs_dir.iterdir()) if runs_dir.is_dir() else []
+    except OSError:
         return []
-    folders = sorted(
-        (p for p in runs_dir.iterdir() if p.is_dir() and (p / "session.json").exists()),
-        key=lambda p: p.name,
-        reverse=True,
-    )
+    folders = sorted((p for p in entries if p.is_dir() and (p / "session.json").exists()),
+                     key=lambda p: p.name, reverse=True)
     return [read_run(p) for p in folders[:limit]]
 
 
 def load_samples(run_dir: pathlib.Path) -> dict[str, np.ndarray]:
     """``samples.csv`` of a run as columns (a partial last line of a crashed run is skipped)."""
     path = pathlib.Path(run_dir) / "samples.csv"
+    if not path.is_file():
+        raise InvalidInputError.single("(file)", str(path), "is not a regular file")
     with open(path, encoding="utf-8") as f:
         header = f.readline().strip().split(",")
         lines = [line for line in f if line.endswith("\n") and line.count(",") == len(header) - 1]

@@ -38,10 +38,10 @@ import numpy as np
 from rehab_app.engine.jit import records
 from rehab_app.engine.kernels.metrics import METRICS, add_rows
 from rehab_app.engine.layout import LAYOUT
-from rehab_app.errors import InvalidInputError
+from rehab_app.errors import InvalidInputError, RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.files import atomic_write_bytes, atomic_write_text, read_json_file
-from rehab_app.recording import load_samples, metrics_summary
+from rehab_app.files import atomic_write_bytes, atomic_write_text, display_name, read_json_file
+from rehab_app.recording import load_samples, metrics_problem, metrics_summary
 
 REPORT_FILE = "report.html"
 MAX_PLOT_POINTS = 20_000
@@ -146,9 +146,9 @@ def read_run_record(run_dir: pathlib.Path | str) -> RunRecord:
         )
     metrics_path = path / "metrics.json"
     metrics = read_json_file(metrics_path) if metrics_path.is_file() else {"status": "incomplete"}
-    if not isinstance(metrics, dict):
-        raise InvalidInputError.single("(file)", "metrics.json", "must be a JSON object",
-                                       source=str(metrics_path))
+    problem = metrics_problem(metrics)
+    if problem is not None:
+        raise _not_a_run(path, f"damaged: {problem}")
     if metrics.get("status", "incomplete") == "incomplete":
         metrics = _metrics_from_samples(samples, record)
     return RunRecord(path, record, metrics, samples)
@@ -465,12 +465,16 @@ def write_report(run_dir: pathlib.Path | str) -> pathlib.Path:
     """
     run = read_run_record(run_dir)
     written: list[tuple[str, str]] = []
-    if run.n_samples:
-        for file, caption, fig in _figures(run):
-            atomic_write_bytes(run.path / file, _png(fig))
-            written.append((file, caption))
     path = run.path / REPORT_FILE
-    atomic_write_text(path, _page(run, written))
+    try:
+        if run.n_samples:
+            for file, caption, fig in _figures(run):
+                atomic_write_bytes(run.path / file, _png(fig))
+                written.append((file, caption))
+        atomic_write_text(path, _page(run, written))
+    except OSError as exc:
+        raise RecordingError(f"cannot write the report into {display_name(str(run.path))}: "
+                             f"{exc.strerror or exc}") from None
     return path
 
 

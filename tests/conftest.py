@@ -8,6 +8,7 @@ import pytest
 
 from rehab_app.arm import Arm
 from rehab_app.protocols import JointMotion, Protocol, Session, load_session
+from tests.rigs import device_profile
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 SESSIONS = REPO / "sessions"
@@ -41,23 +42,6 @@ def short_session(duration_s: float = 3.0, **changes) -> Session:
 @pytest.fixture
 def short() -> Session:
     return short_session()
-
-
-def device_profile(folder: pathlib.Path, **safety) -> pathlib.Path:
-    """A device profile like the shipped one with some ``safety`` values changed (a test
-    rig whose limits are looser or tighter); returns its path."""
-    import json
-
-    from rehab_app.device import SHIPPED
-
-    data = json.loads(SHIPPED.read_text())
-    stop = safety.pop("safe_stop", {})
-    data["safety"].update(safety)
-    data["safety"]["safe_stop"].update(stop)
-    data["name"] = "test rig"
-    path = folder / "test-rig.device.json"
-    path.write_text(json.dumps(data))
-    return path
 
 
 @pytest.fixture

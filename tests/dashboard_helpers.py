@@ -19,7 +19,6 @@ from rehab_app.protocols import (
     Session,
     load_session,
     save_session,
-    session_from_data,
 )
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
@@ -34,25 +33,14 @@ QUICK = "quick-elbow"
 """A session file of a few seconds, added to the test sessions folder."""
 
 
-def quick_session(period_s: float = 4.0, name: str = QUICK,
-                  lag_fault_s: float | None = None) -> Session:
-    """Gentle elbow flexion, one short repetition (≈ 5 s live).
-
-    ``lag_fault_s`` relaxes the supervisor's loop-lag fault: headless Chromium tabs
-    rendering WebGL in software take both cores of a small test machine, which can starve
-    the loop for hundreds of milliseconds (not what the browser tests are about).
-    """
+def quick_session(period_s: float = 4.0, name: str = QUICK) -> Session:
+    """Gentle elbow flexion, one short repetition (≈ 5 s live)."""
     base = load_session(SESSIONS / "gentle-elbow.json")
     protocol = Protocol(
         elbow=JointMotion(range_deg=(20.0, 60.0), period_s=period_s, repetitions=1, ramp_s=1.0),
         settle_s=0.5,
     )
-    update: dict = {"name": name, "protocol": protocol}
-    if lag_fault_s is not None:
-        update["safety"] = base.safety.model_copy(
-            update={"lag_fault_s": lag_fault_s, "lag_warning_s": min(0.05, lag_fault_s)})
-    return session_from_data(
-        base.model_copy(update=update).model_dump(mode="json", exclude_none=True))
+    return base.model_copy(update={"name": name, "protocol": protocol})
 
 
 def long_session(name: str = "long-elbow") -> Session:
@@ -64,13 +52,13 @@ def long_session(name: str = "long-elbow") -> Session:
     return base.model_copy(update={"name": name, "protocol": protocol})
 
 
-def sessions_folder(root: pathlib.Path, lag_fault_s: float | None = None) -> pathlib.Path:
+def sessions_folder(root: pathlib.Path) -> pathlib.Path:
     """A copy of the shipped sessions plus the quick one."""
     folder = root / "sessions"
     folder.mkdir()
     for path in SESSIONS.glob("*.json"):
         shutil.copy(path, folder / path.name)
-    save_session(quick_session(lag_fault_s=lag_fault_s), folder)
+    save_session(quick_session(), folder)
     return folder
 
 

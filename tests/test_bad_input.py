@@ -60,7 +60,7 @@ CLI_CASES = [
      "therapist"),
     ("session file: infinite period", _with("protocol", {"elbow": {
         "range_deg": [0, 90], "period_s": 1e999, "repetitions": 2}}), ["run", "{file}"],
-     "(file)"),
+     "protocol.elbow.period_s = 'Infinity'"),
     ("session file: string where a number goes", _with("seed", "forty-two"),
      ["run", "{file}"], "seed"),
     ("session file: negative gain", _with("controller", {"name": "pd-gravity", "gains": {

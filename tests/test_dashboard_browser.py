@@ -12,6 +12,7 @@ import json
 
 import pytest
 
+from rehab_app import device
 from rehab_app.dashboard import Dashboard
 from rehab_app.engine.runner import Status
 from tests.dashboard_helpers import (
@@ -23,6 +24,7 @@ from tests.dashboard_helpers import (
     sessions_folder,
     wait_until,
 )
+from tests.rigs import device_profile
 
 pytestmark = pytest.mark.browser
 
@@ -32,7 +34,7 @@ expect.set_options(timeout=30_000)
 
 VIEWPORT = {"width": 1440, "height": 920}
 LAG_FAULT_S = 5.0
-"""The sessions here tolerate a starved loop: two software-rendering Chromium tabs take
+"""The test rig here tolerates a starved loop: two software-rendering Chromium tabs take
 both cores of a small machine (loop timing is measured without browsers elsewhere)."""
 FOREARM = "/arm/visual/upper_arm/forearm"
 
@@ -40,10 +42,12 @@ FOREARM = "/arm/visual/upper_arm/forearm"
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     root = tmp_path_factory.mktemp("dashboard")
-    dashboard = Dashboard(port=0, sessions_dir=sessions_folder(root, lag_fault_s=LAG_FAULT_S),
-                          runs_dir=root / "runs")
-    yield dashboard
-    dashboard.close()
+    rig = device_profile(root, lag_fault_s=LAG_FAULT_S)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(device.ENV, str(rig))
+        dashboard = Dashboard(port=0, sessions_dir=sessions_folder(root), runs_dir=root / "runs")
+        yield dashboard
+        dashboard.close()
 
 
 @pytest.fixture(scope="module")

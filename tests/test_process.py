@@ -80,8 +80,9 @@ def test_when_the_dashboards_process_dies_the_session_stops_safely(tmp_path):
         print("running", flush=True)
         time.sleep(600)
     """)
+    # (its resource tracker then reports, and removes, the shared memory left behind)
     proc = subprocess.Popen([sys.executable, "-c", script], cwd=REPO, stdout=subprocess.PIPE,
-                            text=True)
+                            stderr=subprocess.DEVNULL, text=True)
     try:
         assert proc.stdout.readline().strip() == "running"
     finally:

@@ -143,7 +143,7 @@ INVALID_SESSIONS = [
     # (case, change or raw text, field named in the error)
     ("not json at all", "this is not JSON", "(file)"),
     ("malformed json", '{"format_version": 1,}', "(file)"),
-    ("nan literal", '{"format_version": 1, "seed": NaN}', "(file)"),
+    ("nan literal", '{"format_version": 1, "seed": NaN}', "seed"),
     ("not an object", "[1, 2, 3]", "(file)"),
     ("no format version", _set("format_version", _DELETE), "format_version"),
     ("newer format version", _set("format_version", 2), "format_version"),

@@ -218,8 +218,9 @@ def test_one_arms_fault_stops_that_arm_only(tmp_path, rig):
     np.testing.assert_array_equal(results[0].joint("q"), results[2].joint("q"))
 
 
-def test_steps_always_equal_the_recorded_rows_even_when_interrupted(tmp_path):
-    """A KeyboardInterrupt anywhere in a chunk: the record keeps every finished step."""
+def test_ctrl_c_in_a_caller_brings_the_arm_to_rest_and_keeps_every_step(tmp_path):
+    """A KeyboardInterrupt in the loop's thread: like Stop (the safe stop runs to rest),
+    then it reaches the caller; the record has every step, steps equal rows."""
     runner = SessionRunner(short_session(duration_s=5.0), runs_dir=tmp_path)
 
     def interrupt():
@@ -230,7 +231,74 @@ def test_steps_always_equal_the_recorded_rows_even_when_interrupted(tmp_path):
         runner.run()
     info = read_run(runner.run_dir)
     assert info.status == "stopped" and info.metrics["stop_reason"] == "interrupted (Ctrl-C)"
-    assert info.metrics["steps"] == len(load_samples(runner.run_dir)["t"]) == 1234
+    samples = load_samples(runner.run_dir)
+    assert info.metrics["steps"] == len(samples["t"]) > 1234
+    assert samples["mode"][1233] == 0 and samples["mode"][-1] == 1
+    assert np.degrees(np.abs([samples["dq_shoulder"][-1], samples["dq_elbow"][-1]])).max() < 2
+
+
+def test_an_error_in_the_loop_brings_the_arm_to_rest_before_it_is_raised(tmp_path):
+    runner = SessionRunner(short_session(duration_s=5.0), runs_dir=tmp_path)
+
+    def bug():
+        raise RuntimeError("a bug in the loop")
+
+    runner.call_at(1500, bug)
+    with pytest.raises(RuntimeError, match="a bug in the loop"):
+        runner.run()
+    result = runner.result
+    assert result.status == Status.FAULT
+    assert result.reason == "internal error: RuntimeError: a bug in the loop"
+    assert result.samples["mode"][-1] == 1  # a safe stop ran
+    assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
+    info = read_run(runner.run_dir)
+    assert info.metrics["fault_reason"] == result.reason
+    assert info.metrics["steps"] == len(load_samples(runner.run_dir)["t"])
+
+
+def test_a_record_that_cannot_be_written_stops_the_session_safely(tmp_path, monkeypatch):
+    """The disk fills up mid-run: recording stops, control goes on, the safe stop brings
+    the arm to rest, and the result (and what could be written) says why."""
+    import errno
+
+    from rehab_app.recording import RunRecorder
+
+    write = RunRecorder.write
+
+    def write_until_full(self, rows):
+        if self.rows > 1000:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        write(self, rows)
+
+    monkeypatch.setattr(RunRecorder, "write", write_until_full)
+    result = SessionRunner(short_session(duration_s=5.0), runs_dir=tmp_path).run()
+    assert result.status == Status.FAULT
+    assert result.reason == "record incomplete: disk full"
+    assert result.samples["mode"][-1] == 1
+    assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
+    info = read_run(result.run_dir)
+    assert info.metrics["fault_reason"] == "record incomplete: disk full"
+
+
+def test_a_full_disk_for_real(tmp_path):
+    """The same on a real file system that fills up (a small tmpfs, where this machine
+    lets a test mount one)."""
+    import shutil
+    import subprocess
+
+    disk = tmp_path / "small-disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
+                             capture_output=True)
+    if mounted.returncode != 0 or shutil.disk_usage(disk).total > 1_000_000:
+        pytest.skip("cannot mount a small tmpfs here")
+    try:
+        result = SessionRunner(short_session(duration_s=5.0), runs_dir=disk).run()
+        assert result.status == Status.FAULT
+        assert result.reason.startswith("record incomplete: disk full")
+        assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)
 
 
 def test_sample_ring_returns_the_latest_rows_in_order():

@@ -40,7 +40,7 @@ from rehab_app.dashboard.scene import ArmView, light_scene
 from rehab_app.dashboard.state import DashboardState, Validation
 from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.runner import Snapshot, Status
-from rehab_app.errors import InvalidInputError, RehabError, SessionStateError
+from rehab_app.errors import InvalidInputError, RecordingError, RehabError, SessionStateError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
 from rehab_app.recording import RunInfo
@@ -358,7 +358,7 @@ class Dashboard:
         """Write the chosen run's report into its folder and send it as one HTML page."""
         try:
             name, content = self.state.run_report(run)
-        except (InvalidInputError, SessionStateError) as exc:
+        except (InvalidInputError, SessionStateError, RecordingError) as exc:
             _notify(client, "No report", str(exc), "red")
             return False
         if client is not None:
@@ -517,7 +517,7 @@ class Dashboard:
         return self.state.recent_runs()
 
     def _show_runs(self, runs: list[RunInfo]) -> None:
-        self._runs = {run.path.name: run for run in runs}
+        self._runs = {run.label: run for run in runs}
         options = tuple(self._runs) or (panels.NO_RUNS,)
         newest_changed = options[0] != self.results.runs.options[0]
         self.results.runs.options = options
@@ -580,12 +580,20 @@ def serve(
     """
     dashboard = Dashboard(host=host, port=port, sessions_dir=sessions_dir, runs_dir=runs_dir)
     stop = threading.Event()
+    why: list[str] = []
     previous: dict[int, Any] = {}
+
+    def ask_to_stop(signum, frame) -> None:
+        if not why:
+            why.append(f"the dashboard was stopped ({signal.Signals(signum).name})")
+        stop.set()
+
     if threading.current_thread() is threading.main_thread():
-        # Ctrl-C and SIGTERM only ask the loop below to end, so that shutting down is
-        # never cut short half-way (a second Ctrl-C changes nothing).
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            previous[signum] = signal.signal(signum, lambda signum, frame: stop.set())
+        # Ctrl-C, SIGTERM and SIGHUP only ask the loop below to end, so that shutting down
+        # is never cut short half-way (a second Ctrl-C changes nothing).
+        for signum in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if signum is not None:
+                previous[signum] = signal.signal(signum, ask_to_stop)
     try:
         if not is_loopback(host):
             print(
@@ -602,7 +610,7 @@ def serve(
     finally:
         if dashboard.state.locked:
             print("stopping the running session and finishing its record…", flush=True)
-        dashboard.close()
+        dashboard.close(why[0] if why else SHUTDOWN_REASON)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
         print("dashboard stopped", flush=True)

@@ -43,7 +43,14 @@ from rehab_app.engine.process import LiveSession, LiveSessions
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, Problem, SessionStateError, UnknownNameError
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-from rehab_app.files import MAX_JSON_BYTES, dumps_json, parse_json, sanitize_name
+from rehab_app.files import (
+    MAX_JSON_BYTES,
+    display_name,
+    dumps_json,
+    parse_json,
+    read_capped,
+    sanitize_name,
+)
 from rehab_app.human import CONDITION_KINDS, condition_from_kind
 from rehab_app.protocols import (
     Session,
@@ -62,6 +69,9 @@ BUILTIN_SESSION = "paper-reproduction (built-in)"
 
 RUN_FILES = ("samples.csv", "metrics.json", "session.json")
 """Files of a run folder that can be downloaded."""
+
+MAX_DOWNLOAD_BYTES = 200_000_000
+"""Largest file sent to a browser (a 10-minute session's samples are about 150 MB)."""
 
 _NUMBER_SPLIT = re.compile(r"[,;\s]+")
 DEFAULT_EXOSKELETON_EFFORT = np.array([j.effort_limit_nm for j in DEFAULT_EXOSKELETON.joints])
@@ -289,7 +299,7 @@ class DashboardState:
                 if entry.session is not None:
                     choices[entry.name] = SessionChoice(entry.name, entry.path)
                 else:
-                    invalid.append(entry.path.name)
+                    invalid.append(display_name(entry.path.name))
         with self._lock:
             self._choices = choices
             self.invalid_files = tuple(invalid)
@@ -507,31 +517,44 @@ class DashboardState:
         """
         if filename not in RUN_FILES:
             raise UnknownNameError("file", filename, RUN_FILES)
-        runs = {run.path.name: run for run in self.recent_runs(limit=None)}
-        if run_name not in runs:
-            raise InvalidInputError.single("run", run_name, "must be one of the listed runs")
-        path = runs[run_name].path / filename
+        run = self._listed_run(run_name)
+        path = run.path / filename
         if not path.is_file():
             raise InvalidInputError.single("file", filename, f"is missing from run {run_name}")
-        return path.read_bytes()
+        size = path.stat().st_size
+        if size > MAX_DOWNLOAD_BYTES:
+            raise InvalidInputError.single(
+                "file", filename, f"is {size / 1e6:.0f} MB, too large to send to a browser "
+                f"(at most {MAX_DOWNLOAD_BYTES / 1e6:.0f} MB): it is in the run folder "
+                f"{run.label}")
+        return read_capped(path, MAX_DOWNLOAD_BYTES)
+
+    def _listed_run(self, label: str) -> RunInfo:
+        runs = {run.label: run for run in self.recent_runs(limit=None)}
+        if label not in runs:
+            raise InvalidInputError.single("run", label, "must be one of the listed runs")
+        return runs[label]
 
     def run_report(self, run_name: str) -> tuple[str, bytes]:
         """Write the report of the listed run ``run_name`` into its folder and return a
         self-contained copy (figures inlined) as ``(file name, HTML bytes)``.
 
-        Refused while a session runs: drawing the figures takes the interpreter for a
-        second or two, which the 1 kHz loop would feel.
+        The running session's run (its report is made when it ends) and a damaged run
+        (see :func:`rehab_app.recording.read_run`) are refused, saying why.
         """
         from rehab_app.report import self_contained_html, write_report
 
-        with self._lock:
-            if self.locked:
-                raise SessionStateError("a report is made when no session is running")
-        runs = {run.path.name: run for run in self.recent_runs(limit=None)}
-        if run_name not in runs:
-            raise InvalidInputError.single("run", run_name, "must be one of the listed runs")
-        path = write_report(runs[run_name].path)
-        return f"{run_name}-report.html", self_contained_html(path).encode("utf-8")
+        run = self._listed_run(run_name)
+        runner = self._runner
+        if runner is not None and not runner.status.finished and runner.run_dir is not None \
+                and runner.run_dir.name == run.path.name:
+            raise SessionStateError(
+                f"run {run_name} is still running: its report can be made when it ends")
+        if run.damaged:
+            raise InvalidInputError.single("run", run_name, f"is damaged: {run.problem}")
+        path = write_report(run.path)
+        return f"{sanitize_name(run_name, 'run')}-report.html", \
+            self_contained_html(path).encode("utf-8")
 
     # -- helpers ------------------------------------------------------------------------------
 

@@ -174,6 +174,8 @@ def final_metrics(metrics: dict[str, Any]) -> str:
 
 def run_summary(run: RunInfo) -> str:
     """One recorded run: name, status, reason and its per-joint metrics."""
+    if run.damaged:
+        return colored(f"**{escape(run.label)}**: damaged — {escape(run.problem)}", RED)
     m = run.metrics
     reason = m.get("fault_reason") or m.get("stop_reason")
     text = f"**{escape(run.name)}**: {escape(run.status)}"

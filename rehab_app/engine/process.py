@@ -44,6 +44,7 @@ from rehab_app.engine.runner import (
     RING_DECIMATION,
     RING_SECONDS,
     SessionResult,
+    SessionRunner,
     Snapshot,
     Status,
 )
@@ -80,7 +81,6 @@ def _child_main(conn: multiprocessing.connection.Connection) -> None:
     Ctrl-C in a terminal reaches every process of the group: the child ignores it, and
     stops when the dashboard says so or when the dashboard is gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from rehab_app.engine.runner import SessionRunner
 
     _warm_up()
     scheduling = request_realtime_scheduling()
@@ -102,6 +102,9 @@ def _child_main(conn: multiprocessing.connection.Connection) -> None:
         runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False, ring=ring,
                                record_info={"scheduling": scheduling})
         link = _ChildLink(conn, runner)
+        for signum in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if signum is not None:  # ended like Stop: the safe stop, then the record
+                signal.signal(signum, _stop_on_signal(runner))
         # Everything allocated so far (the libraries, the kernels) is kept for good: a
         # full collection during the session then never walks it (tens of milliseconds).
         gc.collect()
@@ -123,6 +126,13 @@ def _child_main(conn: multiprocessing.connection.Connection) -> None:
         del ring, runner, link
     finally:
         shm.close()
+
+
+def _stop_on_signal(runner: SessionRunner):
+    def handler(signum: int, frame: object) -> None:
+        runner.stop(f"the session's process was ended ({signal.Signals(signum).name})",
+                    source="signal")
+    return handler
 
 
 REALTIME_PRIORITY = 10
@@ -168,7 +178,6 @@ def _warm_up() -> None:
     that every entry point of the step has been called once)."""
     import tempfile
 
-    from rehab_app.engine.runner import SessionRunner
     from rehab_app.protocols import paper_reproduction
 
     with tempfile.TemporaryDirectory(prefix="rehab-warm-up-") as folder:

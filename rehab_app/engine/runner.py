@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import errno
 import pathlib
 import queue
 import threading
@@ -61,9 +62,20 @@ RING_DECIMATION = 10
 RING_SECONDS = 30.0
 """History the live ring keeps."""
 
+BRING_TO_REST_LIMIT_S = 60.0
+"""After an error, the safe stop gets this much simulated time at most (its own limit is
+less); an arm still running then is ended as a fault."""
+
 
 _ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNSTABLE})
 """Faults that can end a safe stop already under way."""
+
+
+def record_incomplete(exc: OSError) -> str:
+    """The reason of a record that could not be written."""
+    if exc.errno == errno.ENOSPC:
+        return "record incomplete: disk full"
+    return f"record incomplete: {exc.strerror or exc}"
 
 
 class Status(enum.StrEnum):
@@ -339,16 +351,47 @@ class Runner:
         self.pacer = Pacer(self.dt_s, paced=paced)
         try:
             self._begin()
-            self._loop(progress, between)
-        except KeyboardInterrupt:  # Ctrl-C in the caller's thread: keep what was recorded
-            self._end_all(Status.STOPPED, "interrupted (Ctrl-C)")
+        except BaseException:  # nothing has moved yet
+            self._end_all(Status.FAULT, "the session could not start")
+            self._finish()
             raise
-        except BaseException as exc:
-            self._end_all(Status.FAULT, f"internal error: {type(exc).__name__}: {exc}")
+        try:
+            self._loop(progress, between)
+        except KeyboardInterrupt:  # Ctrl-C in the caller's thread: like Stop, then re-raise
+            self.stop("interrupted (Ctrl-C)")
+            self._bring_to_rest()
+            raise
+        except BaseException as exc:  # a bug: the arms are brought to rest first
+            self.fault(f"internal error: {type(exc).__name__}: {exc}")
+            self._bring_to_rest()
             raise
         finally:
             self._finish()
         return [a.result for a in self._arms]  # type: ignore[misc]
+
+    def _bring_to_rest(self) -> None:
+        """After an error in the loop: run the steps (the compiled safe stop) until every
+        arm has ended, with nothing else that could fail again — no commands, hooks or
+        callbacks; the rows still go to the records if they can."""
+        for _ in range(int(BRING_TO_REST_LIMIT_S / self.dt_s / MAX_CHUNK) + 1):
+            if not self._any_running():
+                return
+            self._drain_commands()
+            for arm in self._arms:
+                arm.chunk_start = int(self.plant.data["k"][arm.index])
+            try:
+                self._k += self.plant.advance(MAX_CHUNK, self._block)
+            except BaseException:  # the plant itself fails: nothing more can be done here
+                self._end_all(Status.FAULT, "internal error: the arm could not be brought to "
+                              "rest (the plant failed)")
+                return
+            try:
+                self._collect()
+                self._notice()
+            except Exception:  # the record suffers, not the arm
+                pass
+            if self.pacer.paced:
+                self.pacer.sleep(self._k)
 
     def _begin(self) -> None:
         self.plant.reset()
@@ -439,8 +482,9 @@ class Runner:
             if arm.recorder is not None and arm.record_error is None:
                 try:
                     arm.recorder.write(rows)
-                except OSError as exc:
-                    arm.record_error = f"the record is incomplete ({exc})"
+                except OSError as exc:  # stop recording, keep controlling, stop safely
+                    arm.record_error = record_incomplete(exc)
+                    self.fault(arm.record_error, arm.index)
             if self.keep_samples:
                 arm.kept.append(rows.copy())
             if self.ring is not None and arm.index == 0:
@@ -526,8 +570,8 @@ class Runner:
             try:
                 arm.recorder.finish(metrics)
             except OSError as exc:  # e.g. disk full: the result still says what happened
-                arm.record_error = f"the record is incomplete ({exc})"
-        if arm.record_error:
+                arm.record_error = arm.record_error or record_incomplete(exc)
+        if arm.record_error and arm.record_error not in (arm.reason or ""):
             arm.reason = f"{arm.reason or status.value}; {arm.record_error}"
         samples = None
         if self.keep_samples:

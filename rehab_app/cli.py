@@ -288,8 +288,11 @@ def _cmd_urdf(args: argparse.Namespace) -> int:
 
 def _cmd_serve(args: argparse.Namespace) -> int:
     from rehab_app.dashboard import serve
+    from rehab_app.dashboard.access import Access
 
-    serve(host=args.host, port=args.port, sessions_dir=args.sessions, runs_dir=args.runs)
+    access = Access.from_options(args.host, token=args.token, no_token=args.no_token)
+    serve(host=args.host, port=args.port, sessions_dir=args.sessions, runs_dir=args.runs,
+          access=access)
     return EXIT_OK
 
 
@@ -396,14 +399,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     serve = sub.add_parser("serve", help="start the therapist dashboard",
                            description="Start the browser dashboard (viser). It binds "
-                           "127.0.0.1 unless --host says otherwise; there is no "
-                           "authentication, so only expose it on a trusted network.")
+                           "127.0.0.1 unless --host says otherwise and prints the link to "
+                           "open, with an access token made for this launch: browsers and "
+                           "clients without it, and pages of other sites, are refused.")
     serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=_port, default=8080, help="port (default 8080)")
     serve.add_argument("--sessions", type=_folder, default=DEFAULT_SESSIONS)
     serve.add_argument("--runs", type=_folder, default=DEFAULT_RUNS)
     serve.add_argument("--device", type=pathlib.Path, metavar="FILE",
                        help="device profile (safety limits) instead of the shipped one")
+    serve.add_argument("--token", metavar="TOKEN",
+                       help="access token to use instead of a random one (16–256 letters, "
+                       "digits, . _ ~ -); REHAB_APP_TOKEN in the environment does the same "
+                       "without showing it to other users of the machine")
+    serve.add_argument("--no-token", action="store_true",
+                       help="no access token (only with a loopback --host: every program "
+                       "on this machine may then drive the arm; other sites' pages are "
+                       "still refused)")
     serve.set_defaults(func=_cmd_serve)
 
     urdf = sub.add_parser("urdf", help="write the arm URDF of a subject",

@@ -62,7 +62,7 @@ def browser():
 
 def open_page(browser, dashboard: Dashboard):
     page = browser.new_page(viewport=VIEWPORT)
-    page.goto(dashboard.url)
+    page.goto(dashboard.link)
     expect(page.get_by_role("button", name="Emergency stop")).to_be_enabled(timeout=60_000)
     webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
     if webgl.count():

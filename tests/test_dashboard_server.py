@@ -15,7 +15,8 @@ import viser
 from viser import _messages as viser_messages
 
 from rehab_app.dashboard import Dashboard
-from rehab_app.dashboard.server import check_bindable, is_loopback, url_of
+from rehab_app.dashboard.access import is_loopback
+from rehab_app.dashboard.server import check_bindable, url_of
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
 from rehab_app.protocols import load_session, session_from_data

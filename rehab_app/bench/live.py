@@ -84,12 +84,10 @@ class DashboardServer:
         from rehab_app.dashboard.server import TICK_HZ
 
         (folder / "sessions").mkdir(parents=True, exist_ok=True)
-        # viser prints a banner on stdout whatever ``verbose`` says; stdout is the report.
-        with contextlib.redirect_stdout(io.StringIO()):
-            self.dashboard = Dashboard(host="127.0.0.1", port=0, sessions_dir=folder / "sessions",
-                                       runs_dir=folder / "runs", session=session)
+        self.dashboard = Dashboard(host="127.0.0.1", port=0, sessions_dir=folder / "sessions",
+                                   runs_dir=folder / "runs", session=session)
         self.kind = f"rehab_app dashboard (UI tick {TICK_HZ:g} Hz, session recorded)"
-        self.url = f"ws://127.0.0.1:{self.dashboard.port}"
+        self.url = self.dashboard.link.replace("http://", "ws://")
 
     def connected_clients(self) -> int:
         return len(self.dashboard.server.get_clients())

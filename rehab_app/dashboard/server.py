@@ -19,7 +19,8 @@ late joiner gets the current state from viser's replay.
 
 from __future__ import annotations
 
-import ipaddress
+import contextlib
+import io
 import logging
 import pathlib
 import signal
@@ -34,6 +35,7 @@ import viser
 from viser import _messages as viser_messages
 
 from rehab_app.dashboard import panels, text
+from rehab_app.dashboard.access import Access, Gate, guarded, is_loopback, new_token
 from rehab_app.dashboard.fields import PROTOCOL_FIELDS
 from rehab_app.dashboard.plots import WINDOW_S, add_live_plots
 from rehab_app.dashboard.scene import ArmView, light_scene
@@ -71,16 +73,6 @@ class Client(Protocol):
     def send_file_download(self, filename: str, content: bytes, **kwargs: Any) -> None: ...
 
 
-def is_loopback(host: str) -> bool:
-    """Whether ``host`` is only reachable from this machine."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 def check_bindable(host: str, port: int = 0) -> None:
     """Raise :class:`InvalidInputError` unless a server socket can be bound to ``host``
     and ``port`` is a port number (viser would otherwise retry ports forever and never
@@ -110,9 +102,11 @@ class Dashboard:
     """The therapist dashboard on a viser server (see the module docstring).
 
     Args:
-        host: Address to bind (loopback by default: there is no authentication).
+        host: Address to bind (loopback by default).
         port: Port; 0 picks a free one. viser moves to the next free port if it is
             taken, so read the real one from :attr:`port`.
+        access: Who may connect (:mod:`rehab_app.dashboard.access`); by default a new
+            random token, given in :attr:`link`.
         sessions_dir: Session files offered in the dropdown; Save-as writes there.
         runs_dir: Where live sessions are recorded.
         session: Session shown at first (the paper's experiment by default).
@@ -127,12 +121,29 @@ class Dashboard:
         runs_dir: pathlib.Path | str = "runs",
         session: Session | None = None,
         tick_hz: float = TICK_HZ,
+        access: Access | None = None,
     ) -> None:
         check_bindable(host, port)
+        self.access = access if access is not None else Access(new_token(), host)
+        if self.access.host != host:
+            raise ValueError(f"access is for host {self.access.host}, not {host}")
         self.state = DashboardState(sessions_dir, runs_dir, session)
         self.state.warm()
         self.host = host
-        self.server = viser.ViserServer(host=host, port=port, label="rehab_app", verbose=False)
+        self.gate = Gate(self.access)
+        server = None
+        try:
+            # viser prints a banner with the address but not the token (whatever
+            # ``verbose`` says): it would send people to a refusal, so it is dropped.
+            with guarded(self.gate), contextlib.redirect_stdout(io.StringIO()):
+                server = viser.ViserServer(host=host, port=port, label="rehab_app",
+                                           verbose=False)
+        except BaseException:
+            if server is not None:
+                server.stop()
+            self.state.close(SHUTDOWN_REASON, 0.0)
+            raise
+        self.server = server
         # Any client may ask viser to open a public share tunnel (through an outside
         # server) with a websocket message, button or not: refuse it.
         self.server._websock_server.unregister_handler(viser_messages.ShareUrlRequest)
@@ -153,7 +164,13 @@ class Dashboard:
 
     @property
     def url(self) -> str:
+        """The page's address (a browser there without the token is refused)."""
         return url_of(self.host, self.port)
+
+    @property
+    def link(self) -> str:
+        """The address to open: :attr:`url` with the token."""
+        return self.access.url(self.url)
 
     # -- building -----------------------------------------------------------------------------
 
@@ -571,14 +588,16 @@ def serve(
     port: int = 8080,
     sessions_dir: pathlib.Path | str = "sessions",
     runs_dir: pathlib.Path | str = "runs",
+    access: Access | None = None,
 ) -> None:
-    """Run the dashboard until Ctrl-C (or SIGTERM), then stop cleanly.
+    """Run the dashboard until Ctrl-C (or SIGTERM, SIGHUP), then stop cleanly.
 
-    Prints the URL (the real port: viser moves on if ``port`` is taken). A non-loopback
-    ``host`` prints a warning: there is no authentication, anyone who reaches the port
-    sees and drives everything.
+    Prints the link to open, with its token (the real port: viser moves on if ``port``
+    is taken). A non-loopback ``host`` prints a warning: whoever has the link and can
+    reach the port drives the arm, over unencrypted HTTP.
     """
-    dashboard = Dashboard(host=host, port=port, sessions_dir=sessions_dir, runs_dir=runs_dir)
+    dashboard = Dashboard(host=host, port=port, sessions_dir=sessions_dir, runs_dir=runs_dir,
+                          access=access)
     stop = threading.Event()
     why: list[str] = []
     previous: dict[int, Any] = {}
@@ -597,12 +616,16 @@ def serve(
     try:
         if not is_loopback(host):
             print(
-                f"rehab-app: warning: listening on {host} (not only this machine). The "
-                "dashboard has no authentication: anyone who can reach this port can watch "
-                "and start, change or stop sessions. Use it only on a trusted network.",
+                f"rehab-app: warning: listening on {host} (not only this machine). Anyone "
+                "who can reach this port and has the link below can watch and start, change "
+                "or stop sessions, and the connection is not encrypted (plain HTTP): use it "
+                "only on a trusted network.",
                 file=sys.stderr, flush=True,
             )
-        print(f"rehab_app dashboard: {dashboard.url}  (Ctrl-C to stop)", flush=True)
+        print(f"rehab_app dashboard: {dashboard.link}  (Ctrl-C to stop)", flush=True)
+        if dashboard.access.token is not None:
+            print("  (the link holds this launch's access token: share it only with whoever "
+                  "may drive the arm)", flush=True)
         while not stop.wait(0.5):
             pass
     except KeyboardInterrupt:  # not the main thread: no handlers were installed
@@ -616,4 +639,4 @@ def serve(
         print("dashboard stopped", flush=True)
 
 
-__all__ = ["Dashboard", "check_bindable", "is_loopback", "serve", "url_of"]
+__all__ = ["Dashboard", "check_bindable", "serve", "url_of"]

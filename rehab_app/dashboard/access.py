@@ -1,0 +1,289 @@
+"""Who may open the dashboard and drive the arm.
+
+viser has no authentication: anyone who reaches its port gets the page and a websocket
+that starts, changes and stops sessions, and any web page open in a browser on this
+machine can reach a loopback port. The dashboard is therefore guarded like a Jupyter
+server:
+
+- **a token per launch** (random, or ``--token`` / ``REHAB_APP_TOKEN``): the printed URL
+  carries it as ``?token=…``; the first request with it is redirected to the same page
+  without it and sets an ``HttpOnly``, ``SameSite=Strict`` cookie, which the page's
+  websocket then presents. A request with neither is refused (403), the page saying where
+  the link is. Scripts (and tests) may put ``?token=…`` on the websocket URL instead.
+- **the page's own origin**: a browser's websocket must come from the page served here
+  (``Origin`` equal to ``http://`` + the request's ``Host``). A page from any other
+  origin — another site, or viser's client copied to ``http://127.0.0.2:<port>`` — is
+  refused even when the browser holds the cookie.
+- **this machine's names** when bound to loopback: ``Host`` must be ``localhost`` or a
+  loopback address, so a DNS-rebound name cannot reach the server.
+- **no framing, no cross-site connections**: every response says ``X-Frame-Options:
+  DENY`` and ``Content-Security-Policy: frame-ancestors 'none'``; the page may open
+  connections only to its own origin (``connect-src 'self'``), so a crafted
+  ``?websocket=`` link cannot point it at another server.
+
+viser offers no hook for the HTTP handshake, so :func:`guarded` wraps the
+``process_request`` viser passes to ``websockets`` while the server is being created
+(under a lock; the wrapper refuses to let the server start unguarded if viser ever stops
+calling ``websockets.asyncio.server.serve``). :class:`Gate` itself is plain: a request in,
+a refusal (or ``None``) out, tested directly and through a real server.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hmac
+import http
+import http.cookies
+import ipaddress
+import os
+import re
+import secrets
+import threading
+import urllib.parse
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+from rehab_app.errors import WHOLE, InvalidInputError
+
+TOKEN_ENV = "REHAB_APP_TOKEN"
+"""Environment variable that sets the token (instead of a random one per launch)."""
+
+TOKEN_PATTERN = re.compile(r"[A-Za-z0-9._~-]{16,256}")
+"""A token is 16–256 URL-safe characters (it goes into URLs and a cookie unescaped)."""
+
+SECURITY_HEADERS = {
+    "X-Frame-Options": "DENY",
+    "Content-Security-Policy": "frame-ancestors 'none'; connect-src 'self' blob: data:",
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "no-referrer",
+}
+"""Sent with every HTTP response of the dashboard."""
+
+REFUSED_PAGE = """<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>rehab_app: access link needed</title>
+</head><body style="font-family: sans-serif; max-width: 40em; margin: 3em auto">
+<h1>rehab_app</h1>
+<p>{reason}</p>
+<p>Open the dashboard with the link <code>rehab-app serve</code> printed when it started
+(it ends in <code>?token=…</code>), or ask the person who started it.</p>
+</body></html>
+"""
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address) is only reachable from this machine."""
+    host = host.strip("[]").lower()
+    if host == "localhost" or host.endswith(".localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def new_token() -> str:
+    """A random token (256 bits)."""
+    return secrets.token_urlsafe(32)
+
+
+def check_token(token: str, field: str = "--token") -> str:
+    """``token`` if it can be a token, else :class:`InvalidInputError` naming ``field``."""
+    if not isinstance(token, str) or not TOKEN_PATTERN.fullmatch(token):
+        got = f"{len(token)} characters" if isinstance(token, str) else type(token).__name__
+        raise InvalidInputError.single(
+            field, WHOLE, "must be 16–256 characters, each a letter, a digit or one of "
+            f". _ ~ - (got {got}, not shown)")
+    return token
+
+
+@dataclasses.dataclass(frozen=True)
+class Access:
+    """How the dashboard is guarded.
+
+    Attributes:
+        token: What a client must present, or ``None`` for no token (only allowed when
+            bound to loopback: other pages are still refused by their origin).
+        host: The address the server binds.
+    """
+
+    token: str | None
+    host: str = "127.0.0.1"
+
+    def __post_init__(self) -> None:
+        if self.token is None and not is_loopback(self.host):
+            raise InvalidInputError.single(
+                "--no-token", True, f"is only allowed with a loopback --host (127.0.0.1, "
+                f"localhost or ::1), not {self.host}: anyone on the network could drive the "
+                "arm")
+        if self.token is not None:
+            check_token(self.token)
+
+    @classmethod
+    def from_options(cls, host: str, token: str | None = None, no_token: bool = False,
+                     environ: Mapping[str, str] | None = None) -> Access:
+        """The access of ``serve``: ``--no-token``, else ``--token``, else
+        ``REHAB_APP_TOKEN``, else a new random token."""
+        if no_token:
+            if token is not None:
+                raise InvalidInputError.single("--no-token", True, "cannot go with --token")
+            return cls(None, host)
+        if token is not None:
+            return cls(check_token(token), host)
+        chosen = (os.environ if environ is None else environ).get(TOKEN_ENV)
+        if chosen:
+            return cls(check_token(chosen, TOKEN_ENV), host)
+        return cls(new_token(), host)
+
+    def cookie_name(self, port: int) -> str:
+        """Cookies are shared by every port of a host: one name per port."""
+        return f"rehab_app_token_{port}"
+
+    def url(self, base: str) -> str:
+        """``base`` with the token, the link to open."""
+        if self.token is None:
+            return base
+        return f"{base}/?token={self.token}"
+
+
+def _header(request: Any, name: str) -> str | None:
+    return request.headers.get(name)
+
+
+class Gate:
+    """Decides whether one HTTP request (page or websocket handshake) goes on."""
+
+    def __init__(self, access: Access) -> None:
+        self.access = access
+        self.installed = False
+        self.refused = 0
+        """Requests refused so far."""
+
+    def wrap(self, inner: Callable[..., Any] | None) -> Callable[..., Any]:
+        """``process_request`` for ``websockets``: refuse, or let ``inner`` (viser's file
+        server) answer, with :data:`SECURITY_HEADERS` on every response."""
+        self.installed = True
+
+        def process_request(connection: Any, request: Any) -> Any:
+            port = connection.local_address[1]
+            response = self.check(request, port)
+            if response is None and inner is not None:
+                response = inner(connection, request)
+            if response is not None:
+                for name, value in SECURITY_HEADERS.items():
+                    response.headers[name] = value
+            return response
+
+        return process_request
+
+    def check(self, request: Any, port: int) -> Any:
+        """A refusal or a redirect for ``request``, or ``None`` to let it through."""
+        host = _header(request, "Host") or ""
+        hostname = urllib.parse.urlsplit(f"//{host}").hostname or ""
+        if is_loopback(self.access.host) and not is_loopback(hostname):
+            return self._refuse(request, f"host {host!r} is not this machine")
+        websocket = (_header(request, "Upgrade") or "").lower() == "websocket"
+        origin = _header(request, "Origin")
+        if websocket and origin is not None and \
+                origin.lower() not in (f"http://{host}".lower(), f"https://{host}".lower()):
+            return self._refuse(request, f"connections from pages of {origin!r} are refused")
+        if self.access.token is None:
+            return None
+        path, query = _split(request.path)
+        offered = query.get("token")
+        if offered is not None:
+            if not _same(offered, self.access.token):
+                return self._refuse(request, "the access link's token is wrong")
+            if websocket:
+                return None
+            return _redirect(path, query, self.access.cookie_name(port), self.access.token)
+        cookie = _cookie(request, self.access.cookie_name(port))
+        if cookie is not None and _same(cookie, self.access.token):
+            return None
+        return self._refuse(request, "this dashboard needs its access link")
+
+    def _refuse(self, request: Any, reason: str) -> Any:
+        from websockets.datastructures import Headers
+        from websockets.http11 import Response
+
+        self.refused += 1
+        status = http.HTTPStatus.FORBIDDEN
+        if (_header(request, "Upgrade") or "").lower() == "websocket":
+            body = f"refused: {reason}\n".encode()
+            kind = "text/plain; charset=utf-8"
+        else:
+            text = reason[0].upper() + reason[1:] + "."
+            body = REFUSED_PAGE.format(reason=_escape(text)).encode()
+            kind = "text/html; charset=utf-8"
+        headers = Headers({"Content-Type": kind, "Content-Length": str(len(body)),
+                           "Cache-Control": "no-store"})
+        return Response(status.value, status.phrase, headers, body)
+
+
+def _split(path: str) -> tuple[str, dict[str, str]]:
+    parts = urllib.parse.urlsplit(path)
+    return parts.path or "/", dict(urllib.parse.parse_qsl(parts.query, keep_blank_values=True))
+
+
+def _same(a: str, b: str) -> bool:
+    return hmac.compare_digest(a.encode("utf-8", "replace"), b.encode("utf-8", "replace"))
+
+
+def _cookie(request: Any, name: str) -> str | None:
+    jar = http.cookies.SimpleCookie()
+    for header in request.headers.get_all("Cookie"):
+        with contextlib.suppress(http.cookies.CookieError):
+            jar.load(header)
+    morsel = jar.get(name)
+    return None if morsel is None else morsel.value
+
+
+def _redirect(path: str, query: dict[str, str], cookie: str, token: str) -> Any:
+    from websockets.datastructures import Headers
+    from websockets.http11 import Response
+
+    rest = {k: v for k, v in query.items() if k != "token"}
+    location = path + ("?" + urllib.parse.urlencode(rest) if rest else "")
+    headers = Headers({
+        "Location": location,
+        "Set-Cookie": f"{cookie}={token}; Path=/; HttpOnly; SameSite=Strict",
+        "Content-Length": "0",
+        "Cache-Control": "no-store",
+    })
+    status = http.HTTPStatus.FOUND
+    return Response(status.value, status.phrase, headers, b"")
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+_INSTALLING = threading.Lock()
+
+
+@contextlib.contextmanager
+def guarded(gate: Gate) -> Iterator[None]:
+    """Create the viser server inside this block: its websockets server then answers
+    through ``gate``. Raises ``RuntimeError`` afterwards if no server was guarded (a viser
+    that no longer calls ``websockets.asyncio.server.serve``): the dashboard must not run
+    unguarded."""
+    import websockets.asyncio.server as ws_server
+
+    with _INSTALLING:
+        original = ws_server.serve
+
+        def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+            return original(*args, process_request=gate.wrap(process_request), **kwargs)
+
+        ws_server.serve = serve  # type: ignore[assignment,misc]
+        try:
+            yield
+        finally:
+            ws_server.serve = original  # type: ignore[misc]
+    if not gate.installed:
+        raise RuntimeError("the dashboard's access control could not be installed in viser's "
+                           "server; refusing to serve without it")
+
+
+__all__ = ["Access", "Gate", "SECURITY_HEADERS", "TOKEN_ENV", "check_token", "guarded",
+           "is_loopback", "new_token"]

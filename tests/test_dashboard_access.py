@@ -239,7 +239,7 @@ def browser():
 class _ViserPage(http.server.BaseHTTPRequestHandler):
     """Serves viser's own client, as another origin could."""
 
-    def do_GET(self) -> None:  # noqa: N802 (the standard library's name)
+    def do_GET(self) -> None:
         from pathlib import Path
 
         body = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()

@@ -285,5 +285,13 @@ def guarded(gate: Gate) -> Iterator[None]:
                            "server; refusing to serve without it")
 
 
-__all__ = ["Access", "Gate", "SECURITY_HEADERS", "TOKEN_ENV", "check_token", "guarded",
-           "is_loopback", "new_token"]
+__all__ = [
+    "SECURITY_HEADERS",
+    "TOKEN_ENV",
+    "Access",
+    "Gate",
+    "check_token",
+    "guarded",
+    "is_loopback",
+    "new_token",
+]

@@ -1,14 +1,14 @@
 """rehab_app: upper-limb rehabilitation sessions with a simulated wearable robot.
 
 The public names below are imported on first use, so that ``import rehab_app`` (and the
-command line) starts without loading the engine. The core (everything but
+command line) starts without loading the engine (nor even :mod:`typing`: the command
+takes over Ctrl-C as soon as it can, see :mod:`rehab_app.__main__`). The core (everything but
 :mod:`rehab_app.dashboard`) never imports viser.
 """
 
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Any
 
 __version__ = "0.2.0"
 
@@ -38,7 +38,7 @@ _EXPORTS = {
 __all__ = sorted([*_EXPORTS, "__version__"])
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     module = _EXPORTS.get(name)
     if module is None:
         raise AttributeError(f"module 'rehab_app' has no attribute {name!r}")

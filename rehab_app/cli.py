@@ -117,6 +117,20 @@ SIGNAL_REASONS = {
 
 
 @contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Ctrl-C while the engine loads is acted on when it has loaded (a KeyboardInterrupt
+    raised inside the compiler's callbacks would be swallowed there, and the run go on)."""
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def _signals_stop(runner) -> Iterator[list[int]]:
     """While running, SIGINT, SIGTERM and SIGHUP stop ``runner`` (its safe stop, then the
     record is finished); a repeated signal changes nothing. Yields the signals received."""
@@ -154,11 +168,12 @@ def _session_with_overrides(args: argparse.Namespace):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from rehab_app.engine.runner import SessionRunner
+    with _interrupts_deferred():
+        from rehab_app.engine.runner import SessionRunner
 
-    session = _session_with_overrides(args)
-    runner = SessionRunner(session, runs_dir=None if args.no_record else args.out,
-                           keep_samples=False)
+        session = _session_with_overrides(args)
+        runner = SessionRunner(session, runs_dir=None if args.no_record else args.out,
+                               keep_samples=False)
     bar = None if args.quiet else _TimeBar(session.run_duration_s)
     with _signals_stop(runner) as received:
         try:
@@ -191,11 +206,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import csv
     import io
 
-    from rehab_app.engine.sweep import OUTCOME_COLUMNS, population_runs, run_sweep
-    from rehab_app.files import atomic_write_text, write_json
-    from rehab_app.machine import machine
-    from rehab_app.population import subjects
-    from rehab_app.protocols import load_session
+    with _interrupts_deferred():
+        from rehab_app.engine.sweep import OUTCOME_COLUMNS, population_runs, run_sweep
+        from rehab_app.files import atomic_write_text, write_json
+        from rehab_app.machine import machine
+        from rehab_app.population import subjects
+        from rehab_app.protocols import load_session
 
     base = load_session(args.session)
     runs = population_runs(base, subjects(args.subjects, args.seed), args.seed,

@@ -66,10 +66,19 @@ def parse(data: object, source: str) -> DeviceProfile:
     return profile
 
 
-@functools.lru_cache(maxsize=8)
 def load(path: pathlib.Path | str = SHIPPED) -> DeviceProfile:
-    """Read and validate a device profile file."""
+    """Read and validate a device profile file (read again only once it has changed)."""
     path = pathlib.Path(path)
+    try:
+        seen = os.stat(path)
+        version = (seen.st_mtime_ns, seen.st_size, seen.st_ino)
+    except OSError:
+        version = None  # read_json_file says what is wrong with it
+    return _load(path, version)
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: pathlib.Path, version: tuple[int, int, int] | None) -> DeviceProfile:
     return parse(read_json_file(path), source=str(path))
 
 

@@ -69,7 +69,7 @@ class Problem:
         if self.value is _MISSING:
             return f"{where}: missing; {allowed}"
         if self.value is WHOLE:
-            return f"{where}: {allowed}"
+            return allowed if where == "(file)" else f"{where}: {allowed}"
         return f"{where} = {_short_repr(self.value)}: {allowed}"
 
     def __repr__(self) -> str:

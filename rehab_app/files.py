@@ -148,17 +148,33 @@ def _int(text: str) -> int | _Bad:
     return int(text)
 
 
+def _is_unicode(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def _refusals(node: Any, path: str, out: list[Problem]) -> None:
     """The values refused while parsing, each with its field path."""
     if isinstance(node, _Bad):
         out.append(Problem(path or "(file)", node.text, node.why))
+    elif isinstance(node, str):
+        if not _is_unicode(node):
+            out.append(Problem(path or "(file)", WHOLE, "must be Unicode text (it holds a "
+                                                        "lone surrogate, \\ud800–\\udfff)"))
     elif isinstance(node, dict):
         for key in getattr(node, "duplicates", ()):
             field = f"{path}.{key}" if path else key
             out.append(Problem(field, WHOLE, "appears twice in the same object (a JSON key "
                                              "may appear once: which would count?)"))
         for key, value in node.items():
-            _refusals(value, f"{path}.{key}" if path else str(key), out)
+            field = f"{path}.{key}" if path else str(key)
+            if not _is_unicode(key):
+                out.append(Problem(field, WHOLE, "is not Unicode text (a lone surrogate)"))
+                continue
+            _refusals(value, field, out)
     elif isinstance(node, list):
         for k, value in enumerate(node):
             _refusals(value, f"{path}[{k}]", out)
@@ -204,23 +220,25 @@ def read_capped(path: pathlib.Path, limit: int = MAX_JSON_BYTES) -> bytes:
     reading: a file that grows, or lies about its size, cannot exceed it). A FIFO, a
     device or a folder is refused without waiting for it."""
     source = str(path)
+
+    def refused(why: str) -> InvalidInputError:
+        return InvalidInputError.single("(file)", WHOLE, why, source=source)
+
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)
                      | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise InvalidInputError.single("(file)", source, "no such file") from None
+        raise refused("no such file") from None
     except PermissionError:
-        raise InvalidInputError.single("(file)", source, "is not readable") from None
+        raise refused("is not readable") from None
     except OSError as exc:
-        raise InvalidInputError.single("(file)", source,
-                                       f"cannot be opened ({exc.strerror})") from None
+        raise refused(f"cannot be opened ({exc.strerror})") from None
     try:
         kind = os.fstat(fd).st_mode
         if stat.S_ISDIR(kind):
-            raise InvalidInputError.single("(file)", source, "is a folder, not a file")
+            raise refused("is a folder, not a file")
         if not stat.S_ISREG(kind):
-            raise InvalidInputError.single("(file)", source,
-                                           "is not a regular file (a pipe or a device?)")
+            raise refused("is not a regular file (a pipe or a device?)")
         chunks, size = [], 0
         while size <= limit:
             chunk = os.read(fd, min(1 << 20, limit + 1 - size))
@@ -229,12 +247,10 @@ def read_capped(path: pathlib.Path, limit: int = MAX_JSON_BYTES) -> bytes:
             chunks.append(chunk)
             size += len(chunk)
         if size > limit:
-            raise InvalidInputError.single("(file)", f"more than {limit} bytes",
-                                           f"must be at most {limit} bytes", source=source)
+            raise refused(f"must be at most {limit} bytes (it has more)")
         return b"".join(chunks)
     except OSError as exc:
-        raise InvalidInputError.single("(file)", source,
-                                       f"cannot be read ({exc.strerror})") from None
+        raise refused(f"cannot be read ({exc.strerror})") from None
     finally:
         os.close(fd)
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from rehab_app.exoskeleton import JOINT_NAMES
 
@@ -177,16 +177,16 @@ class Resisting(_Frozen):
     severity: float = Field(1.0, ge=0.0, le=3.0)
     peak_torque_nm: Torque = Torque(shoulder=6.0, elbow=4.0)
     mean_interval_s: float = Field(6.0, gt=0.1, le=600.0)
-    duration_s: tuple[float, float] = Field((0.5, 1.5), description="Burst length range")
+    duration_s: tuple[Annotated[float, Field(ge=0.05, le=60.0)],
+                      Annotated[float, Field(ge=0.05, le=60.0)]] = Field(
+        (0.5, 1.5), description="Burst length range [min, max], s")
 
-    @model_validator(mode="after")
-    def _check_duration(self) -> Resisting:
-        lo, hi = self.duration_s
-        if not 0.05 <= lo <= hi <= 60.0:
-            raise ValueError(
-                f"duration_s must be [min, max] with 0.05 <= min <= max <= 60 s, got {[lo, hi]}"
-            )
-        return self
+    @field_validator("duration_s")
+    @classmethod
+    def _ordered(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if value[0] > value[1]:
+            raise ValueError(f"must be [min, max] with min <= max, got {list(value)}")
+        return value
 
     def summary(self) -> str:
         return f"resisting (severity {self.severity:g}, every ~{self.mean_interval_s:g} s)"

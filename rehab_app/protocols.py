@@ -376,7 +376,9 @@ def session_from_data(data: Any, source: str | None = None) -> Session:
         raise InvalidInputError(pydantic_problems(exc, data), source=source) from None
     try:
         check_session(session)
-    except InvalidInputError as exc:
+    except InvalidInputError as exc:  # the session's, unless it is the device profile's
+        if exc.source is not None:
+            raise
         raise InvalidInputError(exc.problems, source=source) from None
     return session
 

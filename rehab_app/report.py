@@ -41,7 +41,7 @@ from rehab_app.engine.layout import LAYOUT
 from rehab_app.errors import InvalidInputError, RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_bytes, atomic_write_text, display_name, read_json_file
-from rehab_app.recording import load_samples, metrics_problem, metrics_summary
+from rehab_app.recording import load_samples, metrics_summary, read_run
 
 REPORT_FILE = "report.html"
 MAX_PLOT_POINTS = 20_000
@@ -124,7 +124,7 @@ def read_run_record(run_dir: pathlib.Path | str) -> RunRecord:
         raise InvalidInputError.single("RUN_DIR", path.name, "does not exist", source=str(path))
     if not path.is_dir():
         raise _not_a_run(path, "not a folder")
-    missing = [n for n in ("session.json", "samples.csv") if not (path / n).is_file()]
+    missing = [n for n in ("session.json", "samples.csv") if not (path / n).exists()]
     if missing:
         raise _not_a_run(path, "no " + " or ".join(missing))
     record = read_json_file(path / "session.json")
@@ -144,11 +144,10 @@ def read_run_record(run_dir: pathlib.Path | str) -> RunRecord:
             "(file)", "samples.csv",
             "must have the columns of a run; missing " + ", ".join(absent), source=samples_path,
         )
-    metrics_path = path / "metrics.json"
-    metrics = read_json_file(metrics_path) if metrics_path.is_file() else {"status": "incomplete"}
-    problem = metrics_problem(metrics)
-    if problem is not None:
-        raise _not_a_run(path, f"damaged: {problem}")
+    run = read_run(path)
+    if run.damaged:
+        raise _not_a_run(path, f"damaged: {run.problem}")
+    metrics = run.metrics
     if metrics.get("status", "incomplete") == "incomplete":
         metrics = _metrics_from_samples(samples, record)
     return RunRecord(path, record, metrics, samples)

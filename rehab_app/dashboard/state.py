@@ -519,9 +519,9 @@ class DashboardState:
             raise UnknownNameError("file", filename, RUN_FILES)
         run = self._listed_run(run_name)
         path = run.path / filename
-        if not path.is_file():
+        if not (path.exists() or path.is_symlink()):
             raise InvalidInputError.single("file", filename, f"is missing from run {run_name}")
-        size = path.stat().st_size
+        size = path.stat().st_size if path.is_file() else 0  # anything else: read_capped says
         if size > MAX_DOWNLOAD_BYTES:
             raise InvalidInputError.single(
                 "file", filename, f"is {size / 1e6:.0f} MB, too large to send to a browser "

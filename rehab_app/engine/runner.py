@@ -22,6 +22,7 @@ end the arm as ``stopped`` or ``fault`` with the reason.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import errno
@@ -71,11 +72,13 @@ _ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNST
 """Faults that can end a safe stop already under way."""
 
 
-def record_incomplete(exc: OSError) -> str:
+def record_incomplete(exc: Exception) -> str:
     """The reason of a record that could not be written."""
-    if exc.errno == errno.ENOSPC:
-        return "record incomplete: disk full"
-    return f"record incomplete: {exc.strerror or exc}"
+    if isinstance(exc, OSError):
+        if exc.errno == errno.ENOSPC:
+            return "record incomplete: disk full"
+        return f"record incomplete: {exc.strerror or exc}"
+    return f"record incomplete: internal error: {type(exc).__name__}: {exc}"
 
 
 class Status(enum.StrEnum):
@@ -385,13 +388,14 @@ class Runner:
                 self._end_all(Status.FAULT, "internal error: the arm could not be brought to "
                               "rest (the plant failed)")
                 return
-            try:
-                self._collect()
-                self._notice()
-            except Exception:  # the record suffers, not the arm
-                pass
+            for bookkeeping in (self._collect, self._notice):
+                with contextlib.suppress(Exception):  # the record suffers, not the arm
+                    bookkeeping()
             if self.pacer.paced:
-                self.pacer.sleep(self._k)
+                try:
+                    self.pacer.sleep(self._k)
+                except Exception:  # keep to about real time without it
+                    time.sleep(MAX_CHUNK * self.dt_s)
 
     def _begin(self) -> None:
         self.plant.reset()
@@ -482,7 +486,7 @@ class Runner:
             if arm.recorder is not None and arm.record_error is None:
                 try:
                     arm.recorder.write(rows)
-                except OSError as exc:  # stop recording, keep controlling, stop safely
+                except Exception as exc:  # stop recording, keep controlling, stop safely
                     arm.record_error = record_incomplete(exc)
                     self.fault(arm.record_error, arm.index)
             if self.keep_samples:
@@ -565,11 +569,15 @@ class Runner:
         i = arm.index
         status = Status.of(data["status"][i])
         wall = self._wall_s or (time.perf_counter() - self._wall_start)
+        if arm.reason is None and status in (Status.FAULT, Status.STOPPED):
+            with contextlib.suppress(Exception):  # it may be what failed
+                self._notice()
+            arm.reason = arm.reason or arm.stop_reason or "(the reason was not recorded)"
         metrics = self._final_metrics(arm, status, wall)
         if arm.recorder is not None:
             try:
                 arm.recorder.finish(metrics)
-            except OSError as exc:  # e.g. disk full: the result still says what happened
+            except Exception as exc:  # e.g. disk full: the result still says what happened
                 arm.record_error = arm.record_error or record_incomplete(exc)
         if arm.record_error and arm.record_error not in (arm.reason or ""):
             arm.reason = f"{arm.reason or status.value}; {arm.record_error}"

@@ -1,9 +1,15 @@
-"""Test rigs: device profiles with other limits than the shipped one."""
+"""Test rigs: device profiles with other limits than the shipped one, a disk that fills up."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pathlib
+import shutil
+import subprocess
+from collections.abc import Iterator
+
+import pytest
 
 from rehab_app.device import SHIPPED
 
@@ -19,3 +25,21 @@ def device_profile(folder: pathlib.Path, **safety) -> pathlib.Path:
     path = folder / "test-rig.device.json"
     path.write_text(json.dumps(data))
     return path
+
+
+@contextlib.contextmanager
+def small_disk(folder: pathlib.Path) -> Iterator[pathlib.Path]:
+    """A 256 kB tmpfs under ``folder``, unmounted afterwards (the test is skipped where
+    it cannot mount one)."""
+    disk = folder / "small-disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
+                             capture_output=True)
+    if mounted.returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here")
+    try:
+        if shutil.disk_usage(disk).total > 1_000_000:
+            pytest.skip("the tmpfs mounted here is not small")
+        yield disk
+    finally:
+        subprocess.run(["umount", str(disk)], check=False)

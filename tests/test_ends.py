@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
 import sys
@@ -23,6 +22,7 @@ from rehab_app.recording import RunRecorder, load_samples, read_run
 from rehab_app.timing import Pacer
 from tests.conftest import REPO, SESSIONS, short_session
 from tests.dashboard_helpers import wait_until
+from tests.rigs import small_disk
 
 FAIL_AT_STEP = 1500
 
@@ -100,30 +100,18 @@ def test_a_failure_in_a_callback_or_a_command_brings_the_arm_to_rest(tmp_path, m
     assert read_run(runner.run_dir).metrics["fault_reason"] == runner.result.reason
 
 
-def small_disk(tmp_path):
-    """A 256 kB tmpfs, unmounted afterwards (skips where tests cannot mount one)."""
-    disk = tmp_path / "small-disk"
-    disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
-                             capture_output=True)
-    if mounted.returncode != 0 or shutil.disk_usage(disk).total > 1_000_000:
-        pytest.skip("cannot mount a small tmpfs here")
-    return disk
-
-
 def test_a_live_session_on_a_full_disk_stops_safely_and_says_why(tmp_path):
-    disk = small_disk(tmp_path)
-    live = LiveSessions()
-    try:
-        session = live.start(short_session(duration_s=30.0), disk)
-        result = session.wait(timeout=120)
-        assert result is not None and result.status == Status.FAULT
-        assert result.reason.startswith("record incomplete: disk full")
-        rows = session.snapshot().samples  # the live view's copy: the disk has none
-        assert at_rest({name: rows[:, c] for c, name in enumerate(LAYOUT.columns)})
-    finally:
-        live.close()
-        subprocess.run(["umount", str(disk)], check=False)
+    with small_disk(tmp_path) as disk:
+        live = LiveSessions()
+        try:
+            session = live.start(short_session(duration_s=30.0), disk)
+            result = session.wait(timeout=120)
+            assert result is not None and result.status == Status.FAULT
+            assert result.reason.startswith("record incomplete: disk full")
+            rows = session.snapshot().samples  # the live view's copy: the disk has none
+            assert at_rest({name: rows[:, c] for c, name in enumerate(LAYOUT.columns)})
+        finally:
+            live.close()
 
 
 def test_sigterm_to_a_live_sessions_process_stops_it_like_stop(tmp_path):

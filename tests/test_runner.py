@@ -19,6 +19,7 @@ from rehab_app.recording import load_samples, read_run
 from rehab_app.safety import SafetyConfig
 from rehab_app.timing import Pacer
 from tests.conftest import short_session
+from tests.rigs import small_disk
 
 
 def test_headless_run_completes_and_returns_arrays_and_metrics(short):
@@ -281,24 +282,12 @@ def test_a_record_that_cannot_be_written_stops_the_session_safely(tmp_path, monk
 
 
 def test_a_full_disk_for_real(tmp_path):
-    """The same on a real file system that fills up (a small tmpfs, where this machine
-    lets a test mount one)."""
-    import shutil
-    import subprocess
-
-    disk = tmp_path / "small-disk"
-    disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
-                             capture_output=True)
-    if mounted.returncode != 0 or shutil.disk_usage(disk).total > 1_000_000:
-        pytest.skip("cannot mount a small tmpfs here")
-    try:
+    """The same on a real file system that fills up."""
+    with small_disk(tmp_path) as disk:
         result = SessionRunner(short_session(duration_s=5.0), runs_dir=disk).run()
         assert result.status == Status.FAULT
         assert result.reason.startswith("record incomplete: disk full")
         assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
-    finally:
-        subprocess.run(["umount", str(disk)], check=False)
 
 
 def test_sample_ring_returns_the_latest_rows_in_order():

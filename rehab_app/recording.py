@@ -46,7 +46,10 @@ FLUSH_EVERY_S = 0.25
 
 def metrics_summary(m: np.void, dt_s: float, steady_after_s: float) -> dict[str, Any]:
     """The reported metrics from a :data:`rehab_app.engine.kernels.metrics.METRICS`
-    record: per-joint lists in joint order, angles in degrees, torques in N·m."""
+    record: per-joint lists in joint order, angles in degrees, torques in N·m; tracking
+    over the rows where the protocol moves, and the time held paused (``paused_s``) in
+    how many pauses (``pauses``: each time the arm came to a halt paused, so a pause
+    resumed before it halted is not one)."""
     steps = max(int(m["steps"]), 1)
     all_steps = max(int(m["all_steps"]), 1)
     steady = int(m["steady_steps"])
@@ -61,6 +64,8 @@ def metrics_summary(m: np.void, dt_s: float, steady_after_s: float) -> dict[str,
         "rms_torque_nm": _list(np.sqrt(m["sq_torque"] / all_steps)),
         "chattering_nm_per_s": _list(m["torque_variation"] / (all_steps * dt_s)),
         "energy_j": _list(m["energy"]),
+        "paused_s": round(int(m["paused_steps"]) * dt_s, 6),
+        "pauses": int(m["pauses"]),
     }
 
 
@@ -222,7 +227,7 @@ def metrics_problem(metrics: Any) -> str | None:
     for key in ("fault_reason", "stop_reason"):
         if metrics.get(key) is not None and not isinstance(metrics[key], str):
             return f"metrics.json: {key} is not text"
-    for key in ("duration_s", "steps", "wall_time_s", "stopped_at_s"):
+    for key in ("duration_s", "steps", "wall_time_s", "stopped_at_s", "paused_s", "pauses"):
         value = metrics.get(key)
         if value is not None and (isinstance(value, bool)
                                   or not isinstance(value, int | float)):

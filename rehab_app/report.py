@@ -9,7 +9,8 @@ same folder,
 - ``report-error.png``: the tracking error ``e = q_d − q`` per joint;
 - ``report-gain.png``: the switching gain ``θ̂ᵀφ``, for controllers that have one;
 - ``report.html``: a page without external resources that shows the session, the
-  outcome, the metrics table and the figures above.
+  outcome, the metrics table, the events (commands with who asked, faults, warnings) and
+  the figures above.
 
 A run that ended in a fault or a stop is marked: the time of the stop is drawn on every
 figure, the safe stop that followed is shaded, and the reason is shown. A run that was
@@ -37,7 +38,7 @@ import numpy as np
 
 from rehab_app.engine.jit import records
 from rehab_app.engine.kernels.metrics import METRICS, add_rows
-from rehab_app.engine.layout import LAYOUT
+from rehab_app.engine.layout import LAYOUT, MODE_SAFE_STOP
 from rehab_app.errors import InvalidInputError, RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_bytes, atomic_write_text, display_name, read_json_file
@@ -106,7 +107,9 @@ class RunRecord:
 
     def safe_stop_mask(self) -> np.ndarray:
         mode = self.samples.get("mode")
-        return mode > 0.5 if mode is not None else np.zeros(self.n_samples, dtype=bool)
+        if mode is None:
+            return np.zeros(self.n_samples, dtype=bool)
+        return mode == MODE_SAFE_STOP
 
 
 def _not_a_run(path: pathlib.Path, why: str) -> InvalidInputError:
@@ -323,6 +326,11 @@ _METRIC_ROWS = (
     ("chattering_nm_per_s", "Chattering (total variation of u per second)", "N·m/s", 1),
     ("energy_j", "Energy ∫|u·q̇|dt", "J", 2),
 )
+_SESSION_METRIC_ROWS = (
+    ("paused_s", "Time held paused", "s", 2),
+    ("pauses", "Pauses", "", 0),
+)
+"""Metrics of the whole session (one value, not one per joint)."""
 
 
 def _metrics_table(metrics: dict[str, Any]) -> str:
@@ -335,10 +343,28 @@ def _metrics_table(metrics: dict[str, Any]) -> str:
             continue
         cells = "".join(f"<td>{_num(v, digits)}</td>" for v in values)
         rows.append(f"<tr><th scope='row'>{_e(label)}</th><td>{_e(unit)}</td>{cells}</tr>")
+    for key, label, unit, digits in _SESSION_METRIC_ROWS:
+        if key in metrics:
+            rows.append(f"<tr><th scope='row'>{_e(label)}</th><td>{_e(unit)}</td>"
+                        f"<td colspan='{len(joints)}'>{_num(metrics[key], digits)}</td></tr>")
     if not rows:
         return "<p>No metrics: no samples were recorded.</p>"
     return (f"<table class='metrics'><thead><tr><th>metric</th><th>unit</th>{head}</tr>"
             f"</thead><tbody>{''.join(rows)}</tbody></table>")
+
+
+def _events_table(events: Any) -> str:
+    """The session's events (``metrics.json``'s ``events``) as a table, or nothing."""
+    if not isinstance(events, list):
+        return ""
+    rows = "".join(
+        f"<tr><td>{_num(e.get('t_s'), 3)}</td><td>{_e(e.get('kind', ''))}</td>"
+        f"<td>{_e(e.get('detail', ''))}</td><td>{_e(e.get('source') or '–')}</td></tr>"
+        for e in events if isinstance(e, dict))
+    if not rows:
+        return ""
+    return ("<h2>Events</h2><table class='events'><thead><tr><th>time (s)</th><th>what</th>"
+            f"<th>detail</th><th>who asked</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
 def _summary_rows(run: RunRecord) -> list[tuple[str, str]]:
@@ -449,8 +475,10 @@ def _page(run: RunRecord, figures: Sequence[tuple[str, str]]) -> str:
         f"<h2>Session</h2><table>{summary}</table>"
         f"<h2>Metrics</h2>{_metrics_table(m)}"
         "<p>Angles in degrees, torques in N·m; e = q_d − q. Tracking metrics cover the "
-        "protocol (not the safe stop); torque metrics cover every recorded step.</p>"
+        "protocol while it moves (not while held paused, nor the safe stop); torque "
+        "metrics cover every recorded step.</p>"
         f"{warning_html}"
+        f"{_events_table(m.get('events'))}"
         f"<h2>Figures</h2>{figure_html}"
         "</body></html>\n"
     )

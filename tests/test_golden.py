@@ -14,6 +14,11 @@ for the same reason within a few milliseconds.
 And a safe stop may end up to :data:`STOP_END_LATER_STEPS` later than v0.1's: "at rest"
 now also needs the speed from the angle's difference (which no velocity filter can
 hide) to have settled. Every sample up to v0.1's end still agrees.
+
+v0.1's samples have no ``t_protocol`` and no paused mode: only the columns it has are
+compared; its mode 0 is our 0 or 2 (held paused), which appears in the pause case only;
+and its tracking metrics counted the held pause, so in that case its RMSE is compared
+with ours recomputed over the same rows.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ GOLDEN = REPO / "tests" / "golden"
 CASES = json.loads((GOLDEN / "golden.json").read_text())
 CHAOTIC = {"paper-aitsmc-paper": 18.0}
 """Cases whose loop goes unstable: compared up to this time (s)."""
+PAUSED = {"paper-pause-resume-stop"}
+"""Cases held paused for a while (mode 2, which v0.1 recorded as 0)."""
 
 STOP_END_LATER_STEPS = 40
 ANGLE_TOL_RAD = 1e-9
@@ -76,9 +83,17 @@ def test_the_compiled_engine_reproduces_the_v01_samples(name):
     torques = [columns.index(f"u_{j}") for j in ("shoulder", "elbow")]
     np.testing.assert_allclose(ours[:, angles], theirs[:, angles], rtol=0, atol=ANGLE_TOL_RAD)
     np.testing.assert_allclose(ours[:, torques], theirs[:, torques], rtol=0, atol=TORQUE_TOL_NM)
-    np.testing.assert_array_equal(ours[:, columns.index("mode")],
+    mode = ours[:, columns.index("mode")]
+    np.testing.assert_array_equal(np.where(mode == 2.0, 0.0, mode),
                                   theirs[:, columns.index("mode")])
+    assert (result.samples["mode"] == 2.0).any() == (name in PAUSED)
     if until is None and result.metrics["steps"] == case["steps"]:
-        for key in ("rmse_deg", "peak_torque_nm", "energy_j"):
+        for key in ("peak_torque_nm", "energy_j"):
             np.testing.assert_allclose(result.metrics[key], case["metrics"][key],
                                        rtol=1e-5, atol=2e-6)
+        rmse = result.metrics["rmse_deg"]
+        if name in PAUSED:  # v0.1's rows of tracking: all but the safe stop's
+            e = result.joint("q_d") - result.joint("q")
+            v01_rows = result.samples["mode"] != 1.0
+            rmse = np.degrees(np.sqrt(np.mean(e[v01_rows] ** 2, axis=0)))
+        np.testing.assert_allclose(rmse, case["metrics"]["rmse_deg"], rtol=1e-5, atol=2e-6)

@@ -95,6 +95,33 @@ def test_report_of_a_stopped_run_shows_the_reason_given(tmp_path):
     assert "the therapist pressed Stop" in page
 
 
+def test_report_shows_the_events_and_the_time_held_paused(tmp_path):
+    runner = SessionRunner(short_session(3.0), runs_dir=tmp_path, keep_samples=False)
+    runner.call_at(500, lambda: runner.pause(source="<therapist's tablet>"))
+    runner.call_at(1500, lambda: runner.resume(source="<therapist's tablet>"))
+    runner.call_at(2500, lambda: runner.stop("arm <b>tired</b> & sore", source="cli"))
+    result = runner.run()
+    assert result.status == Status.STOPPED
+    page = write_report(result.run_dir).read_text(encoding="utf-8")
+    events = page.split("<h2>Events</h2>", 1)[1].split("</table>", 1)[0]
+    assert "<th>time (s)</th><th>what</th><th>detail</th><th>who asked</th>" in events
+    rows = re.findall(r"<tr><td>([^<]*)</td><td>([^<]*)</td><td>([^<]*)</td><td>([^<]*)</td>"
+                      r"</tr>", events)
+    tablet = "&lt;therapist&#x27;s tablet&gt;"
+    assert rows == [
+        ("0.500", "pause", "", tablet),
+        ("1.500", "resume", "", tablet),
+        ("2.500", "stop", "arm &lt;b&gt;tired&lt;/b&gt; &amp; sore", "cli"),
+        (f"{result.metrics['duration_s']:.3f}", "end", "stopped", "–"),  # at rest
+    ]
+    assert "<b>tired" not in page and "<therapist" not in page
+    paused_s = result.metrics["paused_s"]
+    assert paused_s == pytest.approx(0.5, abs=2e-3)  # 1.0 s to resume, less the 0.5 s ramp
+    assert (f"<tr><th scope='row'>Time held paused</th><td>s</td><td colspan='2'>"
+            f"{paused_s:.2f}</td></tr>") in page
+    assert "<th scope='row'>Pauses</th><td></td><td colspan='2'>1</td>" in page
+
+
 def test_report_of_an_interrupted_run_uses_the_samples_on_disk(completed_run, tmp_path):
     run_dir = tmp_path / "interrupted"
     shutil.copytree(completed_run, run_dir, ignore=shutil.ignore_patterns("report*"))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from rehab_app.controllers import AitsmcGains, PdGravityGains
+from rehab_app.engine.kernels.step import PAUSE_RAMP_S
 from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.ring import SampleRing
 from rehab_app.engine.runner import Runner, SessionRunner, Status, run_session
@@ -18,6 +19,7 @@ from rehab_app.population import subjects
 from rehab_app.recording import load_samples, read_run
 from rehab_app.safety import SafetyConfig
 from rehab_app.timing import Pacer
+from rehab_app.trajectory import sample
 from tests.conftest import short_session
 from tests.rigs import small_disk
 
@@ -145,6 +147,83 @@ def test_the_arm_is_paused_once_protocol_time_has_stopped():
     runner.run()
     assert seen == {"pausing": Status.RUNNING, "paused": Status.PAUSED,
                     "resumed": Status.RUNNING}
+
+
+def _paused_run(pauses: list[tuple[int, int]], duration_s: float = 3.0, **kwargs):
+    """A short session paused at each ``(step, resume step)`` of ``pauses``."""
+    runner = SessionRunner(short_session(duration_s=duration_s), **kwargs)
+    for pause, resume in pauses:
+        runner.call_at(pause, runner.pause)
+        runner.call_at(resume, runner.resume)
+    return runner.run()
+
+
+def test_protocol_time_advances_with_time_stands_still_while_paused_and_continues():
+    result = _paused_run([(1000, 2500)], runs_dir=None)
+    t, t_protocol, mode = result.t, result.samples["t_protocol"], result.samples["mode"]
+    np.testing.assert_allclose(t_protocol[:1000], t[:1000], rtol=0, atol=1e-12)
+    held = mode == 2
+    assert np.ptp(t_protocol[held]) == 0.0
+    # Each row's reference is the protocol's at the row's protocol time.
+    q_d, _, _ = sample(result.session.protocol, t_protocol)
+    np.testing.assert_allclose(result.joint("q_d"), q_d, rtol=0, atol=1e-12)
+    # After the resume's ramp it advances with t again, from where it stood, to the end.
+    after = t >= 2.5 + PAUSE_RAMP_S
+    np.testing.assert_allclose(np.diff(t_protocol[after]), 0.001, rtol=0, atol=1e-12)
+    assert t_protocol[after][0] > t_protocol[held][0]
+    assert t_protocol[-1] == pytest.approx(3.0 - 0.001)
+    assert t[-1] - t_protocol[-1] == pytest.approx(1.0 + PAUSE_RAMP_S, abs=1e-3)
+
+
+def test_mode_is_2_only_while_the_arm_is_held_paused():
+    result = _paused_run([(1000, 2500)], runs_dir=None)
+    t, t_protocol, mode = result.t, result.samples["t_protocol"], result.samples["mode"]
+    # Held: from the end of the pause's ramp until the resume, whose ramp starts from rate
+    # 0; mode 2 is exactly the rows whose protocol time stood still since the last row.
+    np.testing.assert_array_equal(np.flatnonzero(mode == 2), np.arange(1500, 2501))
+    np.testing.assert_array_equal(mode[1:] == 2, np.diff(t_protocol) == 0.0)
+    assert set(mode[(t >= 1.0) & (t < 1.5)]) == {0.0}  # slowing down: still running
+    assert set(mode[(t > 2.5) & (t < 3.0)]) == {0.0}  # speeding up
+    assert set(np.unique(mode)) == {0.0, 2.0}
+    # A pause resumed before it has come to a halt never holds the arm.
+    brief = _paused_run([(1000, 1200)], runs_dir=None)
+    assert set(np.unique(brief.samples["mode"])) == {0.0}
+    assert brief.metrics["paused_s"] == 0.0 and brief.metrics["pauses"] == 0
+    # A Stop while held paused: the safe stop, never held paused again.
+    runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
+    runner.call_at(1000, runner.pause)
+    runner.call_at(2000, runner.stop)
+    stopped = runner.run()
+    mode = stopped.samples["mode"]
+    assert stopped.status == Status.STOPPED
+    np.testing.assert_array_equal(mode[1500:2000], 2.0)
+    np.testing.assert_array_equal(mode[2000:], 1.0)
+
+
+def test_tracking_metrics_cover_the_moving_rows_and_the_time_held_paused_is_reported(tmp_path):
+    result = _paused_run([(800, 4000), (6000, 7000)], duration_s=4.0, runs_dir=tmp_path)
+    assert result.status == Status.COMPLETED
+    mode = result.samples["mode"]
+    moving = mode == 0
+    e = np.degrees(result.joint("q_d") - result.joint("q"))
+    m = result.metrics
+    np.testing.assert_allclose(m["rmse_deg"], np.sqrt(np.mean(e[moving] ** 2, axis=0)),
+                               rtol=1e-5)
+    np.testing.assert_allclose(m["max_abs_error_deg"], np.abs(e[moving]).max(axis=0),
+                               rtol=1e-5)
+    steady = moving & (result.t >= m["steady_after_s"])
+    np.testing.assert_allclose(m["rmse_steady_deg"], np.sqrt(np.mean(e[steady] ** 2, axis=0)),
+                               rtol=1e-5)
+    # Held long enough for it to matter: counting the held rows would change the RMSE.
+    everything = np.sqrt(np.mean(e[mode != 1] ** 2, axis=0))
+    assert np.abs(everything - m["rmse_deg"]).max() > 1e-3
+    # Torque metrics still count every row.
+    u = result.joint("u")
+    np.testing.assert_allclose(m["rms_torque_nm"], np.sqrt(np.mean(u**2, axis=0)), rtol=1e-5)
+    assert m["paused_s"] == pytest.approx(np.count_nonzero(mode == 2) * 0.001, abs=1e-9)
+    assert m["paused_s"] > 3.0 and m["pauses"] == 2
+    on_disk = read_run(result.run_dir).metrics
+    assert on_disk["paused_s"] == m["paused_s"] and on_disk["pauses"] == 2
 
 
 def test_gains_update_between_steps_reaches_the_controller(short):

@@ -28,8 +28,7 @@ def _check_safe_stop(result, status: Status, reason_part: str) -> None:
     torques inside the limits and left the arm at rest, and the record is complete."""
     assert result.status == status, result.reason
     assert reason_part in result.reason
-    mode = result.samples["mode"]
-    assert mode.any(), "a safe stop ran"
+    assert (result.samples["mode"] == 1).any(), "a safe stop ran"
     u = result.joint("u")
     assert (np.abs(u) <= TORQUE_LIMIT_NM + 1e-9).all()
     assert np.degrees(np.abs(result.joint("dq")[-1])).max() < REST_DEG_S

@@ -1,10 +1,10 @@
 """The sample row: one definition of the columns every step records.
 
-Each step of a session records one row: time, the reference and the arm's state per
-joint, the torques, the controller's telemetry and the mode. The recorder (CSV header and
-rows), the metrics, the live plots and the report all read columns through
-:data:`LAYOUT` by name; the compiled step writes them through the index constants below,
-which are derived from the same list. Nothing else knows the order.
+Each step of a session records one row: time and protocol time, the reference and the
+arm's state per joint, the torques, the controller's telemetry and the mode. The recorder
+(CSV header and rows), the metrics, the live plots and the report all read columns
+through :data:`LAYOUT` by name; the compiled step writes them through the index constants
+below, which are derived from the same list. Nothing else knows the order.
 
 Units are SI (rad, rad/s, N·m, s); angles become degrees only at the human edges.
 """
@@ -42,6 +42,8 @@ class Quantity:
 
 QUANTITIES: tuple[Quantity, ...] = (
     Quantity("t", "s", "time since the session started", per_joint=False),
+    Quantity("t_protocol", "s", "protocol time: the time of the reference; it slows to a "
+             "halt and stands still while the session is paused", per_joint=False),
     Quantity("q_d", "rad", "desired joint angle (during a safe stop: the stop's target)"),
     Quantity("q", "rad", "joint angle (the simulated truth)"),
     Quantity("dq_d", "rad/s", "desired joint speed"),
@@ -52,7 +54,9 @@ QUANTITIES: tuple[Quantity, ...] = (
              per_joint=False),
     Quantity("tau_hum", "N·m", "the patient's torque on the joint"),
     Quantity("tau_ext", "N·m", "external torques and the mechanical end stops"),
-    Quantity("mode", "", "0 while the protocol runs, 1 during a safe stop", per_joint=False),
+    Quantity("mode", "", "0 while the protocol runs (and while a pause slows it down or "
+             "a resume speeds it up), 1 during a safe stop, 2 while paused and held "
+             "(protocol time stands still)", per_joint=False),
 )
 
 
@@ -108,6 +112,7 @@ WIDTH = LAYOUT.width
 
 # Positions for the compiled step (compile-time constants there).
 T = LAYOUT.first("t")
+T_PROTOCOL = LAYOUT.first("t_protocol")
 Q_D = LAYOUT.first("q_d")
 Q = LAYOUT.first("q")
 DQ_D = LAYOUT.first("dq_d")
@@ -118,3 +123,6 @@ SWITCHING_GAIN = LAYOUT.first("switching_gain")
 TAU_HUM = LAYOUT.first("tau_hum")
 TAU_EXT = LAYOUT.first("tau_ext")
 MODE = LAYOUT.first("mode")
+
+MODE_RUNNING, MODE_SAFE_STOP, MODE_PAUSED = 0.0, 1.0, 2.0
+"""Values of the ``mode`` column."""

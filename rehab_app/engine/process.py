@@ -246,6 +246,8 @@ class _ChildLink:
             runner.emergency_stop(args[0], source=args[1])
         elif command == "gains":
             runner.update_gains(args[0], source=args[1])
+        elif command == "note":
+            runner.note(args[0], args[1], source=args[2])
 
     def send_state(self) -> None:
         snapshot = self.runner.snapshot(window_s=0.0)
@@ -304,6 +306,8 @@ class LiveSession:
         buffer = np.ndarray((size,), dtype=np.float64, buffer=self._shm.buf)
         buffer[:] = 0.0
         self.ring = SampleRing(capacity, LAYOUT.width, buffer)
+        self._ring_lock = threading.Lock()  # the ring's memory is released by close()
+        self._released: tuple[np.ndarray, int] | None = None
         self._lock = threading.Lock()
         self._state: dict[str, Any] = {
             "status": Status.RUNNING, "reason": None, "t_s": 0.0, "protocol_t_s": 0.0,
@@ -351,6 +355,10 @@ class LiveSession:
     def update_gains(self, gains, source: str = "") -> None:
         self._send("gains", gains, source)
 
+    def note(self, kind: str, detail: str, source: str = "") -> None:
+        """An event for the record (see :meth:`rehab_app.engine.runner.Runner.note`)."""
+        self._send("note", kind, detail, source)
+
     # -- reading ------------------------------------------------------------------------------
 
     @property
@@ -375,10 +383,18 @@ class LiveSession:
         return self._result
 
     def snapshot(self, window_s: float = 10.0) -> Snapshot:
+        """The state and the newest ``window_s`` of samples (after :meth:`close`, the
+        samples the ring held then)."""
         state = dict(self._state)
         n = int(window_s / (self.session.plant.dt_s * RING_DECIMATION))
-        samples = self.ring.latest(n) if n > 0 else np.empty((0, LAYOUT.width))
-        state["sample_count"] = self.ring.count
+        with self._ring_lock:
+            if self._released is not None:
+                rows, count = self._released
+                samples = rows[-n:] if n > 0 else rows[:0]
+            else:
+                samples = self.ring.latest(n) if n > 0 else np.empty((0, LAYOUT.width))
+                count = self.ring.count
+        state["sample_count"] = count
         state["status"] = Status(state["status"])
         return Snapshot(samples=samples, **state)
 
@@ -424,12 +440,17 @@ class LiveSession:
         # The ring stays readable for the last plots; its memory is released on close().
 
     def close(self) -> None:
-        """Release the shared memory (after the session has ended)."""
+        """Release the shared memory (after the session has ended); what the ring holds
+        is kept, for the last plots."""
         if not self._done.is_set():
             raise SessionStateError("the live session is still running")
-        with contextlib.suppress(FileNotFoundError):
-            self._shm.close()
-            self._shm.unlink()
+        with self._ring_lock:
+            if self._released is not None:
+                return
+            self._released = (self.ring.latest(), self.ring.count)
+            with contextlib.suppress(FileNotFoundError):
+                self._shm.close()
+                self._shm.unlink()
 
 
 class LiveSessions:

@@ -196,6 +196,7 @@ class _Command(enum.Enum):
     ESTOP = "emergency stop"
     FAULT = "fault"
     GAINS = "gains"
+    NOTE = "note"
 
 
 class _Arm:
@@ -288,6 +289,12 @@ class Runner:
         """Safe stop at once (shortest deceleration); always accepted."""
         for i in self._targets(arm):
             self._commands.put((_Command.ESTOP, i, reason, source))
+
+    def note(self, kind: str, detail: str, arm: int | None = None, source: str = "") -> None:
+        """An event for the record that changes nothing in the loop (who started a
+        session, who took control), timed by the step it is read at."""
+        for i in self._targets(arm):
+            self._commands.put((_Command.NOTE, i, (kind, detail), source))
 
     def fault(self, reason: str, arm: int | None = None) -> None:
         """A fault found outside the step: emergency safe stop, then end as ``fault``."""
@@ -469,6 +476,10 @@ class Runner:
                 controller_gains(model["controller"][i], arm.session.controller.name, arg,
                                  self.dt_s)
                 arg = arg.model_dump_json()
+            elif command is _Command.NOTE:
+                kind, detail = arg
+                arm.events.append(Event(t, kind, detail, source))
+                continue
             arm.events.append(Event(t, command.value, arg or "", source))
 
     # -- after each chunk ---------------------------------------------------------------------
@@ -573,6 +584,7 @@ class Runner:
             with contextlib.suppress(Exception):  # it may be what failed
                 self._notice()
             arm.reason = arm.reason or arm.stop_reason or "(the reason was not recorded)"
+        arm.events.append(Event(int(data["k"][i]) * self.dt_s, "end", status.value))
         metrics = self._final_metrics(arm, status, wall)
         if arm.recorder is not None:
             try:
@@ -586,7 +598,6 @@ class Runner:
             rows = np.vstack(arm.kept) if arm.kept else np.empty((0, LAYOUT.width))
             samples = {name: rows[:, c] for c, name in enumerate(LAYOUT.columns)}
             arm.kept = []
-        arm.events.append(Event(int(data["k"][i]) * self.dt_s, "end", status.value))
         arm.result = SessionResult(arm.session, status, arm.reason, metrics, arm.run_dir,
                                    samples, tuple(arm.events))
 

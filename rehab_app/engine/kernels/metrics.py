@@ -2,9 +2,11 @@
 
 The loop adds every row it records; the report adds the rows read back from
 ``samples.csv`` of an interrupted run: the same function, so the numbers agree.
-Tracking (``e = q_d − q``) counts the rows where the protocol runs (``mode == 0``), and
-its steady state the rows from ``steady_after_s`` on; torque and energy count every row.
-:func:`rehab_app.engine.runner.metrics_summary` turns the sums into the reported values.
+Tracking (``e = q_d − q``) counts the rows where the protocol moves (``mode == 0``: not
+while held paused, nor during a safe stop), and its steady state those from
+``steady_after_s`` on; torque and energy count every row. The rows held paused
+(``mode == 2``) are counted, and so are the pauses: each run of such rows is one.
+:func:`rehab_app.recording.metrics_summary` turns the sums into the reported values.
 """
 
 from __future__ import annotations
@@ -15,14 +17,17 @@ import numpy as np
 
 from rehab_app.engine.jit import kernel, struct
 from rehab_app.engine.kernels.maths import N_JOINTS
-from rehab_app.engine.layout import DQ, MODE, Q_D, Q, T, U
+from rehab_app.engine.layout import DQ, MODE, MODE_PAUSED, MODE_RUNNING, Q_D, Q, T, U
 
 J = (N_JOINTS,)
 
 METRICS = struct(
-    ("steps", "i8"),  # rows of the protocol (mode 0)
+    ("steps", "i8"),  # rows of the protocol moving (mode 0)
     ("steady_steps", "i8"),
     ("all_steps", "i8"),
+    ("paused_steps", "i8"),  # rows held paused (mode 2)
+    ("pauses", "i8"),  # runs of rows held paused
+    ("last_mode", "f8"),  # mode of the last row added (0 before the first)
     ("sq_error", "f8", J),
     ("sq_error_steady", "f8", J),
     ("max_abs_error", "f8", J),
@@ -47,7 +52,13 @@ def _max(a: float, b: float) -> float:
 def add_sample(m, row, dt: float, steady_after_s: float) -> None:
     """Add one sample row (:data:`rehab_app.engine.layout.LAYOUT`) to the sums ``m``."""
     t = row[T]
-    if row[MODE] == 0.0:
+    mode = row[MODE]
+    if mode == MODE_PAUSED:
+        m.paused_steps += 1
+        if m.last_mode != MODE_PAUSED:
+            m.pauses += 1
+    m.last_mode = mode
+    if mode == MODE_RUNNING:
         m.steps += 1
         steady = t >= steady_after_s
         if steady:

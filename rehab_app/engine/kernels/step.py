@@ -280,8 +280,12 @@ def _simulate(arm, st, x: np.ndarray, i: int, t: float) -> None:
 
 @kernel
 def _record(arm, st, x: np.ndarray, i: int, t: float, row) -> None:
-    """The step's sample row (:data:`rehab_app.engine.layout.LAYOUT`)."""
+    """The step's sample row (:data:`rehab_app.engine.layout.LAYOUT`), with the protocol
+    time its reference was computed at and the mode: held paused while that reference's
+    rate is 0 (protocol time has not moved since the last row), running while the rate
+    ramps down on a pause or up on a resume."""
     row[layout.T] = t
+    row[layout.T_PROTOCOL] = st.tau_steps * arm.dt_s
     for j in range(N_JOINTS):
         row[layout.Q_D + j] = st.q_d[j]
         row[layout.Q + j] = x[plant.Q, 2 * i + j]
@@ -294,7 +298,12 @@ def _record(arm, st, x: np.ndarray, i: int, t: float, row) -> None:
     for j in range(N_JOINTS):
         row[layout.S + j] = math.nan if stopping else st.controller.s[j]
     row[layout.SWITCHING_GAIN] = math.nan if stopping else st.controller.switching_gain
-    row[layout.MODE] = 1.0 if stopping else 0.0
+    if stopping:
+        row[layout.MODE] = layout.MODE_SAFE_STOP
+    elif st.rate == 0.0:
+        row[layout.MODE] = layout.MODE_PAUSED
+    else:
+        row[layout.MODE] = layout.MODE_RUNNING
 
 
 @kernel

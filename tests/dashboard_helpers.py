@@ -1,14 +1,17 @@
 """Helpers of the dashboard tests: short sessions, a sessions folder, a fake browser,
-polling with a deadline, and Debian's Chromium for Playwright."""
+polling with a deadline, browser tabs over a raw websocket (:class:`Tab`, the fixture
+:func:`two_tabs`), and Debian's Chromium for Playwright."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import pathlib
 import shutil
 import socket
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
@@ -143,3 +146,289 @@ def require_chromium() -> None:
             "(the browser tests drive /usr/bin/chromium with Playwright; never run "
             "`playwright install`)"
         )
+
+
+# -- browser tabs over a raw websocket ------------------------------------------------------------
+
+
+CONNECT_TIMEOUT_S = 90.0
+"""How long a tab may take to be connected and get its view (a small, shared machine)."""
+
+
+@dataclasses.dataclass
+class Modal:
+    """A dialog a tab was sent: its title, its text and its buttons (label: uuid)."""
+
+    uuid: str
+    title: str
+    markdown: list[str] = dataclasses.field(default_factory=list)
+    buttons: dict[str, str] = dataclasses.field(default_factory=dict)
+    closed: bool = False
+
+    @property
+    def text(self) -> str:
+        return "\n".join(self.markdown)
+
+
+_UNSEEN = object()
+
+
+def decode_frame(frame: bytes) -> list[dict[str, Any]]:
+    """The messages of one websocket frame of viser's server (see
+    ``viser.infra._infra._message_producer``: sizes, zstd-compressed msgpack, then raw
+    binary buffers, which are left out here)."""
+    import msgspec
+    import zstandard
+
+    size = int.from_bytes(frame[:8], "little")
+    compressed = int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + compressed],
+                                                    max_output_size=size)
+    return list(msgspec.msgpack.decode(inner)["messages"])
+
+
+def uuid_of(handle: Any) -> str:
+    """The uuid viser's client knows a GUI element by."""
+    return handle._impl.uuid
+
+
+class Tab:
+    """One browser tab of ``dashboard``, as viser sees it: a real websocket client, with the
+    dashboard's token, that sends the camera message (viser counts it as connected only
+    then) and reads every message in a background thread until it is closed, as a
+    browser does, so that the server never blocks on it.
+
+    ``client_id`` and ``handle`` (the ``viser.ClientHandle``) are the server's. What the
+    dashboard sends the tab is recorded: ``notifications`` and ``downloads`` (from the
+    handle's ``add_notification`` and ``send_file_download``, which still send them) and
+    every message that came over the wire (``messages``; dialogs: :meth:`modals`). The
+    tab can click and type as a browser would (:meth:`click`, :meth:`enter`).
+
+    Tabs must be opened one after the other (the new client id is the one that appears).
+    The tab is ready once its view has been shown (unless ``wait_for_view`` is false:
+    then once viser counts it as connected).
+    """
+
+    def __init__(self, dashboard: Any, timeout_s: float = CONNECT_TIMEOUT_S,
+                 wait_for_view: bool = True) -> None:
+        import msgspec
+        import viser
+        from websockets.sync.client import connect
+
+        from rehab_app.bench.ws_clients import CAMERA_MESSAGE
+
+        self.dashboard = dashboard
+        self.messages: list[dict[str, Any]] = []
+        self.notifications: list[tuple[str, str]] = []
+        self.downloads: list[tuple[str, bytes]] = []
+        self.errors: list[BaseException] = []
+        self._lock = threading.Lock()
+        self._closed = False
+        self._syncs = 0
+        before = set(dashboard.server.get_clients())
+        token = dashboard.access.token
+        query = f"?token={token}" if token is not None else ""
+        self._ws = connect(f"ws://127.0.0.1:{dashboard.port}/{query}",
+                           subprotocols=[f"viser-v{viser.__version__}"],
+                           open_timeout=timeout_s, max_size=None, compression=None)
+        self._reader = threading.Thread(target=self._read, name="test-tab", daemon=True)
+        self._reader.start()
+        self._encode = msgspec.msgpack.encode
+        self._ws.send(self._encode(CAMERA_MESSAGE))
+        new = wait_until(lambda: set(dashboard.server.get_clients()) - before, timeout_s,
+                         what="the tab to be connected")
+        if len(new) != 1:
+            raise AssertionError(f"several clients connected at once: {sorted(new)}")
+        (self.client_id,) = new
+        self.handle = dashboard.server.get_clients()[self.client_id]
+        self._record(self.handle)
+        if not wait_for_view:
+            return
+        view = wait_until(lambda: dashboard.views.get(self.client_id), timeout_s,
+                          what=f"the view of tab {self.client_id}")
+        # The view is listed before it is first shown (under the tick lock): once it says
+        # who operates, that first show is under way, and taking the lock waits for it.
+        wait_until(lambda: view.safety.role.content, timeout_s, what="the view to be shown")
+        with dashboard._tick_lock:
+            pass
+
+    def _record(self, handle: Any) -> None:
+        notify, download = handle.add_notification, handle.send_file_download
+
+        def add_notification(title: str, body: str, **kwargs: Any) -> Any:
+            with self._lock:
+                self.notifications.append((title, body))
+            return notify(title, body, **kwargs)
+
+        def send_file_download(filename: str, content: bytes, **kwargs: Any) -> None:
+            with self._lock:
+                self.downloads.append((filename, content))
+            download(filename, content, **kwargs)
+
+        handle.add_notification = add_notification
+        handle.send_file_download = send_file_download
+
+    def _read(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        while True:
+            try:
+                frame = self._ws.recv()
+            except ConnectionClosed:
+                return
+            except Exception as exc:  # kept for the test to see
+                self.errors.append(exc)
+                return
+            try:
+                messages = decode_frame(frame) if isinstance(frame, bytes) else []
+            except Exception as exc:  # keep reading: never block the server
+                self.errors.append(exc)
+                continue
+            with self._lock:
+                self.messages.extend(messages)
+
+    # -- what the tab was sent ------------------------------------------------------------
+
+    @property
+    def view(self) -> Any:
+        """The dashboard's view of this tab (:class:`rehab_app.dashboard.view.ClientView`)."""
+        return self.dashboard.view_of(self.client_id)
+
+    @property
+    def titles(self) -> list[str]:
+        """Titles of the notifications this tab was sent."""
+        with self._lock:
+            return [title for title, _ in self.notifications]
+
+    def received(self, kind: str) -> list[dict[str, Any]]:
+        """The messages of type ``kind`` (viser's message class name) received so far."""
+        with self._lock:
+            return [m for m in self.messages if m.get("type") == kind]
+
+    def modals(self, include_closed: bool = False) -> list[Modal]:
+        """The dialogs this tab was sent (open ones only, unless ``include_closed``)."""
+        found: dict[str, Modal] = {}
+        with self._lock:
+            messages = list(self.messages)
+        for m in messages:
+            kind = m.get("type")
+            if kind == "GuiModalMessage":
+                found[m["uuid"]] = Modal(m["uuid"], m["title"])
+            elif kind == "GuiCloseModalMessage" and m["uuid"] in found:
+                found[m["uuid"]].closed = True
+            elif m.get("container_uuid") in found:
+                modal = found[m["container_uuid"]]
+                if kind == "GuiMarkdownMessage":
+                    modal.markdown.append(m["props"]["_markdown"])
+                elif kind == "GuiButtonMessage":
+                    modal.buttons[m["props"]["label"]] = m["uuid"]
+        return [m for m in found.values() if include_closed or not m.closed]
+
+    def wait_for_modal(self, title: str, timeout_s: float = 30.0) -> Modal:
+        """The open dialog titled ``title`` (waits for it)."""
+        def find() -> Modal | None:
+            return next((m for m in self.modals() if m.title == title), None)
+
+        return wait_until(find, timeout_s, what=f"the dialog {title!r} on tab {self.client_id}")
+
+    def prop(self, handle: Any, name: str) -> Any:
+        """Property ``name`` of a GUI element as this tab's browser has it: from the
+        message that created it and every update since (``_UNSEEN`` if none says)."""
+        uuid = uuid_of(handle)
+        value: Any = _UNSEEN
+        with self._lock:
+            messages = list(self.messages)
+        for m in messages:
+            if m.get("uuid") != uuid:
+                continue
+            if m.get("type") == "GuiUpdateMessage":
+                value = m["updates"].get(name, value)
+            elif isinstance(m.get("props"), dict):
+                value = m["props"].get(name, m.get(name, value))
+        return value
+
+    def wait_for_prop(self, handle: Any, name: str, value: Any,
+                      timeout_s: float = 30.0) -> None:
+        """Wait until this tab's browser has been told ``handle.name == value``."""
+        wait_until(lambda: self.prop(handle, name) == value, timeout_s,
+                   what=f"{name} = {value!r} on tab {self.client_id}")
+
+    def sync(self, timeout_s: float = 30.0) -> None:
+        """Wait until everything sent to this tab so far has arrived (a hidden element
+        is sent, and waited for: a connection delivers in order)."""
+        self._syncs += 1
+        marker = f"sync {self._syncs} of tab {self.client_id}"
+        element = self.handle.gui.add_markdown(marker, visible=False)
+        try:
+            wait_until(lambda: any(m.get("props", {}).get("_markdown") == marker
+                                   for m in self.received("GuiMarkdownMessage")),
+                       timeout_s, what=f"tab {self.client_id} to catch up")
+        finally:
+            element.remove()
+
+    @property
+    def open_dialogs(self) -> int:
+        """How many dialogs the server holds open for this tab (no waiting for the wire)."""
+        return len(self.handle.gui._modal_handle_from_uuid)
+
+    # -- what the tab does ----------------------------------------------------------------
+
+    def send(self, message: dict[str, Any]) -> None:
+        self._ws.send(self._encode(message))
+
+    def click(self, button: Any) -> None:
+        """Click a button (a handle of this tab's GUI, or a uuid from :meth:`modals`)."""
+        uuid = button if isinstance(button, str) else uuid_of(button)
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": True}})
+
+    def enter(self, handle: Any, value: Any) -> None:
+        """Enter ``value`` in an input of this tab's GUI, as its browser would send it."""
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid_of(handle),
+                   "updates": {"value": value}})
+
+    def close(self, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+        """Close the tab and wait until the dashboard has dropped its view."""
+        if self._closed:
+            return
+        self._closed = True
+        self._ws.close()
+        self._reader.join(timeout=timeout_s)
+        if getattr(self.dashboard, "_closed", False):
+            return  # its server is gone: nothing drops views any more
+        wait_until(lambda: self.client_id not in self.dashboard.views, timeout_s,
+                   what=f"the dashboard to drop tab {self.client_id}")
+
+
+@contextlib.contextmanager
+def dashboard_with_tabs(root: pathlib.Path, tabs: int = 2,
+                        **kwargs: Any) -> Iterator[tuple[Any, ...]]:
+    """A dashboard (port 0, no UI tick: call ``dashboard.tick()``, a sessions folder from
+    :func:`sessions_folder`, runs under ``root``) and ``tabs`` tabs connected to it in
+    order: the first operates, the others view. Yields ``(dashboard, *tabs)``."""
+    from rehab_app.dashboard import Dashboard
+
+    options = {"port": 0, "sessions_dir": sessions_folder(root), "runs_dir": root / "runs",
+               "tick_hz": 0, **kwargs}
+    dashboard = Dashboard(**options)
+    opened: list[Tab] = []
+    problem: Exception | None = None
+    try:
+        for _ in range(tabs):
+            opened.append(Tab(dashboard))
+        yield (dashboard, *opened)
+    finally:
+        for tab in opened:
+            try:
+                tab.close(timeout_s=30.0)
+            except Exception as exc:  # the dashboard is closed anyway; said below
+                problem = problem or exc
+        dashboard.close()
+    if problem is not None:  # a tab the dashboard did not let go of
+        raise problem
+
+
+@pytest.fixture
+def two_tabs(tmp_path) -> Iterator[tuple[Any, Tab, Tab]]:
+    """A dashboard with two tabs connected: ``(dashboard, operator, viewer)``."""
+    with dashboard_with_tabs(tmp_path) as opened:
+        yield opened

@@ -1,9 +1,12 @@
 """The dashboard in a real browser: Debian's Chromium driven by Playwright.
 
 One in-process server (port 0, temporary sessions and runs folders) serves every test of
-this module, in order: the page and the arm, choosing a protocol, changing a gain, an
-invalid value, then a live session watched by two browsers and ended by the emergency
-stop. Screenshots go to ``test-artifacts/``.
+this module, in order: the page and the arm, the layout at three window sizes, choosing
+a protocol, a gain in the engineer view, invalid and decimal-comma values, an upload
+with several problems, then two screens: the viewer cannot start, Escape on the viewer
+latches the emergency stop for both, the operator acknowledges, the viewer takes
+control, and the watchdog stops a session whose operator screen was closed.
+Screenshots of each state go to ``test-artifacts/``.
 """
 
 from __future__ import annotations
@@ -15,11 +18,14 @@ import pytest
 from rehab_app import device
 from rehab_app.dashboard import Dashboard
 from rehab_app.engine.runner import Status
+from rehab_app.protocols import JointMotion, Protocol
+from rehab_app.safety import SafetyConfig
 from tests.dashboard_helpers import (
     ARTIFACTS,
     CHROMIUM,
     CHROMIUM_ARGS,
     QUICK,
+    quick_session,
     require_chromium,
     sessions_folder,
     wait_until,
@@ -32,10 +38,11 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 expect = playwright_api.expect
 expect.set_options(timeout=30_000)
 
-VIEWPORT = {"width": 1440, "height": 920}
+VIEWPORT = {"width": 1280, "height": 720}
 LAG_FAULT_S = 5.0
 """The test rig here tolerates a starved loop: two software-rendering Chromium tabs take
 both cores of a small machine (loop timing is measured without browsers elsewhere)."""
+ESTOP = "Emergency stop (Esc)"
 FOREARM = "/arm/visual/upper_arm/forearm"
 
 
@@ -60,10 +67,10 @@ def browser():
         browser.close()
 
 
-def open_page(browser, dashboard: Dashboard):
-    page = browser.new_page(viewport=VIEWPORT)
+def open_page(browser, dashboard: Dashboard, viewport=None):
+    page = browser.new_page(viewport=viewport or VIEWPORT)
     page.goto(dashboard.link)
-    expect(page.get_by_role("button", name="Emergency stop")).to_be_enabled(timeout=60_000)
+    expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
     webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
     if webgl.count():
         webgl.get_by_role("button").click()
@@ -77,12 +84,12 @@ def page(browser, live):
     page.close()
 
 
-def start_button(page):
-    return page.get_by_role("button", name="Start", exact=True)
+def button(page, name: str):
+    return page.get_by_role("button", name=name, exact=True)
 
 
 def field(page, label: str):
-    """A number or text input by its label (role queries skip the hidden tab)."""
+    """An input by its label (role queries skip the hidden tab)."""
     return page.get_by_role("textbox", name=label, exact=True)
 
 
@@ -92,18 +99,6 @@ def type_into(page, label: str, text: str) -> None:
     box.press("Tab")
 
 
-def plot_points(page, uuid: str) -> int:
-    return page.evaluate(
-        "(uuid) => { const p = (window.__viserTestpoints.uplots || {})[uuid];"
-        " return p ? p.chart.data[0].length : -1; }", uuid)
-
-
-def pose(page, name: str):
-    return page.evaluate(
-        "(name) => { const p = window.__viserMutable.nodePoseData[name];"
-        " return p ? Array.from(p.wxyz) : null; }", name)
-
-
 def screenshot(page, name: str) -> None:
     """Save a screenshot once folder and tab animations have finished."""
     page.wait_for_function("() => document.getAnimations().length === 0")
@@ -111,23 +106,88 @@ def screenshot(page, name: str) -> None:
     page.screenshot(path=str(ARTIFACTS / name))
 
 
+def inside(box, viewport) -> bool:
+    return (box is not None and box["x"] >= 0 and box["y"] >= 0
+            and box["x"] + box["width"] <= viewport["width"] + 1
+            and box["y"] + box["height"] <= viewport["height"] + 1)
+
+
+def tracking_plot(page):
+    return page.locator(".u-title", has_text="Joint angle and target").locator("..")
+
+
+def canvas_width(page) -> float:
+    return page.evaluate("() => Math.max(...Array.from(document.querySelectorAll('canvas'))"
+                         ".map(c => c.getBoundingClientRect().width))")
+
+
+# -- the page ---------------------------------------------------------------------------------
+
+
 def test_the_page_shows_the_default_session_and_the_arm(page, live):
-    expect(page.get_by_text("Status: ready")).to_be_visible()
-    expect(start_button(page)).to_be_enabled()
+    assert page.title() == "rehab_app"
+    expect(page.get_by_text("Ready", exact=True)).to_be_visible()
+    expect(button(page, "Start")).to_be_enabled()
+    expect(page.get_by_text("You operate this session", exact=False)).to_be_visible()
     expect(page.get_by_text("Duration 31 s", exact=False)).to_be_visible()
     nodes = page.evaluate("() => Object.keys(window.__viserSceneTree.getState())")
-    for name in ("/arm", "/arm/visual/upper_arm", FOREARM, "/ghost/visual/upper_arm/forearm",
-                 "/arm/visual/upper_arm/forearm/forearm_human/hand/hand_skin"):
+    for name in ("/arm", "/arm/visual/upper_arm", FOREARM, "/ghost/visual/upper_arm/forearm"):
         assert name in nodes, name
-    assert live.arm_view.joint_frame_names()["elbow"] == FOREARM
     page.wait_for_function("() => window.__viserTestpoints.rendererInfo.render.calls > 0")
     screenshot(page, "dashboard-idle.png")
+
+
+def test_the_developer_menus_that_could_hide_the_arm_are_not_offered(page):
+    cog = page.locator("button:has(svg.tabler-icon-adjustments)")
+    assert cog.count() == 0 or not cog.first.is_visible()
+    assert not page.get_by_label("Collapse panel area").first.is_visible()
+
+
+@pytest.mark.parametrize("size", [(1280, 720), (1024, 768)])
+def test_the_emergency_stop_status_and_tracking_plot_are_in_view_without_scrolling(
+    browser, live, size
+):
+    viewport = {"width": size[0], "height": size[1]}
+    page = open_page(browser, live, viewport)
+    try:
+        estop = page.get_by_role("button", name=ESTOP)
+        wait_until(lambda: inside(tracking_plot(page).bounding_box(), viewport),
+                   what="the tracking plot in view")
+        for target in (estop, button(page, "Start"), page.get_by_text("Ready", exact=True),
+                       page.locator(".mantine-Progress-root").first):
+            assert inside(target.bounding_box(), viewport), target
+        assert estop.bounding_box()["height"] >= 56, "larger than the other buttons"
+        assert canvas_width(page) >= 360, "the 3D view keeps a usable width"
+        screenshot(page, f"dashboard-{size[0]}x{size[1]}.png")
+        page.get_by_text("Results", exact=True).scroll_into_view_if_needed()
+        page.get_by_text("Results", exact=True).click()
+        page.get_by_role("button", name="Refresh list").scroll_into_view_if_needed()
+        assert inside(estop.bounding_box(), viewport), "scrolling the controls keeps it"
+        page.get_by_text("Results", exact=True).click()
+    finally:
+        page.close()
+
+
+def test_a_portrait_tablet_stacks_the_plots_and_keeps_the_3d_view(browser, live):
+    viewport = {"width": 768, "height": 1024}
+    page = open_page(browser, live, viewport)
+    try:
+        wait_until(lambda: canvas_width(page) >= 400, what="the plots to stack")
+        assert inside(page.get_by_role("button", name=ESTOP).bounding_box(), viewport)
+        assert inside(tracking_plot(page).bounding_box(), viewport)
+        screenshot(page, "dashboard-768x1024.png")
+    finally:
+        page.close()
+
+
+# -- the form ---------------------------------------------------------------------------------
 
 
 def test_a_protocol_is_chosen_from_the_sessions_folder(page, live):
     page.get_by_label("Session file", exact=True).click()
     page.get_by_role("option", name=QUICK, exact=True).click()
     wait_until(lambda: live.state.source == QUICK, what="the session to load")
+    expect(page.get_by_text(f"Loaded: {QUICK}", exact=False)).to_be_visible()
     page.get_by_role("tab", name="Elbow").click()
     expect(field(page, "Period (s)")).to_have_value("4")
     expect(page.get_by_text("Duration 4.5 s", exact=False)).to_be_visible()
@@ -136,95 +196,186 @@ def test_a_protocol_is_chosen_from_the_sessions_folder(page, live):
     expect(field(page, "Period (s)")).to_be_disabled()
 
 
-def test_a_gain_changed_in_the_browser_reaches_the_session(page, live):
+def test_gains_live_in_the_engineer_view_and_reach_the_session(page, live):
+    expect(page.get_by_text("Gains", exact=True)).to_be_hidden()
+    page.get_by_text("View", exact=True).click()
+    page.get_by_role("checkbox", name="Engineer view").check()
     page.get_by_text("Gains", exact=True).click()
-    type_into(page, "ε boundary layer (rad/s)", "0.2")
+    type_into(page, "ε boundary layer (rad/s)", "0,2")
     wait_until(lambda: live.state.validate().session is not None
                and live.state.validate().session.controller.gains.epsilon == 0.2,
                what="ε = 0.2 in the session")
-    page.get_by_role("button", name="Reset to defaults").click()
+    expect(page.get_by_text("Sliding variable s (rad/s)")).to_be_visible()
+    screenshot(page, "dashboard-engineer.png")
+    button(page, "Reset to defaults").click()
     expect(field(page, "ε boundary layer (rad/s)")).to_have_value("0.1")
-    assert live.state.valid_session().controller.gains.epsilon == 0.1
-    page.get_by_text("Gains", exact=True).click()  # fold it again
+    page.get_by_text("Gains", exact=True).click()
+    page.get_by_role("checkbox", name="Engineer view").uncheck()
+    expect(page.get_by_text("Sliding variable s (rad/s)")).to_be_hidden()
+    page.get_by_text("View", exact=True).click()
 
 
-def test_an_invalid_value_is_explained_next_to_it_and_start_is_disabled(page, live):
+def test_an_invalid_value_is_marked_on_its_field_in_plain_words_and_blocks_start(page, live):
     page.get_by_role("tab", name="Elbow").click()
     type_into(page, "To (deg)", "170")
-    message = page.get_by_text("protocol.elbow.range_deg[1] = 170.0: must be within the "
-                               "elbow joint limits [-5, 145] deg", exact=False)
+    message = page.get_by_text("Elbow 'To' is 170°; this elbow moves between −5° and 145°")
     expect(message).to_be_visible()
-    expect(page.get_by_text("Elbow · To (deg)", exact=False)).to_be_visible()
-    expect(start_button(page)).to_be_disabled()
-    type_into(page, "Repetitions", "0")
-    expect(page.get_by_text("protocol.elbow.repetitions = 0", exact=False)).to_be_visible()
+    assert "protocol.elbow.range_deg[1]" in message.get_attribute("title")
+    expect(field(page, "To (deg)")).to_have_attribute("aria-invalid", "true")
+    expect(field(page, "Period (s)")).not_to_have_attribute("aria-invalid", "true")
+    expect(button(page, "Start")).to_be_disabled()
+    expect(page.get_by_text("unsaved changes", exact=False)).to_be_visible()
+    type_into(page, "Repetitions", "abc")
+    expect(page.get_by_text("Elbow 'Repetitions' is 'abc': not a number")).to_be_visible()
+    expect(field(page, "Repetitions")).to_have_value("abc")  # what is typed stays
     screenshot(page, "dashboard-invalid.png")
     type_into(page, "To (deg)", "60")
     type_into(page, "Repetitions", "1")
     expect(message).to_be_hidden()
-    expect(start_button(page)).to_be_enabled()
+    expect(field(page, "To (deg)")).not_to_have_attribute("aria-invalid", "true")
+    expect(button(page, "Start")).to_be_enabled()
 
 
-def test_a_live_session_is_shared_by_every_browser_and_the_emergency_stop_records_why(
+def test_a_decimal_comma_is_a_decimal_point(page, live):
+    page.get_by_role("tab", name="Elbow").click()
+    type_into(page, "Period (s)", "7,5")
+    wait_until(lambda: live.state.validate().session is not None
+               and live.state.validate().session.protocol.elbow.period_s == 7.5,
+               what="a 7.5 s period")
+    expect(field(page, "Period (s)")).to_have_value("7,5")
+    type_into(page, "Period (s)", "4")
+
+
+def test_an_upload_with_several_problems_lists_every_one_and_changes_nothing(page, live,
+                                                                              tmp_path):
+    data = json.loads((live.state.sessions_dir / f"{QUICK}.json").read_text())
+    data["seed"] = True
+    data["duration_s"] = -1
+    data["subject"]["mass_kg"] = 500
+    bad = tmp_path / "three-problems.json"
+    bad.write_text(json.dumps(data))
+    before = live.state.values()
+    page.locator("input[type=file]").first.set_input_files(str(bad))
+    dialog = page.get_by_role("dialog")
+    expect(dialog).to_contain_text("3 problems — nothing was changed")
+    for text in ("seed", "duration_s", "Mass"):
+        expect(dialog).to_contain_text(text)
+    expect(page.get_by_text("uploaded successfully", exact=False)).to_be_hidden()
+    screenshot(page, "dashboard-upload-refused.png")
+    dialog.get_by_role("button", name="Close").click()
+    assert live.state.values() == before
+
+
+def test_a_dialog_never_covers_the_emergency_stop(page, live):
+    button(page, "Save as…").click()  # the loaded session's file exists: overwrite?
+    dialog = page.get_by_role("dialog")
+    expect(dialog).to_contain_text("already exists")
+    page.get_by_role("button", name=ESTOP).click(timeout=5_000)
+    wait_until(lambda: live.state.latch is not None, what="the emergency stop")
+    screenshot(page, "dashboard-estop-over-dialog.png")
+    dialog.get_by_role("button", name="Cancel").click()
+    button(page, "Acknowledge emergency stop").click()
+    wait_until(lambda: live.state.latch is None, what="the acknowledgement")
+    expect(button(page, "Start")).to_be_enabled()
+
+
+# -- two screens ------------------------------------------------------------------------------
+
+
+def test_a_viewer_watches_cannot_start_and_its_escape_key_latches_the_emergency_stop(
     browser, page, live
 ):
     page.get_by_role("tab", name="Elbow").click()
     type_into(page, "Repetitions", "10")  # 40 s: long enough to be stopped
-    wait_until(lambda: live.state.value("elbow.repetitions") == 10.0, what="10 repetitions")
-    angles = live.plots.angles._impl.uuid
-    before = pose(page, FOREARM)
-    start_button(page).click()
-    wait_until(lambda: live.state.runner is not None, what="the session to start")
-    runner = live.state.runner
-    expect(page.get_by_text("Status: running")).to_be_visible()
-    expect(start_button(page)).to_be_disabled()
-    expect(field(page, "Period (s)")).to_be_disabled()
-    page.wait_for_function(
-        "(uuid) => (window.__viserTestpoints.uplots[uuid]?.chart.data[0].length ?? 0) > 40",
-        arg=angles)
-    first = plot_points(page, angles)
-    page.wait_for_function(
-        "([name, before]) => { const p = window.__viserMutable.nodePoseData[name];"
-        " return p && Math.abs(p.wxyz[0] - before[0]) > 0.05; }", arg=[FOREARM, before])
-    page.wait_for_function(
-        "([uuid, n]) => window.__viserTestpoints.uplots[uuid].chart.data[0].length > n",
-        arg=[angles, first])
-
-    second = open_page(browser, live)  # a late joiner sees the session under way
+    wait_until(lambda: live.state.value("elbow.repetitions") == "10", what="10 repetitions")
+    viewer = open_page(browser, live)
     try:
-        expect(second.get_by_text("Status: running")).to_be_visible()
-        expect(start_button(second)).to_be_disabled()
-        second.wait_for_function(
-            "(uuid) => (window.__viserTestpoints.uplots[uuid]?.chart.data[0].length ?? 0) > 40",
-            arg=angles)
+        operator, watcher = f"screen {live.state.operator + 1}", f"screen {max(live.views) + 1}"
+        expect(viewer.get_by_text(f"Viewing: {operator} operates.")).to_be_visible()
+        expect(button(viewer, "Start")).to_be_disabled()
+        expect(button(viewer, "Take control")).to_be_visible()
+        viewer.get_by_role("tab", name="Elbow").click()
+        expect(field(viewer, "Period (s)")).to_be_disabled()
+        button(page, "Start").click()
+        wait_until(lambda: live.state.runner is not None
+                   and live.state.runner.status == Status.RUNNING, what="the session to run")
+        runner = live.state.runner
+        for p in (page, viewer):
+            expect(p.get_by_text("Running", exact=True)).to_be_visible()
+        viewer.wait_for_function(
+            "() => Object.values(window.__viserTestpoints.uplots || {})"
+            ".some(p => p.chart.data[0].length > 40)")
         screenshot(page, "dashboard-running.png")
-        second.get_by_role("tab", name="Sliding variable").click()
-        expect(second.get_by_text("Sliding variable s (rad/s)")).to_be_visible()
-        expect(second.get_by_text("Adaptive switching gain θ̂ᵀφ (N·m)")).to_be_visible()
-        sliding = live.plots.sliding._impl.uuid
-        second.wait_for_function(
-            "(uuid) => (window.__viserTestpoints.uplots[uuid]?.chart.data[0].length ?? 0) > 40",
-            arg=sliding)
-        screenshot(second, "dashboard-sliding.png")
-        assert runner.status in (Status.RUNNING, Status.PAUSED)
-
-        second.get_by_role("button", name="Emergency stop").click()
-        for p in (page, second):
-            expect(p.get_by_text("Status: stopped — emergency stop pressed on the dashboard",
-                                 exact=False)).to_be_visible()
-            expect(start_button(p)).to_be_enabled()
+        screenshot(viewer, "dashboard-viewer.png")
+        viewer.get_by_role("textbox").first.focus()  # Escape works from inside an input
+        viewer.keyboard.press("Escape")
+        for p in (page, viewer):
+            expect(p.get_by_text("Emergency stop", exact=False).nth(1)).to_be_visible()
+            expect(p.get_by_text("Acknowledge to continue", exact=False)).to_be_visible()
+            expect(button(p, "Start")).to_be_hidden()
         result = runner.wait(timeout=30)
         assert result is not None and result.status == Status.STOPPED
         metrics = json.loads((runner.run_dir / "metrics.json").read_text())
-        assert metrics["status"] == "stopped"
-        assert metrics["stop_reason"] == "emergency stop pressed on the dashboard"
-        assert (runner.run_dir / "samples.csv").stat().st_size > 0
-        screenshot(page, "dashboard-stopped.png")
-        page.get_by_text("Results", exact=True).click()
-        expect(page.get_by_text(runner.run_dir.name, exact=False).first).to_be_visible()
-        download = page.get_by_role("button", name="Download samples.csv")
-        expect(download).to_be_enabled()
-        page.get_by_role("button", name="Refresh list").scroll_into_view_if_needed()
-        screenshot(page, "dashboard-results.png")
+        assert metrics["stop_reason"] == f"emergency stop pressed on the dashboard ({watcher})"
+        kinds = {(e["kind"], e["source"]) for e in metrics["events"]}
+        assert ("start", operator) in kinds and ("emergency stop", watcher) in kinds
+        screenshot(page, "dashboard-latched.png")
+        expect(button(viewer, "Acknowledge emergency stop")).to_be_disabled()
+        button(page, "Acknowledge emergency stop").click()
+        for p in (page, viewer):
+            expect(button(p, "Start")).to_be_visible()
+        expect(button(page, "Start")).to_be_enabled()
+        assert live.state.latch is None
     finally:
-        second.close()
+        viewer.close()
+
+
+def test_a_viewer_takes_control_once_the_operator_hands_over(browser, page, live):
+    viewer = open_page(browser, live)
+    try:
+        viewer_id = max(live.views)
+        button(viewer, "Take control").click()
+        viewer.get_by_role("dialog").get_by_role("button", name="Ask for control").click()
+        question = page.get_by_role("dialog")
+        expect(question).to_contain_text("asks to take control")
+        screenshot(page, "dashboard-takeover-question.png")
+        question.get_by_role("button", name="Hand over").click()
+        wait_until(lambda: live.state.operator == viewer_id, what="the hand-over")
+        expect(viewer.get_by_text("You operate this session", exact=False)).to_be_visible()
+        expect(button(viewer, "Start")).to_be_enabled()
+        expect(button(page, "Start")).to_be_disabled()
+        expect(page.get_by_text("Viewing:", exact=False)).to_be_visible()
+        # Give control back for the next test: nobody else asks, so it is immediate.
+        button(page, "Take control").click()
+        page.get_by_role("dialog").get_by_role("button", name="Ask for control").click()
+        viewer.get_by_role("dialog").get_by_role("button", name="Hand over").click()
+        wait_until(lambda: live.state.operator != viewer_id, what="control back")
+    finally:
+        viewer.close()
+
+
+def test_the_watchdog_stops_a_session_whose_operator_screen_is_gone(browser, page, live):
+    """The operator's tab is closed mid-session: after the session's operator timeout
+    (2 s here, within the device's 5 s) the session stops safely, saying why."""
+    session = quick_session().with_changes(
+        protocol=Protocol(elbow=JointMotion(range_deg=(20.0, 60.0), period_s=4.0,
+                                            repetitions=10, ramp_s=1.0)),
+        safety=SafetyConfig(operator_timeout_s=2.0))
+    operator = open_page(browser, live)
+    try:
+        operator_id = max(live.views)
+        live.state.take_control(operator_id)
+        live.state.load(session, "watchdog test")
+        button(operator, "Start").click()
+        wait_until(lambda: live.state.runner is not None
+                   and live.state.runner.status == Status.RUNNING, what="the session to run")
+        runner = live.state.runner
+    finally:
+        operator.close()
+    expect(page.get_by_text("No operator screen", exact=False)).to_be_visible()
+    screenshot(page, "dashboard-watchdog.png")
+    result = runner.wait(timeout=60)
+    assert result is not None and result.status == Status.STOPPED
+    assert result.reason == "no operator screen connected for 2 s"
+    expect(page.get_by_text("operator screen", exact=False).first).to_be_visible()
+    live.state.take_control(min(live.views))

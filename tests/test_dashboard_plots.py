@@ -6,8 +6,18 @@ import numpy as np
 import pytest
 import viser
 
-from rehab_app.dashboard.plots import MAX_POINTS, LivePlots, add_live_plots, decimate, set_data
+from rehab_app.dashboard.plots import (
+    MAX_POINTS,
+    WINDOW_S,
+    ClinicalPlots,
+    EngineerPlots,
+    decimate,
+    plot_frame,
+    set_data,
+)
 from rehab_app.engine.layout import LAYOUT
+
+LIMITS = np.array([40.0, 25.0])
 
 
 @pytest.fixture(scope="module")
@@ -18,16 +28,24 @@ def server():
 
 
 @pytest.fixture
-def plots(server) -> LivePlots:
-    panel = server.gui.add_panel()
-    return add_live_plots(server.gui, panel.add_tab("Tracking"), panel.add_tab("Sliding"))
+def clinical(server) -> ClinicalPlots:
+    with server.gui.add_panel().add_tab("Tracking"):
+        return ClinicalPlots(server.gui)
+
+
+@pytest.fixture
+def engineer(server) -> EngineerPlots:
+    with server.gui.add_panel().add_tab("Engineer"):
+        return EngineerPlots(server.gui)
 
 
 def samples(n: int, first: int = 0, mode: float = 0.0) -> np.ndarray:
-    """``n`` rows at 100 Hz from absolute row ``first``: q_d a sine, q lagging by 0.01 rad."""
+    """``n`` rows at 100 Hz from absolute row ``first``: q_d a sine, q lagging by 0.01 rad;
+    protocol time equal to time."""
     rows = np.zeros((n, LAYOUT.width))
     t = (first + np.arange(n)) * 0.01
     rows[:, LAYOUT.index("t")] = t
+    rows[:, LAYOUT.index("t_protocol")] = t
     q_d = np.column_stack([np.sin(t), 0.5 * np.sin(t)])
     rows[:, LAYOUT.span("q_d")] = q_d
     rows[:, LAYOUT.span("q")] = q_d - 0.01
@@ -55,61 +73,88 @@ def test_decimation_picks_the_same_absolute_samples_as_the_window_slides():
     assert len(shared) >= len(a) - 10, "a sliding window must not make the points jitter"
 
 
-def test_plots_show_degrees_error_and_torque_limits(plots):
-    rows = samples(1000)
-    assert plots.show(rows, 1000, np.array([40.0, 25.0]))
-    t, q_s, q_d_s, _, q_d_e = plots.angles.data
-    assert len(t) <= MAX_POINTS
-    assert np.allclose(q_d_s - q_s, np.degrees(0.01))
-    assert np.allclose(q_d_e, np.degrees(0.5 * np.sin(t)))
-    _, e_s, e_e = plots.error.data
+def test_the_angle_plot_shows_angle_and_target_in_degrees_and_the_torque_its_limits(clinical):
+    frame = plot_frame(samples(1000), 1000, LIMITS)
+    assert clinical.show(frame)
+    x, q_s, target_s, _, target_e, paused = clinical.angles.data
+    assert len(x) <= MAX_POINTS and x[-1] - x[0] <= WINDOW_S
+    assert np.allclose(target_s - q_s, np.degrees(0.01))
+    assert np.allclose(target_e, np.degrees(0.5 * np.sin(x)))
+    assert np.isnan(paused).all()
+    _, e_s, e_e = clinical.error.data
     assert np.allclose(e_s, np.degrees(0.01)) and np.allclose(e_e, np.degrees(0.01))
-    _, u_s, _, up_s, low_s, up_e, low_e = plots.torque.data
-    assert np.allclose(u_s, 10 * np.cos(t))
+    _, u_s, _, up_s, low_s, up_e, low_e = clinical.torque.data
+    assert np.allclose(u_s, 10 * np.cos(x))
     assert np.all(up_s == 40.0) and np.all(low_s == -40.0)
     assert np.all(up_e == 25.0) and np.all(low_e == -25.0)
-    assert plots.sliding.visible and plots.gain.visible and not plots.note.visible
-    assert np.allclose(plots.gain.data[1], 2.0)
 
 
-def test_plots_are_sent_only_when_there_are_new_samples(plots):
-    rows = samples(500)
-    assert plots.show(rows, 500, np.array([40.0, 25.0]))
-    assert not plots.show(rows, 500, np.array([40.0, 25.0]))
-    assert plots.show(samples(500, first=1), 501, np.array([40.0, 25.0]))
+def test_angle_and_target_are_drawn_differently_and_the_limits_do_not_stretch_the_torque(
+    clinical,
+):
+    series = clinical.angles.series
+    angle, target = series[1], series[2]
+    assert angle["stroke"] != target["stroke"] and "dash" in target and "dash" not in angle
+    assert angle["label"] == "Shoulder angle" and target["label"] == "Shoulder target"
+    limits = clinical.torque.series[3:]
+    assert all(s["scale"] == "limits" and "fill" in s for s in limits)
+    assert clinical.torque.scales["limits"]["from"] == "y"
 
 
-def test_no_desired_angle_and_error_during_a_safe_stop(plots):
+def test_time_is_protocol_time_and_a_pause_is_marked():
+    rows = samples(600)
+    t_protocol = LAYOUT.index("t_protocol")
+    rows[300:, t_protocol] = rows[299, t_protocol] + (rows[300:, LAYOUT.index("t")] - 4.0) \
+        .clip(min=0.0)  # stands still from 2.99 s to 4 s (a pause), then goes on
+    rows[300:400, LAYOUT.index("mode")] = 2.0
+    frame = plot_frame(rows, 600, LIMITS)
+    x, *_, paused = frame.data["angles"]
+    assert np.all(np.diff(x) >= 0.0) and x[-1] == pytest.approx(rows[-1, t_protocol], abs=0.03)
+    assert np.isfinite(paused).any() and np.isnan(paused).any()
+    assert np.allclose(x[np.isfinite(paused)], rows[299, t_protocol])
+
+
+def test_no_target_and_error_during_a_safe_stop(clinical):
     rows = np.vstack([samples(100), samples(100, first=100, mode=1.0)])
-    plots.show(rows, 200, np.array([40.0, 25.0]))
-    t, q_s, q_d_s, _, _ = plots.angles.data
-    stopping = t >= 1.0
-    assert np.isnan(q_d_s[stopping]).all() and np.isfinite(q_d_s[~stopping]).all()
+    clinical.show(plot_frame(rows, 200, LIMITS))
+    x, q_s, target_s, _, _, _ = clinical.angles.data
+    stopping = x >= 1.0
+    assert np.isnan(target_s[stopping]).all() and np.isfinite(target_s[~stopping]).all()
     assert np.isfinite(q_s).all()
-    assert np.isnan(plots.error.data[1][stopping]).all()
+    assert np.isnan(clinical.error.data[1][stopping]).all()
 
 
-def test_controllers_without_a_sliding_variable_hide_its_plots(plots):
-    rows = samples(300)
+def test_plots_are_sent_only_when_there_are_new_samples(clinical):
+    assert clinical.show(plot_frame(samples(500), 500, LIMITS))
+    assert not clinical.show(plot_frame(samples(500), 500, LIMITS))
+    assert clinical.show(plot_frame(samples(500, first=1), 501, LIMITS))
+    assert not clinical.show(None)
+
+
+def test_the_engineer_plots_show_the_sliding_variable_and_gain_when_there_are_some(engineer):
+    engineer.show(plot_frame(samples(300), 300, LIMITS))
+    assert engineer.sliding.visible and engineer.gain.visible and not engineer.note.visible
+    assert np.allclose(engineer.gain.data[1], 2.0)
+    rows = samples(300, first=300)
     rows[:, LAYOUT.span("s")] = np.nan
     rows[:, LAYOUT.index("switching_gain")] = np.nan
-    plots.show(rows, 300, np.array([40.0, 25.0]))
-    assert not plots.sliding.visible and not plots.gain.visible and plots.note.visible
+    engineer.show(plot_frame(rows, 600, LIMITS))
+    assert not engineer.sliding.visible and not engineer.gain.visible and engineer.note.visible
 
 
-def test_clearing_leaves_a_drawable_placeholder(plots):
-    plots.show(samples(300), 300, np.array([40.0, 25.0]))
-    plots.clear()
-    for handle in plots.handles:
-        t, *ys = handle.data
+def test_clearing_leaves_a_drawable_placeholder(clinical):
+    clinical.show(plot_frame(samples(300), 300, LIMITS))
+    clinical.clear()
+    for name in clinical.names:
+        t, *ys = clinical.handle(name).data
         assert len(t) == 2 and t[1] > t[0], "zero-length data leaves the client's x axis NaN"
         assert all(np.isnan(y).all() for y in ys)
 
 
-def test_set_data_stores_float64_arrays_on_the_handle(plots):
+def test_set_data_stores_float64_arrays_on_the_handle(clinical):
     data = (np.arange(5), np.linspace(0.0, 1.0, 5, dtype=np.float32), np.ones(5),
-            np.zeros(5), np.zeros(5))
-    set_data(plots.angles, data)
-    stored = plots.angles.data
+            np.zeros(5), np.zeros(5), np.zeros(5))
+    set_data(clinical.angles, data)
+    stored = clinical.angles.data
     assert all(a.dtype == np.float64 for a in stored)
     assert all(np.array_equal(a, b) for a, b in zip(stored, data, strict=True))

@@ -94,7 +94,7 @@ def test_serve_prints_its_url_serves_the_page_and_stops_cleanly_on_ctrl_c(folder
         assert re.fullmatch(rf"http://127\.0\.0\.1:{port}/\?token=[\w-]{{43}}", url), url
         with open_link(url) as response:  # redirected, with the cookie
             page = response.read().decode("utf-8", "replace")
-        assert response.status == 200 and "<title>Viser</title>" in page
+        assert response.status == 200 and "<title>rehab_app</title>" in page
         assert response.url == f"http://127.0.0.1:{port}/"  # the token is not left in the bar
         with pytest.raises(urllib.error.HTTPError) as refused:
             urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=30)

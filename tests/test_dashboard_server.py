@@ -1,30 +1,48 @@
-"""The dashboard in-process, without a browser: commands from several clients, locking,
-what the panels show, files, results, binding and shutdown."""
+"""The dashboard in-process, with real viser clients: two browser tabs over raw
+websockets (:class:`tests.dashboard_helpers.Tab`), each with its own GUI.
+
+The first tab operates, the second views. Commands are given as a tab gives them
+(``dashboard.start(tab.handle)``, or a click sent over the tab's websocket); what each
+tab is shown is read from its view's handles (``tab.view``) or from the messages it
+received (dialogs, downloads). There is no UI tick thread: the tests call
+``dashboard.tick()``. Also: locking while a session runs, what the panels show, files,
+uploads, save-as, results, reports, the watchdog, binding and shutdown.
+"""
 
 from __future__ import annotations
 
-import dataclasses
+import html
 import json
+import re
 import socket
 import subprocess
 import sys
+import threading
+import time
+from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import pytest
 import viser
 from viser import _messages as viser_messages
 
 from rehab_app.dashboard import Dashboard
 from rehab_app.dashboard.access import is_loopback
+from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S
+from rehab_app.dashboard.plots import WINDOW_S
 from rehab_app.dashboard.server import check_bindable, url_of
+from rehab_app.dashboard.view import ClientView
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
-from rehab_app.protocols import load_session, session_from_data
+from rehab_app.protocols import Session, load_session, session_from_data, session_to_json_data
 from rehab_app.recording import read_run
+from tests import dashboard_helpers
 from tests.dashboard_helpers import (
     QUICK,
     REPO,
-    FakeClient,
+    Tab,
+    dashboard_with_tabs,
     listening_addresses,
     long_session,
     non_loopback_address,
@@ -32,242 +50,684 @@ from tests.dashboard_helpers import (
     wait_until,
 )
 
-
-@pytest.fixture
-def dashboard(tmp_path):
-    dashboard = Dashboard(port=0, sessions_dir=sessions_folder(tmp_path),
-                          runs_dir=tmp_path / "runs", tick_hz=0)
-    yield dashboard
-    dashboard.close()
-
-
-@pytest.fixture
-def running(dashboard):
-    """A long session started from browser 1."""
-    dashboard.state.load(long_session(), "test")
-    assert dashboard.start(FakeClient(1))
-    runner = dashboard.state.runner
-    wait_until(lambda: runner.ring.count > 0, what="the first samples")
-    dashboard.tick()
-    yield dashboard, runner
-
-
-def end(dashboard: Dashboard) -> None:
-    runner = dashboard.state.runner
-    dashboard.emergency_stop(FakeClient(9))
-    assert runner.wait(timeout=30) is not None
-    dashboard.tick()
-
-
-@dataclasses.dataclass
-class Event:
-    """A GUI event as viser passes it to callbacks."""
-
-    client: Any
-    target: Any
-
+two_tabs = dashboard_helpers.two_tabs  # the fixture (pytest finds it in this module)
 
 EDITORS = ("elbow.period_s", "aitsmc.epsilon", "subject.height_m", "controller.name")
+"""Inputs that the operator can edit when no session runs."""
+
+RUN_TIMEOUT_S = 90.0
+"""How long a live session may take to start or to end (its own process, a small machine)."""
 
 
-# -- several browsers ---------------------------------------------------------------------------
+# -- helpers ----------------------------------------------------------------------------------
 
 
-def test_a_start_from_a_second_browser_is_refused_with_a_notification(running):
-    dashboard, runner = running
-    second = FakeClient(2)
-    assert not dashboard.start(second)
-    assert second.titles == ["Start refused"]
-    assert "already running" in second.notifications[0][1]
-    assert dashboard.state.runner is runner
-    assert runner.run_dir is not None
-    assert [p.name for p in dashboard.state.runs_dir.iterdir()] == [runner.run_dir.name]
+def with_safety(session: Session, **changes: Any) -> Session:
+    """``session`` with tighter safety settings (``safe_stop={...}`` for the safe stop),
+    validated as a session file is."""
+    data = session_to_json_data(session)
+    safety = data.setdefault("safety", {})
+    for key, value in changes.items():
+        if isinstance(value, dict):
+            safety.setdefault(key, {}).update(value)
+        else:
+            safety[key] = value
+    return session_from_data(data)
 
 
-def test_controls_follow_the_session_for_every_browser(running):
-    dashboard, runner = running
-    c = dashboard.controls
-    assert c.start.disabled and not c.stop.disabled and not c.pause.disabled
-    assert not c.emergency_stop.disabled
-    assert "running" in c.status.content
-    dashboard.pause_or_resume(FakeClient(2))
+def start_from(dashboard: Dashboard, tab: Tab, session: Session | None = None):
+    """Load ``session`` (a long one by default) and press Start on ``tab`` (a click sent
+    over its websocket); returns the runner once the first samples are in."""
+    dashboard.state.load(session or long_session(), "test", by=tab.client_id)
     dashboard.tick()
-    assert c.pause.label == "Resume"
-    wait_until(lambda: runner.status == Status.PAUSED, what="the pause")
-    dashboard.pause_or_resume(FakeClient(1))
+    tab.click(tab.view.safety.start)
+    runner = wait_until(lambda: dashboard.state.runner, RUN_TIMEOUT_S, what="the session")
+    wait_until(lambda: runner.ring.count > 0, RUN_TIMEOUT_S, what="the first samples")
     dashboard.tick()
-    assert c.pause.label == "Pause"
-    end(dashboard)
-    assert not c.start.disabled and c.stop.disabled and c.pause.disabled
-    assert not c.emergency_stop.disabled
+    return runner
 
 
-# -- locking ------------------------------------------------------------------------------------
+def end(dashboard: Dashboard, by: Tab) -> None:
+    """Stop the running session from ``by`` and wait for its end (no latch)."""
+    runner = dashboard.state.runner
+    dashboard.stop(by.handle)
+    assert runner.wait(timeout=RUN_TIMEOUT_S) is not None, "the session did not end"
+    dashboard.tick()
 
 
-def test_every_input_is_locked_while_a_session_runs(running):
-    dashboard, _ = running
-    assert all(handle.disabled for handle in dashboard.inputs.values())
-    assert dashboard.session_panel.choice.disabled and dashboard.session_panel.upload.disabled
-    assert all(b.disabled for b in dashboard.gains_panel.reset.values())
-    end(dashboard)
-    for key in EDITORS:
-        assert not dashboard.inputs[key].disabled, key
-    assert not dashboard.session_panel.choice.disabled
+def tick_until(dashboard: Dashboard, predicate: Callable[[], Any], timeout_s: float = 60.0,
+               what: str = "condition") -> Any:
+    """Tick the dashboard (as its UI thread would) until ``predicate`` holds."""
+
+    def ticked() -> Any:
+        dashboard.tick()
+        return predicate()
+
+    return wait_until(ticked, timeout_s, what=what)
 
 
-def test_an_edit_sent_while_locked_is_refused_and_put_back(running):
-    dashboard, _ = running
-    handle = dashboard.inputs["elbow.period_s"]
+def enter_refused(dashboard: Dashboard, tab: Tab, key: str, typed: str):
+    """``tab`` types ``typed`` into ``key``: the state refuses it and the tab's input
+    shows the old value again. Returns the input and that value."""
+    handle = tab.view.inputs[key]
     shown = handle.value
-    handle.value = 99.0  # what a client would have typed (set from Python: no callback)
-    dashboard._input_callback("elbow.period_s")(Event(FakeClient(2), handle))
-    assert dashboard.state.value("elbow.period_s") == shown
+    revision = dashboard.state.form_revision
+    tab.enter(handle, typed)
+    wait_until(lambda: dashboard.state.form_revision > revision, what="the refusal")
+    assert dashboard.state.value(key) == shown
     dashboard.tick()
     assert handle.value == shown
+    return handle, shown
 
 
-def test_a_user_edit_reaches_the_state(dashboard):
-    handle = dashboard.inputs["aitsmc.epsilon"]
-    handle.value = 0.25
-    dashboard._input_callback("aitsmc.epsilon")(Event(FakeClient(1), handle))
+def field_error(handle: viser.GuiHtmlHandle) -> tuple[str, str]:
+    """The words of the message under an input and its tooltip (the technical line)."""
+    found = re.search(r'title="([^"]*)"[^>]*>(.*)</div>', handle.content, re.DOTALL)
+    assert found is not None, handle.content
+    return html.unescape(found.group(2)), html.unescape(found.group(1))
+
+
+def is_empty_plot(data: tuple[np.ndarray, ...]) -> bool:
+    """The placeholder of a plot with nothing to show: the window's span, no values."""
+    return list(data[0]) == [0.0, WINDOW_S] and all(np.isnan(a).all() for a in data[1:])
+
+
+@pytest.fixture
+def running(two_tabs):
+    """A long session started from the operator's tab."""
+    dashboard, operator, viewer = two_tabs
+    runner = start_from(dashboard, operator)
+    yield dashboard, operator, viewer, runner
+
+
+# -- one operator, viewers ----------------------------------------------------------------------
+
+
+def test_the_first_tab_operates_and_the_second_views(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    dashboard.tick()
+    assert dashboard.state.operator == operator.client_id
+    mine, theirs = operator.view, viewer.view
+    assert not mine.safety.start.disabled
+    assert not mine.safety.take_control.visible
+    assert all(not mine.inputs[key].disabled for key in EDITORS)
+    assert not mine.session_panel.choice.disabled and not mine.session_panel.upload.disabled
+    assert not mine.session_panel.save.disabled
+    assert "You operate" in mine.safety.role.content
+    s = theirs.safety
+    assert s.start.disabled and s.pause.disabled and s.stop.disabled
+    assert all(handle.disabled for handle in theirs.inputs.values())
+    sp = theirs.session_panel
+    assert sp.choice.disabled and sp.upload.disabled and sp.save.disabled
+    assert all(button.disabled for button in theirs.gains_panel.reset.values())
+    assert s.take_control.visible and not s.take_control.disabled
+    assert "Viewing: screen 1 operates" in s.role.content
+    for view in (mine, theirs):  # every screen can stop the arm
+        assert view.safety.emergency_stop.visible and not view.safety.emergency_stop.disabled
+    # ... and that is what each browser was told
+    operator.wait_for_prop(mine.safety.start, "disabled", False)
+    viewer.wait_for_prop(s.take_control, "visible", True)
+    assert viewer.prop(s.start, "disabled") is True
+    assert operator.prop(mine.safety.take_control, "visible") is False
+
+
+@pytest.mark.parametrize(("command", "title"), [
+    (lambda d, tab: d.start(tab.handle), "Start refused"),
+    (lambda d, tab: d.load_choice(tab.handle, "gentle-elbow"), "Not loaded"),
+    (lambda d, tab: d.upload(tab.handle, viser.UploadedFile(
+        "mine.json", (d.state.sessions_dir / f"{QUICK}.json").read_bytes())), "Upload refused"),
+    (lambda d, tab: d.save_as(tab.handle, "a-new-name"), "Not saved"),
+    (lambda d, tab: d.reset_gains(tab.handle, "aitsmc"), "Gains not reset"),
+], ids=["start", "load", "upload", "save-as", "reset-gains"])
+def test_a_viewers_commands_are_refused_with_a_notification(two_tabs, command, title):
+    """Only the viewer is told, with a reason that says who operates; nothing changes."""
+    dashboard, operator, viewer = two_tabs
+    state = dashboard.state
+    values, files = state.values(), sorted(state.sessions_dir.iterdir())
+    command(dashboard, viewer)
+    assert viewer.titles == [title]
+    assert "only the operator can" in viewer.notifications[0][1]
+    assert "screen 1 operates" in viewer.notifications[0][1]
+    assert operator.notifications == []
+    assert state.values() == values and sorted(state.sessions_dir.iterdir()) == files
+    assert state.runner is None and state.source != "gentle-elbow"
+
+
+def test_a_viewer_clicking_start_is_refused_over_its_websocket(two_tabs):
+    """The button's callback, reached as a browser reaches it (a disabled button can
+    still be sent a click by a client)."""
+    dashboard, operator, viewer = two_tabs
+    viewer.click(viewer.view.safety.start)
+    wait_until(lambda: viewer.titles, what="the refusal")
+    assert viewer.titles == ["Start refused"]
+    assert dashboard.state.runner is None and operator.notifications == []
+
+
+def test_an_edit_from_a_viewer_is_refused_and_put_back(two_tabs):
+    dashboard, _, viewer = two_tabs
+    handle, shown = enter_refused(dashboard, viewer, "elbow.period_s", "12")
+    viewer.wait_for_prop(handle, "value", shown)  # its browser shows it again
+
+
+def test_a_user_edit_reaches_the_state(two_tabs):
+    dashboard, operator, _ = two_tabs
+    operator.enter(operator.view.inputs["aitsmc.epsilon"], "0.25")
+    wait_until(lambda: dashboard.state.value("aitsmc.epsilon") == "0.25", what="the edit")
     assert dashboard.state.valid_session().controller.gains.epsilon == 0.25
 
 
-# -- validation shown next to the inputs --------------------------------------------------------
-
-
-def test_an_invalid_protocol_value_is_explained_in_its_folder_and_start_is_disabled(dashboard):
-    dashboard.state.set_value("elbow.period_s", 2.0)
+def test_an_edit_by_the_operator_shows_on_the_viewers_screen(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    key = "elbow.period_s"
+    operator.enter(operator.view.inputs[key], "12")
+    wait_until(lambda: dashboard.state.value(key) == "12", what="the edit")
     dashboard.tick()
-    text = dashboard.protocol_panel.problems.content
-    assert "Elbow · Period (s)" in text and "protocol.elbow.period_s = 2.0" in text
-    assert "90°/s" in text
-    assert dashboard.gains_panel.problems.content == ""
-    assert dashboard.session_panel.problems.content == ""
-    assert dashboard.controls.start.disabled
-    assert "not ready" in dashboard.controls.status.content
-    dashboard.state.set_value("elbow.period_s", 10.0)
+    assert viewer.view.inputs[key].value == "12"
+
+
+@pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
+def test_a_tab_that_leaves_while_its_view_is_built_leaves_nothing_behind(tmp_path,
+                                                                         monkeypatch):
+    """A reload or a lost network during the ~1 s a view takes to build (made certain
+    here by holding the build until the tab is gone)."""
+    from rehab_app.dashboard import server as server_module
+
+    release, connected = threading.Event(), threading.Event()
+
+    class SlowView(ClientView):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            release.wait(60)
+            super().__init__(*args, **kwargs)
+
+    def _connected(self, client):
+        try:
+            original(self, client)
+        finally:
+            connected.set()
+
+    original = Dashboard._connected
+    monkeypatch.setattr(server_module, "ClientView", SlowView)
+    monkeypatch.setattr(Dashboard, "_connected", _connected)
+    with dashboard_with_tabs(tmp_path, tabs=0) as (dashboard,):
+        tab = Tab(dashboard, wait_for_view=False)
+        wait_until(lambda: tab.client_id in dashboard.state.control.clients, what="connect")
+        tab.close()
+        wait_until(lambda: tab.client_id not in dashboard.state.control.clients,
+                   what="the dashboard to see the tab leave")
+        release.set()
+        assert connected.wait(60), "the view was never built"
+        assert tab.client_id not in dashboard.views
+        assert dashboard.state.operator is None and dashboard.state.control.clients == []
+
+
+# -- taking control -----------------------------------------------------------------------------
+
+
+def test_a_viewer_asks_for_control_and_the_operator_hands_over(two_tabs):
+    """Take control → a dialog on the viewer → the operator is asked (a dialog) →
+    Hand over: the tabs swap roles and the question goes away."""
+    dashboard, operator, viewer = two_tabs
+    viewer.click(viewer.view.safety.take_control)
+    ask = viewer.wait_for_modal("Take control?")
+    assert "Screen 1 operates" in ask.text
+    assert dashboard.state.operator == operator.client_id, "nothing happens before asking"
+    viewer.click(ask.buttons["Ask for control"])
+    wait_until(lambda: dashboard.state.takeover, what="the request")
     dashboard.tick()
-    assert dashboard.protocol_panel.problems.content == ""
-    assert not dashboard.controls.start.disabled
+    question = operator.wait_for_modal("Screen 2 asks to take control")
+    assert set(question.buttons) == {"Hand over", "Keep control"}
+    assert viewer.view.safety.take_control.disabled, "asked already"
+    assert "asks to take control" in operator.view.safety.role.content
+    dashboard.tick()
+    assert operator.open_dialogs == 1, "asked once"
+    operator.click(question.buttons["Hand over"])
+    wait_until(lambda: dashboard.state.operator == viewer.client_id, what="the hand-over")
+    dashboard.tick()
+    wait_until(lambda: not operator.modals(), what="the question to close")
+    assert len(operator.modals(include_closed=True)) == 1
+    assert operator.open_dialogs == viewer.open_dialogs == 0
+    assert not viewer.view.safety.start.disabled and not viewer.view.safety.take_control.visible
+    assert operator.view.safety.start.disabled and operator.view.safety.take_control.visible
+    assert all(handle.disabled for handle in operator.view.inputs.values())
 
 
-@pytest.mark.parametrize(("key", "value", "folder", "text"), [
-    ("aitsmc.p", 8.0, "gains", "controller.gains.p = 8: must be an odd integer"),
-    ("aitsmc.q", 11.0, "gains", "p must be greater than q"),
-    ("aitsmc.epsilon", -1.0, "gains", "ε boundary layer (rad/s)"),
-    ("subject.height_m", 2.5, "session", "Height (m)"),
+def test_hand_over_goes_to_the_screen_the_operator_was_asked_about(tmp_path):
+    with dashboard_with_tabs(tmp_path, tabs=3) as (dashboard, operator, second, third):
+        dashboard.state.take_control(second.client_id)
+        dashboard.tick()
+        question = operator.wait_for_modal("Screen 2 asks to take control")
+        assert question.title.startswith("Screen 2")
+        dashboard.state.take_control(third.client_id)
+        dashboard.tick()
+        operator.sync()
+        (asked,) = operator.modals()  # the first question, or a new one
+        operator.click(asked.buttons["Hand over"])
+        wait_until(lambda: dashboard.state.operator != operator.client_id,
+                   what="the hand-over")
+        new = dashboard.state.operator
+        assert asked.title == f"Screen {new + 1} asks to take control", (
+            f"the operator agreed to {asked.title!r}; control went to screen {new + 1}")
+
+
+def test_the_operator_may_keep_control(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    assert not dashboard.state.take_control(viewer.client_id)  # asked, not granted
+    dashboard.tick()
+    question = operator.wait_for_modal("Screen 2 asks to take control")
+    operator.click(question.buttons["Keep control"])
+    wait_until(lambda: dashboard.state.takeover is None, what="the answer")
+    dashboard.tick()
+    wait_until(lambda: not operator.modals(), what="the question to close")
+    assert dashboard.state.operator == operator.client_id
+    assert not viewer.view.safety.take_control.disabled, "it may ask again"
+
+
+def test_an_unanswered_request_hands_over_after_the_timeout(two_tabs):
+    """An operator screen left unattended does not keep control (fake clock)."""
+    dashboard, operator, viewer = two_tabs
+    now = [1000.0]
+    dashboard.state.clock = lambda: now[0]
+    dashboard.state.take_control(viewer.client_id)
+    dashboard.tick()
+    operator.wait_for_modal("Screen 2 asks to take control")
+    now[0] += TAKEOVER_TIMEOUT_S - 0.5
+    dashboard.tick()
+    assert dashboard.state.operator == operator.client_id
+    now[0] += 1.0
+    dashboard.tick()
+    assert dashboard.state.operator == viewer.client_id
+    wait_until(lambda: not operator.modals(), what="the question to close")
+    assert not viewer.view.safety.start.disabled
+
+
+def test_closing_the_operators_tab_leaves_nobody_operating_then_take_control_is_immediate(
+        two_tabs):
+    dashboard, operator, viewer = two_tabs
+    operator.close()
+    assert dashboard.state.operator is None
+    assert list(dashboard.views) == [viewer.client_id]
+    dashboard.tick()
+    assert "Nobody operates" in viewer.view.safety.role.content
+    assert viewer.view.safety.start.disabled
+    viewer.click(viewer.view.safety.take_control)
+    wait_until(lambda: dashboard.state.operator == viewer.client_id, what="control")
+    assert viewer.open_dialogs == 0, "nobody to ask"
+    dashboard.tick()
+    view = viewer.view
+    viewer.wait_for_prop(view.safety.take_control, "visible", False)
+    assert viewer.modals(include_closed=True) == []
+    assert not view.safety.start.disabled and not view.safety.take_control.visible
+    assert all(not view.inputs[key].disabled for key in EDITORS)
+
+
+# -- the emergency stop -------------------------------------------------------------------------
+
+
+def test_a_viewers_emergency_stop_stops_the_run_and_latches_every_view(running):
+    dashboard, operator, viewer, runner = running
+    viewer.click(viewer.view.safety.emergency_stop)
+    assert runner.wait(timeout=RUN_TIMEOUT_S) is not None
+    dashboard.tick()
+    for view in (operator.view, viewer.view):
+        s = view.safety
+        assert "Emergency stop" in s.status.content and "pressed on screen 2" in s.status.content
+        assert runner.run_dir.name in s.status.content
+        assert s.acknowledge.visible
+        assert not any(b.visible for b in (s.start, s.pause, s.stop))
+        assert "RMSE" in view.metrics.content
+    assert operator.view.safety.acknowledge.disabled is False
+    assert viewer.view.safety.acknowledge.disabled is True
+    metrics = read_run(runner.run_dir).metrics
+    assert metrics["status"] == "stopped"
+    assert metrics["stop_reason"] == "emergency stop pressed on the dashboard (screen 2)"
+    assert viewer.notifications == [], "the emergency stop is never refused"
+
+
+def test_acknowledge_is_the_operators_once_the_arm_is_at_rest(two_tabs):
+    """Refused while the arm is still being stopped (a session that holds 3 s after its
+    stop), refused from the viewer, accepted from the operator; then Start is back."""
+    dashboard, operator, viewer = two_tabs
+    runner = start_from(dashboard, operator, with_safety(long_session(),
+                                                         safe_stop={"hold_s": 3.0}))
+    dashboard.emergency_stop(viewer.handle)
+    assert not dashboard.acknowledge(operator.handle)
+    assert operator.titles == ["Not acknowledged"]
+    assert "still being stopped" in operator.notifications[0][1]
+    assert runner.wait(timeout=RUN_TIMEOUT_S) is not None
+    assert not dashboard.acknowledge(viewer.handle)
+    assert viewer.titles == ["Not acknowledged"]
+    assert "only the operator" in viewer.notifications[0][1]
+    assert dashboard.state.latch is not None
+    assert dashboard.acknowledge(operator.handle)
+    dashboard.tick()
+    assert dashboard.state.latch is None
+    for view in (operator.view, viewer.view):
+        assert not view.safety.acknowledge.visible and view.safety.start.visible
+        assert "Acknowledge to continue" not in view.safety.status.content
+    assert not operator.view.safety.start.disabled
+
+
+def test_an_emergency_stop_with_nothing_running_latches_and_blocks_start(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    dashboard.emergency_stop(viewer.handle)
+    for view in (operator.view, viewer.view):  # shown at once, without waiting for a tick
+        assert "Emergency stop" in view.safety.status.content
+        assert view.safety.acknowledge.visible and not view.safety.start.visible
+    assert not dashboard.start(operator.handle)
+    assert operator.titles == ["Start refused"]
+    assert "Acknowledge emergency stop" in operator.notifications[0][1]
+    assert dashboard.state.runner is None
+    assert dashboard.acknowledge(operator.handle)
+    dashboard.tick()
+    assert operator.view.safety.start.visible and not operator.view.safety.start.disabled
+
+
+# -- locking while a session runs ---------------------------------------------------------------
+
+
+def test_a_second_start_is_refused_while_one_runs(running):
+    dashboard, operator, _, runner = running
+    assert not dashboard.start(operator.handle)
+    assert operator.titles == ["Start refused"]
+    assert "already running" in operator.notifications[0][1]
+    assert dashboard.state.runner is runner
+    assert [p.name for p in dashboard.state.runs_dir.iterdir()] == [runner.run_dir.name]
+
+
+def test_a_viewer_can_neither_pause_nor_stop_the_run(running):
+    dashboard, _, viewer, runner = running
+    dashboard.pause_or_resume(viewer.handle)
+    dashboard.stop(viewer.handle)
+    assert viewer.titles == ["Refused", "Stop refused"]
+    assert not dashboard.state.pause_requested
+    time.sleep(0.5)
+    assert runner.status == Status.RUNNING
+
+
+def test_controls_follow_the_session_in_every_view(running):
+    dashboard, operator, viewer, runner = running
+    mine, theirs = operator.view.safety, viewer.view.safety
+    assert mine.start.disabled and not mine.stop.disabled and not mine.pause.disabled
+    assert theirs.start.disabled and theirs.stop.disabled and theirs.pause.disabled
+    for s in (mine, theirs):
+        assert "Running" in s.status.content and not s.emergency_stop.disabled
+    dashboard.pause_or_resume(operator.handle)
+    dashboard.tick()
+    assert mine.pause.label == theirs.pause.label == "Resume"
+    wait_until(lambda: runner.status == Status.PAUSED, what="the pause")
+    dashboard.tick()
+    assert "Paused" in theirs.status.content
+    dashboard.pause_or_resume(operator.handle)
+    dashboard.tick()
+    assert mine.pause.label == theirs.pause.label == "Pause"
+    end(dashboard, operator)
+    assert not mine.start.disabled and mine.stop.disabled and mine.pause.disabled
+    assert theirs.start.disabled
+    assert operator.notifications == []
+
+
+def test_every_input_is_locked_while_a_session_runs(running):
+    dashboard, operator, viewer, _ = running
+    for view in (operator.view, viewer.view):
+        assert all(handle.disabled for handle in view.inputs.values())
+        assert view.session_panel.choice.disabled and view.session_panel.upload.disabled
+        assert all(b.disabled for b in view.gains_panel.reset.values())
+    end(dashboard, operator)
+    for key in EDITORS:
+        assert not operator.view.inputs[key].disabled, key
+        assert viewer.view.inputs[key].disabled, key
+    assert not operator.view.session_panel.choice.disabled
+
+
+def test_an_edit_sent_while_locked_is_refused_and_put_back(running):
+    dashboard, operator, _, _ = running
+    enter_refused(dashboard, operator, "elbow.period_s", "99")
+
+
+# -- invalid input, shown at its field ----------------------------------------------------------
+
+
+@pytest.mark.parametrize(("key", "typed", "words", "technical"), [
+    ("elbow.to_deg", "170", ("Elbow 'To' is 170°", "145°"),
+     "protocol.elbow.range_deg[1] = 170.0: must be within the elbow joint limits"),
+    ("elbow.period_s", "abc", ("Elbow 'Period' is 'abc'", "not a number"),
+     "protocol.elbow.period_s = 'abc': is not a number"),
 ])
-def test_invalid_values_are_shown_in_the_folder_of_their_input(dashboard, key, value, folder,
-                                                               text):
-    dashboard.state.set_value(key, value)
+def test_an_invalid_value_is_shown_at_its_field(two_tabs, key, typed, words, technical):
+    """Plain words under the input, the technical line as its tooltip, in every view;
+    Start is disabled until the value is fixed."""
+    dashboard, operator, viewer = two_tabs
+    good = dashboard.state.value(key)
+    dashboard.state.set_value(key, typed, by=operator.client_id)
     dashboard.tick()
-    panel = {"gains": dashboard.gains_panel, "session": dashboard.session_panel}[folder]
-    assert text in panel.problems.content
-    assert dashboard.controls.start.disabled
-
-
-def test_user_text_in_messages_cannot_inject_markup(dashboard):
-    dashboard.state.set_value("aitsmc.gamma_theta", "<img src=x onerror=alert(1)>")
+    for view in (operator.view, viewer.view):
+        error = view.errors[key]
+        assert error.visible
+        shown, tooltip = field_error(error)
+        assert shown.startswith("⚠ ") and all(w in shown for w in words), shown
+        assert tooltip.startswith(technical), tooltip
+        assert 'role="alert"' in error.content
+        assert [k for k, e in view.errors.items() if e.visible] == [key]
+        assert view.protocol_panel.problems.content == ""
+        assert "Not ready" in view.safety.status.content
+    assert operator.view.safety.start.disabled
+    assert not dashboard.start(operator.handle) and dashboard.state.runner is None
+    dashboard.state.set_value(key, good, by=operator.client_id)
     dashboard.tick()
-    text = dashboard.gains_panel.problems.content
-    assert "<img" not in text and "&lt;img" in text
+    assert not operator.view.errors[key].visible and not viewer.view.errors[key].visible
+    assert not operator.view.safety.start.disabled
+    assert "Ready" in operator.view.safety.status.content
 
 
-def test_only_the_selected_controllers_gains_are_shown(dashboard):
-    dashboard.state.set_value("controller.name", "smc")
+@pytest.mark.parametrize(("key", "typed", "where", "text"), [
+    ("aitsmc.p", "8", "aitsmc.p", "odd whole number"),
+    ("aitsmc.epsilon", "-1", "aitsmc.epsilon", "more than 0 rad/s"),
+    ("subject.height_m", "2.5", "subject.height_m", "between 1.4 m and 2.1 m"),
+    ("aitsmc.q", "11", "gains", "p must be greater than q"),  # about two inputs
+])
+def test_invalid_values_are_shown_where_they_belong(two_tabs, key, typed, where, text):
+    """At the input when one input is wrong, in its folder when it is about several."""
+    dashboard, operator, _ = two_tabs
+    dashboard.state.set_value(key, typed, by=operator.client_id)
     dashboard.tick()
-    visible = [name for name, f in dashboard.gains_panel.folders.items() if f.visible]
-    assert visible == ["smc"]
+    view = operator.view
+    if where == "gains":
+        assert text in view.gains_panel.problems.content
+        assert not any(e.visible for e in view.errors.values())
+    else:
+        assert view.errors[where].visible
+        assert text in field_error(view.errors[where])[0]
+        assert view.gains_panel.problems.content == ""
+    assert view.safety.start.disabled
 
 
-def test_severity_shows_for_the_pathological_conditions_only(dashboard):
-    assert not dashboard.inputs["condition.severity"].visible
-    dashboard.state.set_value("condition.kind", "rigid")
+def test_user_text_in_messages_cannot_inject_markup(two_tabs):
+    dashboard, operator, _ = two_tabs
+    dashboard.state.set_value("aitsmc.gamma_theta", "<img src=x onerror=alert(1)>",
+                              by=operator.client_id)
     dashboard.tick()
-    assert dashboard.inputs["condition.severity"].visible
+    content = operator.view.errors["aitsmc.gamma_theta"].content
+    assert "<img" not in content and "&lt;img" in content
+
+
+def test_a_decimal_comma_is_a_decimal_point(two_tabs):
+    dashboard, operator, _ = two_tabs
+    operator.enter(operator.view.inputs["elbow.period_s"], "7,5")
+    wait_until(lambda: dashboard.state.value("elbow.period_s") == "7,5", what="the edit")
+    session = dashboard.state.validate().session
+    assert session is not None and session.protocol.elbow.period_s == 7.5
+    dashboard.tick()
+    assert not operator.view.errors["elbow.period_s"].visible
+    assert not operator.view.safety.start.disabled
+
+
+def test_only_the_selected_controllers_gains_are_shown(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    dashboard.state.set_value("controller.name", "smc", by=operator.client_id)
+    dashboard.tick()
+    for view in (operator.view, viewer.view):
+        visible = [name for name, f in view.gains_panel.folders.items() if f.visible]
+        assert visible == ["smc"]
+
+
+def test_severity_shows_for_the_pathological_conditions_only(two_tabs):
+    dashboard, operator, _ = two_tabs
+    dashboard.tick()
+    assert not operator.view.inputs["condition.severity"].visible
+    dashboard.state.set_value("condition.kind", "rigid", by=operator.client_id)
+    dashboard.tick()
+    assert operator.view.inputs["condition.severity"].visible
 
 
 # -- sessions -----------------------------------------------------------------------------------
 
 
-def test_loading_a_session_file_fills_every_input(dashboard):
-    client = FakeClient(1)
-    assert dashboard.load_choice(client, "gentle-elbow")
+def test_loading_a_session_file_fills_every_input_in_every_view(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    assert dashboard.load_choice(operator.handle, "gentle-elbow")
     dashboard.tick()
-    assert dashboard.inputs["elbow.period_s"].value == 12.0
-    assert dashboard.inputs["elbow.repetitions"].value == 5.0
-    assert dashboard.inputs["shoulder.moves"].value is False
-    assert dashboard.inputs["shoulder.period_s"].disabled, "a joint that does not move"
-    assert dashboard.session_panel.save_name.value == "gentle-elbow"
-    assert "gentle-elbow" in dashboard.session_panel.files_note.content
+    for view in (operator.view, viewer.view):
+        assert view.inputs["elbow.period_s"].value == "12"
+        assert view.inputs["elbow.repetitions"].value == "5"
+        assert view.inputs["shoulder.moves"].value is False
+        assert view.inputs["shoulder.period_s"].disabled, "a joint that does not move"
+        assert view.session_panel.choice.value == "gentle-elbow"
+        assert view.session_panel.save_name.value == "gentle-elbow"
+        assert "gentle-elbow" in view.session_panel.loaded.content
+    assert operator.titles == []
 
 
-def test_an_unknown_dropdown_entry_changes_nothing(dashboard):
-    client = FakeClient(1)
+def test_an_unknown_dropdown_entry_changes_nothing(two_tabs):
+    dashboard, operator, _ = two_tabs
     before = dashboard.state.values()
-    assert not dashboard.load_choice(client, "../../etc/passwd")
-    assert client.titles == ["Not loaded"] and dashboard.state.values() == before
+    assert not dashboard.load_choice(operator.handle, "../../etc/passwd")
+    assert operator.titles == ["Not loaded"] and dashboard.state.values() == before
 
 
-def test_an_invalid_upload_notifies_its_browser_and_changes_nothing(dashboard):
-    client = FakeClient(1)
+def test_loading_another_session_clears_the_last_runs_plots_and_metrics(running):
+    dashboard, operator, viewer, runner = running
+    wait_until(lambda: runner.snapshot().t_s > 0.5, RUN_TIMEOUT_S, what="some run")
+    end(dashboard, operator)
+    for view in (operator.view, viewer.view):
+        assert not is_empty_plot(view.plots.angles.data)
+        assert "RMSE" in view.metrics.content
+    assert dashboard.load_choice(operator.handle, "gentle-elbow")
+    dashboard.tick()
+    for view in (operator.view, viewer.view):
+        for name in view.plots.names:
+            assert is_empty_plot(view.plots.handle(name).data), name
+        assert view.metrics.content == "No session yet."
+        assert view.safety.progress.value == 0.0 and view.safety.progress_text.content == ""
+        assert "Ready" in view.safety.status.content and "Stopped" not in \
+            view.safety.status.content
+
+
+def test_an_invalid_upload_lists_every_problem_in_a_dialog_and_changes_nothing(two_tabs):
+    dashboard, operator, viewer = two_tabs
     before = dashboard.state.values()
-    assert not dashboard.upload(client, viser.UploadedFile("bad.json", b'{"format_version": 1'))
-    title, body = client.notifications[0]
-    assert title == "Upload rejected" and "bad.json" in body and "\n" not in body
-    assert not dashboard.upload(client, viser.UploadedFile("big.json", b"0" * 50_000_000))
-    assert "bytes" in client.notifications[1][1]
-    assert dashboard.state.values() == before
+    content = json.dumps({"format_version": 1, "name": "x", "colour": "red"}).encode()
+    assert not dashboard.upload(operator.handle, viser.UploadedFile("bad.json", content))
+    modal = operator.wait_for_modal("bad.json was not loaded")
+    assert "2 problems — nothing was changed" in modal.text
+    listed = [line for line in modal.markdown[-1].splitlines() if line.startswith("- ")]
+    assert len(listed) == 2
+    assert "Protocol is missing" in listed[0] or "Protocol is missing" in listed[1]
+    assert any("colour" in line for line in listed)
+    assert "Close" in modal.buttons
+    operator.click(modal.buttons["Close"])
+    wait_until(lambda: not operator.modals(), what="the dialog to close")
+    assert not dashboard.upload(operator.handle, viser.UploadedFile("big.json", b"0" * 50_000_000))
+    big = operator.wait_for_modal("big.json was not loaded")
+    assert "1 problem — nothing was changed" in big.text and "bytes" in big.text
+    assert dashboard.state.values() == before and dashboard.state.source != "upload bad.json"
+    assert viewer.open_dialogs == 0 and operator.notifications == []
 
 
-def test_a_valid_upload_is_loaded(dashboard, tmp_path):
-    client = FakeClient(1)
+def test_a_valid_upload_is_loaded(two_tabs):
+    dashboard, operator, viewer = two_tabs
     content = (dashboard.state.sessions_dir / f"{QUICK}.json").read_bytes()
-    assert dashboard.upload(client, viser.UploadedFile("mine.json", content))
-    assert client.titles == ["Session loaded"]
+    assert dashboard.upload(operator.handle, viser.UploadedFile("mine.json", content))
+    assert operator.titles == ["Session loaded"]
     dashboard.tick()
-    assert dashboard.inputs["elbow.period_s"].value == 4.0
-    assert "upload mine.json" in dashboard.session_panel.files_note.content
+    for view in (operator.view, viewer.view):
+        assert view.inputs["elbow.period_s"].value == "4"
+        assert "upload mine.json" in view.session_panel.loaded.content
 
 
-def test_download_sends_the_validated_session(dashboard):
-    client = FakeClient(1)
-    dashboard.state.set_value("elbow.repetitions", 2.0)
-    dashboard.download(client)
-    ((name, content),) = client.downloads
+def test_download_sends_the_validated_session(two_tabs):
+    dashboard, operator, _ = two_tabs
+    dashboard.state.set_value("elbow.repetitions", "2", by=operator.client_id)
+    dashboard.download(operator.handle)
+    ((name, content),) = operator.downloads
     assert name == "paper-reproduction.json"
     assert session_from_data(json.loads(content)).protocol.elbow.repetitions == 2
-    dashboard.state.set_value("elbow.repetitions", 0.0)
-    dashboard.download(client)
-    assert client.titles == ["Cannot download"] and len(client.downloads) == 1
+    sent = wait_until(lambda: operator.received("FileTransferStartDownload"),
+                      what="the file over the websocket")
+    assert sent[0]["filename"] == name and sent[0]["size_bytes"] == len(content)
+    dashboard.state.set_value("elbow.repetitions", "0", by=operator.client_id)
+    dashboard.download(operator.handle)
+    modal = operator.wait_for_modal("Cannot download: the session has problems")
+    assert "Repetitions" in modal.text
+    assert len(operator.downloads) == 1
 
 
-def test_save_as_never_overwrites_without_confirmation(dashboard):
-    client = FakeClient(1)
+def test_save_as_never_overwrites_without_confirmation(two_tabs):
+    dashboard, operator, _ = two_tabs
     path = dashboard.state.sessions_dir / "gentle-elbow.json"
     before = path.read_bytes()
-    assert dashboard.save_as(client, "gentle-elbow") is None
+    assert dashboard.save_as(operator.handle, "gentle-elbow") is None
     assert path.read_bytes() == before
-    assert client.titles == ["Not saved"]
-    assert dashboard.save_as(client, "gentle-elbow", overwrite=True) == path.resolve()
-    assert load_session(path).name == "gentle-elbow"
-    assert load_session(path).protocol == dashboard.state.valid_session().protocol
+    modal = operator.wait_for_modal("Overwrite gentle-elbow.json?")
+    assert "already exists" in modal.text and set(modal.buttons) == {"Overwrite", "Cancel"}
+    operator.click(modal.buttons["Overwrite"])
+    wait_until(lambda: path.read_bytes() != before, what="the file to be overwritten")
+    wait_until(lambda: operator.titles == ["Saved"], what="the confirmation")
+    saved = load_session(path)
+    assert saved.name == "gentle-elbow"
+    assert saved.protocol == dashboard.state.valid_session().protocol
 
 
-def test_save_as_makes_names_safe_and_says_so(dashboard):
-    client = FakeClient(1)
-    path = dashboard.save_as(client, "../../outside")
+def test_save_as_cancelled_writes_nothing(two_tabs):
+    dashboard, operator, _ = two_tabs
+    path = dashboard.state.sessions_dir / "gentle-elbow.json"
+    before = path.read_bytes()
+    dashboard.save_as(operator.handle, "gentle-elbow")
+    modal = operator.wait_for_modal("Overwrite gentle-elbow.json?")
+    operator.click(modal.buttons["Cancel"])
+    wait_until(lambda: not operator.modals(), what="the dialog to close")
+    assert path.read_bytes() == before and operator.titles == []
+
+
+def test_save_as_makes_names_safe_and_says_so(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    path = dashboard.save_as(operator.handle, "../../outside")
     assert path is not None and path.parent == dashboard.state.sessions_dir.resolve()
     assert path.name == "outside.json"
-    assert "made safe" in client.notifications[0][1]
+    assert "made safe" in operator.notifications[0][1]
     dashboard.tick()
-    assert "outside" in dashboard.session_panel.choice.options
-    assert dashboard.session_panel.choice.value == "outside"
-    assert dashboard.session_panel.save_name.value == "outside"
-    assert dashboard.save_as(client, "_hidden") is None
-    assert client.titles[-1] == "Not saved"
+    for view in (operator.view, viewer.view):
+        assert "outside" in view.session_panel.choice.options
+        assert view.session_panel.save_name.value == "outside"
+        assert "Loaded: **outside**" in view.session_panel.loaded.content
+    files = sorted(dashboard.state.sessions_dir.iterdir())
+    assert dashboard.save_as(operator.handle, "_hidden") is None
+    modal = operator.wait_for_modal("Not saved: the session has problems")
+    assert "_hidden" in html.unescape(modal.text)
+    assert sorted(dashboard.state.sessions_dir.iterdir()) == files
+
+
+def test_after_save_as_the_dropdown_shows_the_saved_session(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    assert dashboard.save_as(operator.handle, "brand-new") is not None
+    dashboard.tick()
+    assert operator.view.session_panel.choice.value == "brand-new"
+    assert viewer.view.session_panel.choice.value == "brand-new"
+
+
+def test_a_viewer_saving_under_an_existing_name_is_refused_at_once(two_tabs):
+    dashboard, _, viewer = two_tabs
+    assert dashboard.save_as(viewer.handle, "gentle-elbow") is None
+    assert viewer.titles == ["Not saved"]
 
 
 def test_invalid_files_in_the_sessions_folder_are_named(tmp_path):
@@ -275,8 +735,12 @@ def test_invalid_files_in_the_sessions_folder_are_named(tmp_path):
     (folder / "broken.json").write_text('{"format_version": 99}')
     dashboard = Dashboard(port=0, sessions_dir=folder, runs_dir=tmp_path / "runs", tick_hz=0)
     try:
-        assert "broken.json" in dashboard.session_panel.files_note.content
-        assert "broken" not in dashboard.session_panel.choice.options
+        tab = Tab(dashboard)
+        dashboard.tick()
+        assert "broken.json" in tab.view.session_panel.loaded.content
+        assert "broken" not in tab.view.session_panel.choice.options
+        assert "gentle-elbow" in tab.view.session_panel.choice.options
+        tab.close()
     finally:
         dashboard.close()
 
@@ -285,118 +749,166 @@ def test_invalid_files_in_the_sessions_folder_are_named(tmp_path):
 
 
 def test_plots_arm_and_progress_follow_the_run(running):
-    dashboard, runner = running
-    wait_until(lambda: runner.snapshot().t_s > 1.0, what="a second of run")
+    dashboard, _, viewer, runner = running
+    wait_until(lambda: runner.snapshot().t_s > 1.0, RUN_TIMEOUT_S, what="a second of run")
     dashboard.tick()
-    t = dashboard.plots.angles.data[0]
+    view = viewer.view
+    t = view.plots.angles.data[0]
     assert len(t) > 50 and t[-1] > 0.9
-    assert 0.0 < dashboard.controls.progress.value < 100.0
-    assert "Repetition 1/20" in dashboard.controls.progress_text.content
-    assert "RMSE (deg)" in dashboard.metrics.content and "steps/s" in dashboard.metrics.content
-    q = dashboard.arm_view._q
-    wait_until(lambda: runner.snapshot().t_s > 2.5, what="more run")
+    assert 0.0 < view.safety.progress.value < 100.0
+    assert "Elbow 1/20" in view.safety.progress_text.content
+    assert "s left" in view.safety.progress_text.content
+    assert "RMSE (°)" in view.metrics.content
+    q = dashboard.arm_view._q.copy()
+    wait_until(lambda: runner.snapshot().t_s > 2.5, RUN_TIMEOUT_S, what="more run")
     dashboard.tick()
-    assert not (dashboard.arm_view._q == q).all(), "the arm moves"
+    assert not np.array_equal(dashboard.arm_view._q, q), "the arm moves"
 
 
-def test_emergency_stop_shows_why_and_records_it(running):
-    dashboard, runner = running
-    end(dashboard)
-    status = dashboard.controls.status.content
-    assert "stopped" in status and "emergency stop pressed on the dashboard" in status
-    assert runner.run_dir.name in status
-    metrics = read_run(runner.run_dir).metrics
-    assert metrics["status"] == "stopped"
-    assert metrics["stop_reason"] == "emergency stop pressed on the dashboard"
-    assert "Final:" in dashboard.metrics.content
+def test_the_engineer_view_is_for_one_screen_only(running):
+    """The loop's timing and the engineer's plots appear on the tab that asked."""
+    dashboard, operator, viewer, _ = running
+    viewer.enter(viewer.view.engineer_view, True)
+    wait_until(lambda: viewer.view.engineer is not None, what="the engineer panel")
+    dashboard.tick()
+    assert "steps/s" in viewer.view.engineer.loop.content
+    assert viewer.view.gains_panel.folder.visible
+    assert operator.view.engineer is None and not operator.view.gains_panel.folder.visible
 
 
-def test_a_fault_is_shown_with_its_reason(dashboard):
-    session = long_session()
-    strict = session.safety.model_copy(update={"tracking_error_deg": 0.01,
-                                               "tracking_error_window_s": 0.01})
-    dashboard.state.load(session.model_copy(update={"safety": strict}), "test")
-    assert dashboard.start(FakeClient(1))
+def test_a_fault_is_shown_with_its_reason(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    strict = with_safety(long_session(), tracking_error_deg=0.01,
+                         tracking_error_window_s=0.01)
+    dashboard.state.load(strict, "test", by=operator.client_id)
+    assert dashboard.start(operator.handle)
     runner = dashboard.state.runner
-    assert runner.wait(timeout=60) is not None
+    assert runner.wait(timeout=RUN_TIMEOUT_S) is not None
     dashboard.tick()
-    status = dashboard.controls.status.content
-    assert "Status: fault" in status and "tracking error" in status
     assert runner.result.status == Status.FAULT
-    assert "fault" in dashboard.results.summary.content
-    assert not dashboard.controls.start.disabled
+    for view in (operator.view, viewer.view):
+        status = view.safety.status.content
+        assert "did not follow the planned movement" in status, status
+        assert "tracking error" in status  # the technical reason, behind "Details"
+        assert "tracking error" in view.results.summary.content
+    assert not operator.view.safety.start.disabled, "no latch after a fault"
 
 
-def test_emergency_stop_with_nothing_running_says_so(dashboard):
-    client = FakeClient(1)
-    dashboard.emergency_stop(client)
-    assert client.titles == ["Emergency stop"] and "nothing is moving" in client.notifications[0][1]
-
-
-def test_finished_runs_are_listed_and_their_files_downloadable(running):
-    dashboard, runner = running
-    end(dashboard)
+def test_finished_runs_are_listed_and_their_files_downloadable_from_any_tab(running):
+    dashboard, operator, viewer, runner = running
+    end(dashboard, operator)
     name = runner.run_dir.name
-    assert dashboard.results.runs.options[0] == name
-    assert dashboard.results.runs.value == name
-    assert "stopped" in dashboard.results.summary.content
-    client = FakeClient(1)
+    for view in (operator.view, viewer.view):
+        assert view.results.runs.options[0] == name
+        assert view.results.runs.value == name
+        assert "Stopped from the dashboard" in view.results.summary.content
+        assert not any(b.disabled for b in view.results.downloads.values())
     for filename in ("metrics.json", "samples.csv", "session.json"):
-        assert dashboard.download_run(client, name, filename)
-    assert [n for n, _ in client.downloads] == [f"{name}-metrics.json", f"{name}-samples.csv",
+        assert dashboard.download_run(viewer.handle, name, filename)
+    assert [n for n, _ in viewer.downloads] == [f"{name}-metrics.json", f"{name}-samples.csv",
                                                 f"{name}-session.json"]
-    assert json.loads(client.downloads[0][1])["status"] == "stopped"
-    assert not dashboard.download_run(client, "../sessions", "metrics.json")
-    assert client.titles == ["Cannot download"]
+    assert json.loads(viewer.downloads[0][1])["status"] == "stopped"
+    assert not dashboard.download_run(viewer.handle, "../sessions", "metrics.json")
+    assert not dashboard.download_run(viewer.handle, name, "../../etc/passwd")
+    assert viewer.titles == ["Cannot download", "Cannot download"]
 
 
 def test_the_report_of_a_finished_run_is_one_self_contained_page(running):
-    dashboard, runner = running
-    running_client = FakeClient(2)
-    assert not dashboard.download_report(running_client, runner.run_dir.name)
-    assert running_client.titles == ["No report"]  # not while the loop runs
-    end(dashboard)
-    assert not dashboard.results.report.disabled
-    client = FakeClient(1)
-    assert dashboard.download_report(client, runner.run_dir.name)
-    ((name, content),) = client.downloads
+    dashboard, operator, viewer, runner = running
+    assert not dashboard.download_report(viewer.handle, runner.run_dir.name)
+    assert viewer.titles == ["No report"] and "still running" in viewer.notifications[0][1]
+    end(dashboard, operator)
+    assert not viewer.view.results.report.disabled
+    assert dashboard.download_report(viewer.handle, runner.run_dir.name)
+    ((name, content),) = viewer.downloads
     page = content.decode("utf-8")
     assert name == f"{runner.run_dir.name}-report.html"
-    assert "emergency stop pressed on the dashboard" in page
+    assert "stopped from the dashboard" in page
     assert page.count("<img src='data:image/png;base64,") >= 4
     assert (runner.run_dir / "report.html").exists()  # also kept next to the run
-    assert not dashboard.download_report(client, "../sessions")
+    assert not dashboard.download_report(viewer.handle, "../sessions")
+
+
+@pytest.mark.slow
+def test_the_watchdog_stops_a_session_left_without_an_operator(two_tabs):
+    """The operator's tab closes during a run: every view warns, and after the session's
+    ``operator_timeout_s`` (1 s, tighter than the device's 5 s) the run is stopped, its
+    record saying why."""
+    dashboard, operator, viewer = two_tabs
+    runner = start_from(dashboard, operator, with_safety(long_session(), operator_timeout_s=1.0))
+    assert dashboard.state.operator_timeout_s() == 1.0
+    operator.close()
+    dashboard.tick()
+    assert "No operator screen" in viewer.view.safety.status.content
+    assert "Nobody operates" in viewer.view.safety.role.content
+    tick_until(dashboard, lambda: runner.status.finished, RUN_TIMEOUT_S, what="the watchdog")
+    assert runner.wait(timeout=RUN_TIMEOUT_S) is not None
+    reason = "no operator screen connected for 1 s"
+    assert runner.result.status == Status.STOPPED and runner.result.reason == reason
+    metrics = read_run(runner.run_dir).metrics
+    assert metrics["status"] == "stopped" and metrics["stop_reason"] == reason
+    events = json.dumps(metrics.get("events"))
+    assert "screen 1 (the operator) disconnected" in events
+    dashboard.tick()
+    status = viewer.view.safety.status.content
+    assert "The operator screen was lost" in status and reason in status
+    assert "No operator screen" not in status, "the warning ends with the run"
+
+
+@pytest.mark.slow
+def test_taking_control_in_time_keeps_the_session_running(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    runner = start_from(dashboard, operator, with_safety(long_session(), operator_timeout_s=1.0))
+    operator.close()
+    viewer.click(viewer.view.safety.take_control)
+    wait_until(lambda: dashboard.state.operator == viewer.client_id, what="control")
+    deadline = time.monotonic() + 2.5
+    while time.monotonic() < deadline:
+        dashboard.tick()
+        time.sleep(0.1)
+    assert runner.status == Status.RUNNING
+    assert "No operator screen" not in viewer.view.safety.status.content
+    end(dashboard, viewer)
 
 
 def test_closing_stops_the_session_and_finishes_its_record(tmp_path):
-    dashboard = Dashboard(port=0, sessions_dir=sessions_folder(tmp_path),
-                          runs_dir=tmp_path / "runs", tick_hz=25.0)
-    dashboard.state.load(long_session(), "test")
-    assert dashboard.start(FakeClient(1))
-    runner = dashboard.state.runner
-    wait_until(lambda: runner.ring.count > 10, what="the run to start")
-    dashboard.close()
-    assert runner.status == Status.STOPPED
-    metrics = read_run(runner.run_dir).metrics
-    assert metrics["status"] == "stopped"
-    assert metrics["stop_reason"] == "the dashboard was shut down"
+    with dashboard_with_tabs(tmp_path, tabs=1, tick_hz=25.0) as (dashboard, operator):
+        dashboard.state.load(long_session(), "test", by=operator.client_id)
+        assert dashboard.start(operator.handle)
+        runner = dashboard.state.runner
+        wait_until(lambda: runner.ring.count > 10, RUN_TIMEOUT_S, what="the run to start")
+        dashboard.close()
+        assert runner.status == Status.STOPPED
+        metrics = read_run(runner.run_dir).metrics
+        assert metrics["status"] == "stopped"
+        assert metrics["stop_reason"] == "the dashboard was shut down"
 
 
 # -- network ------------------------------------------------------------------------------------
 
 
-def test_the_server_binds_loopback_only_by_default(dashboard):
-    assert dashboard.url == f"http://127.0.0.1:{dashboard.port}"
-    assert listening_addresses(dashboard.port) == {"127.0.0.1"}
+@pytest.fixture
+def bare(tmp_path):
+    """A dashboard without tabs."""
+    dashboard = Dashboard(port=0, sessions_dir=sessions_folder(tmp_path),
+                          runs_dir=tmp_path / "runs", tick_hz=0)
+    yield dashboard
+    dashboard.close()
+
+
+def test_the_server_binds_loopback_only_by_default(bare):
+    assert bare.url == f"http://127.0.0.1:{bare.port}"
+    assert bare.link == f"{bare.url}/?token={bare.access.token}"
+    assert listening_addresses(bare.port) == {"127.0.0.1"}
     address = non_loopback_address()
     if address is not None:
         with socket.socket() as s, pytest.raises(OSError):
             s.settimeout(2.0)
-            s.connect((address, dashboard.port))
+            s.connect((address, bare.port))
 
 
-def test_no_client_can_open_a_public_share_tunnel(dashboard):
-    handlers = dashboard.server._websock_server._incoming_handlers
+def test_no_client_can_open_a_public_share_tunnel(bare):
+    handlers = bare.server._websock_server._incoming_handlers
     assert viser_messages.ShareUrlRequest not in handlers
 
 

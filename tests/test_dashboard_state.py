@@ -1,4 +1,8 @@
-"""The dashboard's logic without a browser: the form, its validation, files, the runner."""
+"""The dashboard's logic without a browser: the form, its validation, files, the runner.
+
+Number inputs hold the text typed (a program's numbers are shown as text); who may give
+commands is in tests/test_dashboard_control.py, how text is read in
+tests/test_dashboard_form.py."""
 
 from __future__ import annotations
 
@@ -12,7 +16,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
-from rehab_app.dashboard.state import BUILTIN_SESSION, DashboardState
+from rehab_app.dashboard.form import read_number, read_numbers
+from rehab_app.dashboard.state import BUILTIN_SESSION, STOP_REASON, DashboardState
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError
 from rehab_app.files import MAX_JSON_BYTES
@@ -28,8 +33,10 @@ from tests.dashboard_helpers import QUICK, SESSIONS, long_session, sessions_fold
 
 
 @pytest.fixture
-def state(tmp_path) -> DashboardState:
-    return DashboardState(sessions_folder(tmp_path), tmp_path / "runs")
+def state(tmp_path):
+    state = DashboardState(sessions_folder(tmp_path), tmp_path / "runs")
+    yield state
+    state.close("test teardown", wait_s=30)
 
 
 def problems_of(state: DashboardState) -> list[str]:
@@ -62,10 +69,19 @@ INVALID_VALUES = [
     # (input, value, field path named, part of what is allowed)
     ("elbow.period_s", 2.0, "protocol.elbow.period_s", "peak speed"),
     ("elbow.period_s", 0.5, "protocol.elbow.period_s", "greater than or equal to 1"),
-    ("elbow.period_s", math.inf, "protocol.elbow.period_s", "finite number"),
+    ("elbow.period_s", math.inf, "protocol.elbow.period_s", "is not a number"),
+    ("elbow.period_s", -math.inf, "protocol.elbow.period_s", "is not a number"),
+    ("elbow.period_s", "inf", "protocol.elbow.period_s", "is not a number"),
+    ("elbow.period_s", "1e999", "protocol.elbow.period_s", "is too large a number"),
     ("elbow.period_s", 1e308, "protocol.elbow.period_s", "less than or equal to 600"),
+    ("elbow.period_s", "0,5", "protocol.elbow.period_s", "greater than or equal to 1"),
+    ("elbow.period_s", "ten", "protocol.elbow.period_s", "is not a number"),
+    ("elbow.period_s", "", "protocol.elbow.period_s", "is empty"),
+    ("elbow.period_s", "1,000.5", "protocol.elbow.period_s", "not both"),
     ("elbow.to_deg", 170.0, "protocol.elbow.range_deg[1]", "elbow joint limits [-5, 145]"),
-    ("elbow.to_deg", math.nan, "protocol.elbow.range_deg[1]", "finite number"),
+    ("elbow.to_deg", "170,5", "protocol.elbow.range_deg[1]", "elbow joint limits [-5, 145]"),
+    ("elbow.to_deg", math.nan, "protocol.elbow.range_deg[1]", "is not a number"),
+    ("elbow.to_deg", "nan", "protocol.elbow.range_deg[1]", "is not a number"),
     ("shoulder.from_deg", -40.0, "protocol.shoulder.range_deg[0]", "[-30, 150]"),
     ("shoulder.from_deg", 1e300, "protocol.shoulder.range_deg[0]", "joint limits"),
     ("elbow.repetitions", 0.0, "protocol.elbow.repetitions", "greater than or equal to 1"),
@@ -81,8 +97,11 @@ INVALID_VALUES = [
     ("aitsmc.alpha", (0.0, 3.0), "controller.gains.alpha[0]", "greater than 0"),
     ("aitsmc.beta", (-1.0, -1.0), "controller.gains.beta", "greater than 0"),
     ("aitsmc.gamma_M", (1e9, 1.0), "controller.gains.gamma_M[0]", "less than or equal to"),
-    ("aitsmc.gamma_theta", "ten", "controller.gains.gamma_theta", "numbers separated"),
-    ("aitsmc.gamma_theta", "1, 2", "controller.gains.gamma_theta", "one value or six"),
+    ("aitsmc.alpha", "0; 3", "controller.gains.alpha[0]", "greater than 0"),
+    ("aitsmc.alpha", "1; 2; 3", "controller.gains.alpha", "one value, or one per joint"),
+    ("aitsmc.gamma_theta", "ten", "controller.gains.gamma_theta", "separate them with ';'"),
+    ("aitsmc.gamma_theta", "1; 2", "controller.gains.gamma_theta", "one value or six"),
+    ("aitsmc.gamma_theta", (1.0, 2.0), "controller.gains.gamma_theta", "one value or six"),
     ("subject.height_m", 3.0, "subject.height_m", "less than or equal to 2.1"),
     ("subject.mass_kg", 0.0, "subject.mass_kg", "greater than or equal to 35"),
 ]
@@ -105,10 +124,16 @@ def test_an_invalid_value_is_named_with_its_field_value_and_what_is_allowed(
 def _shown(value) -> list[str]:
     """Ways a value may be written in a message (text as typed, or as the numbers read)."""
     out = []
+    values = value if isinstance(value, tuple) else (value,)
     if isinstance(value, str):
+        out.append(repr(value))
         with contextlib.suppress(ValueError):
-            out.append(repr([float(v) for v in value.split(",")]))
-    for v in value if isinstance(value, tuple) else (value,):
+            numbers = [read_number(value)] if ";" not in value else read_numbers(value)
+            out.append(repr(numbers))
+            values = tuple(numbers)
+    if len(values) > 1:
+        out.append(repr(list(values)))
+    for v in values:
         out.append(repr(v))
         if isinstance(v, float) and math.isfinite(v):
             out.append(f"{v:g}")
@@ -122,6 +147,24 @@ def test_fixing_the_value_makes_the_form_valid_again(state):
     assert not state.validate().valid
     state.set_value("elbow.period_s", 10.0)
     assert state.validate().valid
+    state.set_value("elbow.period_s", "ten")
+    assert not state.validate().valid
+    state.set_value("elbow.period_s", "10,5")
+    assert state.valid_session().protocol.elbow.period_s == 10.5
+
+
+def test_inputs_hold_text_and_numbers_from_programs_are_shown_as_text(state):
+    assert state.value("elbow.period_s") == "10"
+    assert state.value("elbow.moves") is True
+    assert state.value("controller.name") == "aitsmc"
+    state.set_value("elbow.period_s", 12.5)
+    assert state.value("elbow.period_s") == "12.5"
+    state.set_value("elbow.repetitions", 2)
+    assert state.value("elbow.repetitions") == "2"
+    state.set_value("pd-gravity.kp_nm_per_rad", (100.0, 50.0))
+    assert state.value("pd-gravity.kp_nm_per_rad") == "100; 50"
+    assert all(isinstance(v, str) for k, v in state.values().items()
+               if FIELDS[k].kind.value in ("number", "integer", "per_joint", "numbers"))
 
 
 def test_gains_of_the_selected_controller_only_are_validated(state):
@@ -329,34 +372,45 @@ def test_save_as_of_an_invalid_form_writes_nothing(state):
 
 @pytest.fixture
 def running(state):
-    state.load(long_session(), "test")
-    runner = state.start(client_id=1)
+    """A long live session started by the operator, screen 1 (client 0); screen 2
+    (client 1) watches."""
+    state.connect(0)
+    state.connect(1)
+    state.load(long_session(), "test", by=0)
+    runner = state.start(by=0)
     yield state, runner
-    state.emergency_stop("test teardown")
+    state.emergency_stop(reason="test teardown")
     runner.wait(timeout=30)
 
 
 def test_a_second_start_is_refused_and_only_one_session_runs(running):
     state, runner = running
-    with pytest.raises(SessionStateError, match=r"already running .*browser 1"):
-        state.start(client_id=2)
-    assert state.runner is runner and state.started_by == 1
+    with pytest.raises(SessionStateError, match=r"already running \(started from screen 1\)"):
+        state.start(by=1)
+    with pytest.raises(SessionStateError, match=r"already running \(started from screen 1\)"):
+        state.start(by=0)
+    with pytest.raises(SessionStateError, match=r"already running"):
+        state.start()
+    assert state.runner is runner and state.started_by == 0
+    assert state.shows_run and state.run_revision == 1
+    assert state.shown_revision == 2, "bumped by the load and by the start"
 
 
 def test_starts_from_two_threads_at_once_give_exactly_one_session(state):
+    state.connect(0)
     state.load(long_session(), "test")
     barrier = threading.Barrier(2)
     outcomes: list[str] = []
 
-    def click(client_id: int) -> None:
+    def click(by: int | None) -> None:
         barrier.wait()
         try:
-            state.start(client_id)
+            state.start(by=by)
             outcomes.append("started")
         except SessionStateError:
             outcomes.append("refused")
 
-    threads = [threading.Thread(target=click, args=(i,)) for i in (1, 2)]
+    threads = [threading.Thread(target=click, args=(by,)) for by in (0, None)]
     for t in threads:
         t.start()
     for t in threads:
@@ -364,7 +418,7 @@ def test_starts_from_two_threads_at_once_give_exactly_one_session(state):
     try:
         assert sorted(outcomes) == ["refused", "started"]
     finally:
-        state.emergency_stop("test")
+        state.emergency_stop(reason="test")
         state.runner.wait(timeout=30)
     assert len(list(state.runs_dir.iterdir())) == 1
 
@@ -374,23 +428,47 @@ def test_the_form_is_locked_while_a_session_runs(running):
     before = state.values()
     revision = state.form_revision
     assert state.locked
+    assert state.set_value("elbow.period_s", "20", by=0) is False
     assert state.set_value("elbow.period_s", 20.0) is False
     assert state.values() == before
     assert state.form_revision > revision, "the GUI must put the refused value back"
-    with pytest.raises(SessionStateError):
-        state.load(paper_reproduction(), BUILTIN_SESSION)
-    with pytest.raises(SessionStateError):
-        state.reset_gains("aitsmc")
-    with pytest.raises(SessionStateError):
-        state.load_upload("x.json", (SESSIONS / "gentle-elbow.json").read_bytes())
+    for command in (
+        lambda: state.load(paper_reproduction(), BUILTIN_SESSION, by=0),
+        lambda: state.load(paper_reproduction(), BUILTIN_SESSION),
+        lambda: state.load_choice(QUICK, by=0),
+        lambda: state.reset_gains("aitsmc", by=0),
+        lambda: state.load_upload("x.json", (SESSIONS / "gentle-elbow.json").read_bytes(),
+                                  by=0),
+        lambda: state.save_as("while-running", by=0),
+    ):
+        with pytest.raises(SessionStateError, match="while a session is running"):
+            command()
+    assert state.values() == before
+    assert not (state.sessions_dir / "while-running.json").exists()
 
 
 def test_the_form_unlocks_when_the_session_ends(running):
     state, runner = running
-    state.stop("test")
+    shown = state.shown_revision
+    assert state.shows_run
+    assert state.stop("test", by=0)
     assert runner.wait(timeout=30) is not None
     assert not state.locked
-    assert state.set_value("elbow.period_s", 20.0) is True
+    assert state.shows_run, "the last session stays on screen after it ends"
+    assert state.set_value("elbow.period_s", "20", by=0) is True
+    state.load(paper_reproduction(), BUILTIN_SESSION, by=0)
+    assert not state.shows_run, "loading another session clears the last one from view"
+    assert state.shown_revision > shown
+
+
+def test_a_refused_start_leaves_what_the_screens_show(state):
+    shown = state.shown_revision
+    state.set_value("aitsmc.p", "4")
+    with pytest.raises(InvalidInputError):
+        state.start()
+    assert state.shown_revision == shown and not state.shows_run
+    state.load(paper_reproduction(), BUILTIN_SESSION)
+    assert state.shown_revision == shown + 1
 
 
 def test_an_invalid_form_does_not_start(state):
@@ -402,31 +480,38 @@ def test_an_invalid_form_does_not_start(state):
 
 def test_emergency_stop_records_stopped_and_the_reason(running):
     state, runner = running
-    assert state.emergency_stop("the patient said stop")
+    assert state.emergency_stop(by=0, reason="the patient said stop")
     result = runner.wait(timeout=30)
     assert result is not None and result.status.value == "stopped"
     metrics = read_run(runner.run_dir).metrics
     assert metrics["status"] == "stopped"
-    assert metrics["stop_reason"] == "the patient said stop"
-    assert not state.emergency_stop("again"), "nothing left to stop"
+    assert metrics["stop_reason"] == "the patient said stop (screen 1)"
+    assert not state.emergency_stop(by=1, reason="again"), "nothing left to stop"
+    assert state.latch is not None and state.latch.by == 0
 
 
 def test_pause_and_resume_are_commands_of_the_running_session(running):
     state, runner = running
-    assert state.pause()
+    assert state.pause(by=0)
+    assert state.pause_requested
     wait_until(lambda: runner.status == Status.PAUSED, what="the pause ramp")
-    assert not state.pause(), "already paused"
-    assert state.resume()
+    assert not state.pause(by=0), "already paused"
+    assert state.resume(by=0)
+    assert not state.pause_requested
     wait_until(lambda: runner.status == Status.RUNNING, what="resume")
 
 
 def test_run_files_are_looked_up_never_joined(running):
     state, runner = running
-    state.stop("test")
+    state.stop(by=0)
     runner.wait(timeout=30)
+    assert read_run(runner.run_dir).metrics["stop_reason"] == STOP_REASON
     name = runner.run_dir.name
     assert state.run_file(name, "metrics.json") == (runner.run_dir / "metrics.json").read_bytes()
-    assert state.run_file(name, "samples.csv").startswith(b"t,q_d_shoulder")
+    samples = state.run_file(name, "samples.csv")
+    assert samples == (runner.run_dir / "samples.csv").read_bytes()
+    header = samples.split(b"\n", 1)[0].split(b",")
+    assert header[0] == b"t" and b"q_d_shoulder" in header
     with pytest.raises(InvalidInputError):
         state.run_file("../sessions", "metrics.json")
     with pytest.raises(UnknownNameError):

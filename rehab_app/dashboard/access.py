@@ -262,17 +262,21 @@ _INSTALLING = threading.Lock()
 
 
 @contextlib.contextmanager
-def guarded(gate: Gate) -> Iterator[None]:
+def guarded(gate: Gate,
+            inner: Callable[[Callable[..., Any] | None], Callable[..., Any]] | None = None,
+            ) -> Iterator[None]:
     """Create the viser server inside this block: its websockets server then answers
-    through ``gate``. Raises ``RuntimeError`` afterwards if no server was guarded (a viser
-    that no longer calls ``websockets.asyncio.server.serve``): the dashboard must not run
-    unguarded."""
+    through ``gate`` (and, behind it, ``inner`` wrapped around viser's own answers).
+    Raises ``RuntimeError`` afterwards if no server was guarded (a viser that no longer
+    calls ``websockets.asyncio.server.serve``): the dashboard must not run unguarded."""
     import websockets.asyncio.server as ws_server
 
     with _INSTALLING:
         original = ws_server.serve
 
         def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+            if inner is not None:
+                process_request = inner(process_request)
             return original(*args, process_request=gate.wrap(process_request), **kwargs)
 
         ws_server.serve = serve  # type: ignore[assignment,misc]

@@ -6,7 +6,9 @@ in the session's JSON data (``protocol.elbow.period_s``), and its ``kind``. Erro
 validating the session name the same paths, which is how each error is shown next to its
 input.
 
-Angles are in degrees here, as in session files: this is the human edge.
+Angles are in degrees here, as in session files: this is the human edge. Number inputs
+are text boxes (:mod:`rehab_app.dashboard.form` reads them): a decimal comma is a decimal
+point, and several values are separated by ``;``.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ from rehab_app.subject import HEIGHT_RANGE_M, MASS_RANGE_KG, Subject
 class Kind(enum.Enum):
     NUMBER = "number"
     INTEGER = "integer"
-    PER_JOINT = "per_joint"  # [shoulder, elbow]; one value when both are equal
-    NUMBERS = "numbers"  # comma-separated list, or one number
+    PER_JOINT = "per_joint"  # "shoulder; elbow", or one value for both
+    NUMBERS = "numbers"  # values separated by ";", or one number
     CHOICE = "choice"
     FLAG = "flag"
 
@@ -138,9 +140,9 @@ def _surface_gains(c: str) -> tuple[Field, ...]:
         _gain(c, "p", "p (odd, > q)", Kind.INTEGER, 2,
               "Exponents q/p and q/(2p−q) of the sliding surface, eq. (10)"),
         _gain(c, "q", "q (odd, < p)", Kind.INTEGER, 2),
-        _gain(c, "alpha", "α [shoulder, elbow]", Kind.PER_JOINT, 0.1,
+        _gain(c, "alpha", "α (shoulder; elbow)", Kind.PER_JOINT, 0.1,
               "Weight of ∫sig(ė)^(q/p) in s, eq. (10)"),
-        _gain(c, "beta", "β [shoulder, elbow]", Kind.PER_JOINT, 0.1,
+        _gain(c, "beta", "β (shoulder; elbow)", Kind.PER_JOINT, 0.1,
               "Weight of ∫sig(e)^(q/(2p−q)) in s, eq. (10)"),
         _gain(c, "epsilon", "ε boundary layer (rad/s)", Kind.NUMBER, 0.001,
               "Width of the boundary layer of the switching term s/(‖s‖ + ε)"),
@@ -150,14 +152,14 @@ def _surface_gains(c: str) -> tuple[Field, ...]:
 def _aitsmc_gains(c: str) -> tuple[Field, ...]:
     return (
         *_surface_gains(c),
-        _gain(c, "gamma_M", "Γ_M [shoulder, elbow]", Kind.PER_JOINT, 0.1,
+        _gain(c, "gamma_M", "Γ_M (shoulder; elbow)", Kind.PER_JOINT, 0.1,
               "Adaptation rate of M̂, eq. (36)"),
-        _gain(c, "gamma_C", "Γ_C [shoulder, elbow]", Kind.PER_JOINT, 0.1,
+        _gain(c, "gamma_C", "Γ_C (shoulder; elbow)", Kind.PER_JOINT, 0.1,
               "Adaptation rate of Ĉ, eq. (36)"),
-        _gain(c, "gamma_H", "Γ_H [shoulder, elbow]", Kind.PER_JOINT, 0.1,
+        _gain(c, "gamma_H", "Γ_H (shoulder; elbow)", Kind.PER_JOINT, 0.1,
               "Adaptation rate of Ĥ, eq. (36)"),
         _gain(c, "gamma_theta", "Γ_θ (one value or six)", Kind.NUMBERS,
-              hint="Diagonal of the 6×6 Γ_θ: one value for all, or six separated by commas"),
+              hint="Diagonal of the 6×6 Γ_θ: one value for all, or six separated by ';'"),
         _gain(c, "adaptation", "Adaptation law", Kind.CHOICE,
               choices=("robust", "paper", "paper-literal"),
               hint="robust: dead zone, sampling-limited ε and projection; paper: eq. (36)"),
@@ -181,26 +183,26 @@ GAIN_FIELDS: dict[str, tuple[Field, ...]] = {
     "itsm": (
         *_surface_gains("itsm"),
         _gain("itsm", "theta", "θ (six values)", Kind.NUMBERS,
-              hint="The known bound θ of eq. (19): six values separated by commas"),
+              hint="The known bound θ of eq. (19): six values separated by ';'"),
         _mismatch("itsm"),
     ),
     "pd-gravity": (
-        _gain("pd-gravity", "kp_nm_per_rad", "K_p [shoulder, elbow] (N·m/rad)",
+        _gain("pd-gravity", "kp_nm_per_rad", "K_p (shoulder; elbow) (N·m/rad)",
               Kind.PER_JOINT, 1.0),
-        _gain("pd-gravity", "kd_nms_per_rad", "K_d [shoulder, elbow] (N·m·s/rad)",
+        _gain("pd-gravity", "kd_nms_per_rad", "K_d (shoulder; elbow) (N·m·s/rad)",
               Kind.PER_JOINT, 0.1),
         _mismatch("pd-gravity"),
     ),
     "computed-torque": (
-        _gain("computed-torque", "natural_frequency_rad_s", "ω_n [shoulder, elbow] (rad/s)",
+        _gain("computed-torque", "natural_frequency_rad_s", "ω_n (shoulder; elbow) (rad/s)",
               Kind.PER_JOINT, 0.5, "K_p = ω_n², K_d = 2ζω_n"),
         _gain("computed-torque", "damping_ratio", "ζ damping ratio", Kind.NUMBER, 0.05),
         _mismatch("computed-torque"),
     ),
     "smc": (
-        _gain("smc", "lambda_per_s", "λ [shoulder, elbow] (1/s)", Kind.PER_JOINT, 0.5,
+        _gain("smc", "lambda_per_s", "λ (shoulder; elbow) (1/s)", Kind.PER_JOINT, 0.5,
               "Slope of the surface σ = ė + λe"),
-        _gain("smc", "switching_nm", "K [shoulder, elbow] (N·m)", Kind.PER_JOINT, 0.5,
+        _gain("smc", "switching_nm", "K (shoulder; elbow) (N·m)", Kind.PER_JOINT, 0.5,
               "Switching gain"),
         _gain("smc", "boundary_layer_rad_s", "φ boundary layer (rad/s)", Kind.NUMBER, 0.01),
         _mismatch("smc"),

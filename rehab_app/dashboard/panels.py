@@ -1,9 +1,9 @@
-"""GUI panels: functions that build one part of the control panel and return its handles.
+"""GUI panels: functions that build one part of one screen's GUI and return its handles.
 
-Nothing here reacts to anything: :mod:`rehab_app.dashboard.server` attaches the
-callbacks (which only submit commands) and refreshes the handles from the state.
-Inputs are built from :mod:`rehab_app.dashboard.fields`, so each handle is stored under
-its field's key.
+Nothing here reacts to anything: :mod:`rehab_app.dashboard.view` attaches the callbacks
+(which only submit commands) and refreshes the handles from the state. Inputs are built
+from :mod:`rehab_app.dashboard.fields`, so each handle is stored under its field's key,
+each with the message beside it that says what is wrong with its value.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from rehab_app.dashboard.fields import (
     Field,
     Kind,
 )
+from rehab_app.dashboard.form import TEXT_KINDS
 from rehab_app.dashboard.state import RUN_FILES
 from rehab_app.exoskeleton import JOINT_NAMES
 
@@ -32,59 +33,101 @@ Inputs = dict[str, Any]
 
 NO_RUNS = "(no runs yet)"
 
+ESTOP_LABEL = "Emergency stop"
+"""The emergency stop's label (the page's Escape key finds the button by it)."""
 
-def add_input(gui: viser.GuiApi, field: Field, value: Any) -> Any:
-    """One input for ``field`` showing ``value`` (the form's value)."""
-    if field.kind in (Kind.NUMBER, Kind.INTEGER):
-        return gui.add_number(field.label, float(value), step=field.step, hint=field.hint)
-    if field.kind is Kind.PER_JOINT:
-        return gui.add_vector2(field.label, tuple(value), step=field.step, hint=field.hint)
-    if field.kind is Kind.NUMBERS:
-        return gui.add_text(field.label, str(value), hint=field.hint)
-    if field.kind is Kind.CHOICE:
-        return gui.add_dropdown(field.label, field.choices, initial_value=value, hint=field.hint)
-    if field.kind is Kind.FLAG:
-        return gui.add_checkbox(field.label, bool(value), hint=field.hint)
-    raise TypeError(f"no input for {field.kind}")
+FIELD_ERROR_CLASS = "rehab-field-error"
+"""Class of the message shown under an input whose value is refused (the page marks the
+input above it invalid: red border, ``aria-invalid``)."""
+
+SAFETY_PANEL_HEIGHT_PX = 300
+
+
+def add_input(gui: viser.GuiApi, field: Field, value: Any) -> tuple[Any, viser.GuiHtmlHandle]:
+    """One input for ``field`` showing ``value`` (the form's), and the message under it
+    (hidden until its value is refused)."""
+    if field.kind in TEXT_KINDS:
+        handle: Any = gui.add_text(field.label, str(value), hint=field.hint)
+    elif field.kind is Kind.CHOICE:
+        handle = gui.add_dropdown(field.label, field.choices, initial_value=value,
+                                  hint=field.hint)
+    elif field.kind is Kind.FLAG:
+        handle = gui.add_checkbox(field.label, bool(value), hint=field.hint)
+    else:
+        raise TypeError(f"no input for {field.kind}")
+    error = gui.add_html("", visible=False)
+    return handle, error
+
+
+def field_error_html(plain: str, technical: str) -> str:
+    """The message under a refused input: plain words; the technical line as its tooltip."""
+    from rehab_app.dashboard.text import escape
+
+    return (f'<div class="{FIELD_ERROR_CLASS}" role="alert" title="{escape(technical)}" '
+            f'style="color:#c92a2a;font-size:0.8em;padding:0 0.75em 0.4em 0.75em">'
+            f"⚠ {escape(plain)}</div>")
 
 
 @dataclasses.dataclass
-class RunControls:
+class SafetyPanel:
+    """Always in view: the emergency stop, the status, the progress, the run buttons,
+    and who operates."""
+
+    panel: viser.PanelHandle
     emergency_stop: viser.GuiButtonHandle
-    start: viser.GuiButtonHandle
-    pause: viser.GuiButtonHandle
-    stop: viser.GuiButtonHandle
     status: viser.GuiMarkdownHandle
     progress: viser.GuiProgressBarHandle
     progress_text: viser.GuiMarkdownHandle
+    acknowledge: viser.GuiButtonHandle
+    start: viser.GuiButtonHandle
+    pause: viser.GuiButtonHandle
+    stop: viser.GuiButtonHandle
+    role: viser.GuiMarkdownHandle
+    take_control: viser.GuiButtonHandle
 
 
-def add_run_controls(gui: viser.GuiApi) -> RunControls:
-    """Emergency stop (always enabled), Start, Pause/Resume, Stop, status and progress."""
-    estop = gui.add_button(
-        "Emergency stop", color="red", icon=viser.Icon.HAND_STOP,
-        hint="Stops the motion at once (the supervisor's safe stop) and records why",
-    )
-    start = gui.add_button("Start", color="green", icon=viser.Icon.PLAYER_PLAY, disabled=True)
-    pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True,
-                           hint="Slows the protocol to a halt and holds the arm; Resume goes on")
-    stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP, disabled=True,
-                          hint="Ends the session with a smooth safe stop")
-    status = gui.add_markdown("**Status:** ready")
-    progress = gui.add_progress_bar(0.0, color="green")
-    progress_text = gui.add_markdown("")
-    return RunControls(estop, start, pause, stop, status, progress, progress_text)
+def add_safety_panel(gui: viser.GuiApi) -> SafetyPanel:
+    """A panel docked above the controls: it never scrolls away with them."""
+    panel = gui.add_panel()
+    with panel.add_tab("Session", viser.Icon.HEART_RATE_MONITOR):
+        estop = gui.add_button(
+            f"{ESTOP_LABEL} (Esc)", color="red", icon=viser.Icon.HAND_STOP,
+            hint="Stops the motion at once and holds the arm; also the Escape key, from "
+                 "anywhere on the page. Every screen can press it.")
+        status = gui.add_markdown("**Ready**")
+        progress = gui.add_progress_bar(0.0, color="green")
+        progress_text = gui.add_markdown("")
+        acknowledge = gui.add_button(
+            "Acknowledge emergency stop", color="red", icon=viser.Icon.CHECK, visible=False,
+            hint="Confirms that the patient and the device have been checked; then a "
+                 "session can be started again")
+        start = gui.add_button("Start", color="green", icon=viser.Icon.PLAYER_PLAY,
+                               disabled=True)
+        pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True,
+                               hint="Slows the protocol to a halt and holds the arm; "
+                                    "Resume goes on")
+        stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP, disabled=True,
+                              hint="Ends the session with a smooth safe stop")
+        role = gui.add_markdown("")
+        take_control = gui.add_button("Take control", icon=viser.Icon.HAND_CLICK,
+                                      visible=False,
+                                      hint="Operate the session from this screen")
+    panel.dock_above(gui.main_panel)
+    panel.set_height(SAFETY_PANEL_HEIGHT_PX)
+    return SafetyPanel(panel, estop, status, progress, progress_text, acknowledge, start,
+                       pause, stop, role, take_control)
 
 
 @dataclasses.dataclass
 class SessionPanel:
     choice: viser.GuiDropdownHandle
+    loaded: viser.GuiMarkdownHandle
     upload: viser.GuiUploadButtonHandle
     download: viser.GuiButtonHandle
     save_name: viser.GuiTextHandle
     save: viser.GuiButtonHandle
-    files_note: viser.GuiMarkdownHandle
     inputs: Inputs
+    errors: dict[str, viser.GuiHtmlHandle]
     problems: viser.GuiMarkdownHandle
 
 
@@ -94,7 +137,7 @@ def add_session_panel(gui: viser.GuiApi, values: dict[str, Any], choices: tuple[
     with gui.add_folder("Session"):
         dropdown = gui.add_dropdown("Session file", choices, initial_value=choice,
                                     hint="Sessions saved in the sessions folder")
-        files_note = gui.add_markdown("", visible=False)
+        loaded = gui.add_markdown("")
         upload = gui.add_upload_button("Upload JSON", icon=viser.Icon.UPLOAD,
                                        mime_type="application/json",
                                        hint="Load a session file from this computer")
@@ -106,16 +149,18 @@ def add_session_panel(gui: viser.GuiApi, values: dict[str, Any], choices: tuple[
         save = gui.add_button("Save as…", icon=viser.Icon.DEVICE_FLOPPY,
                               hint="Write the session into the sessions folder")
         inputs: Inputs = {}
+        errors: dict[str, viser.GuiHtmlHandle] = {}
         for field in (*SUBJECT_FIELDS, *CONDITION_FIELDS, CONTROLLER_FIELD):
-            inputs[field.key] = add_input(gui, field, values[field.key])
+            inputs[field.key], errors[field.key] = add_input(gui, field, values[field.key])
         problems = gui.add_markdown("")
-    return SessionPanel(dropdown, upload, download, save_name, save, files_note, inputs,
+    return SessionPanel(dropdown, loaded, upload, download, save_name, save, inputs, errors,
                         problems)
 
 
 @dataclasses.dataclass
 class ProtocolPanel:
     inputs: Inputs
+    errors: dict[str, viser.GuiHtmlHandle]
     problems: viser.GuiMarkdownHandle
     summary: viser.GuiMarkdownHandle
 
@@ -123,46 +168,54 @@ class ProtocolPanel:
 def add_protocol_panel(gui: viser.GuiApi, values: dict[str, Any]) -> ProtocolPanel:
     """One tab per joint: range, period, repetitions, ramp and hold."""
     inputs: Inputs = {}
+    errors: dict[str, viser.GuiHtmlHandle] = {}
     with gui.add_folder("Protocol"):
         tabs = gui.add_tab_group()
         for joint in JOINT_NAMES:
             with tabs.add_tab(JOINT_TITLES[joint]):
                 for field in PROTOCOL_FIELDS[joint]:
-                    inputs[field.key] = add_input(gui, field, values[field.key])
+                    inputs[field.key], errors[field.key] = add_input(gui, field,
+                                                                     values[field.key])
         problems = gui.add_markdown("")
         summary = gui.add_markdown("")
-    return ProtocolPanel(inputs, problems, summary)
+    return ProtocolPanel(inputs, errors, problems, summary)
 
 
 @dataclasses.dataclass
 class GainsPanel:
+    folder: viser.GuiFolderHandle
     folders: dict[str, viser.GuiFolderHandle]
     reset: dict[str, viser.GuiButtonHandle]
     inputs: Inputs
+    errors: dict[str, viser.GuiHtmlHandle]
     problems: viser.GuiMarkdownHandle
 
 
 def add_gains_panel(gui: viser.GuiApi, values: dict[str, Any], controller: str) -> GainsPanel:
-    """The gains of every controller, one sub-folder each; only the selected one shows."""
+    """The gains of every controller, one sub-folder each; only the selected one shows
+    (and the whole folder only in the engineer view)."""
     folders: dict[str, viser.GuiFolderHandle] = {}
     reset: dict[str, viser.GuiButtonHandle] = {}
     inputs: Inputs = {}
-    with gui.add_folder("Gains", expand_by_default=False):
+    errors: dict[str, viser.GuiHtmlHandle] = {}
+    folder = gui.add_folder("Gains", expand_by_default=False, visible=False)
+    with folder:
         for name in CONTROLLER_NAMES:
-            folder = gui.add_folder(None, visible=name == controller)
-            with folder:
+            sub = gui.add_folder(None, visible=name == controller)
+            with sub:
                 gui.add_markdown(f"Gains of **{name}** (defaults: the paper's, section 4)"
                                  if name.startswith("aitsmc") else f"Gains of **{name}**")
                 for field in GAIN_FIELDS[name]:
-                    inputs[field.key] = add_input(gui, field, values[field.key])
+                    inputs[field.key], errors[field.key] = add_input(gui, field,
+                                                                     values[field.key])
                 reset[name] = gui.add_button("Reset to defaults", icon=viser.Icon.RESTORE)
-            folders[name] = folder
+            folders[name] = sub
         problems = gui.add_markdown("")
-    return GainsPanel(folders, reset, inputs, problems)
+    return GainsPanel(folder, folders, reset, inputs, errors, problems)
 
 
 def add_metrics_panel(gui: viser.GuiApi) -> viser.GuiMarkdownHandle:
-    """Tracking, effort and loop-health metrics (a table, filled while running)."""
+    """Tracking and effort metrics (a table, filled while running)."""
     with gui.add_folder("Metrics"):
         return gui.add_markdown("No session yet.")
 
@@ -186,23 +239,63 @@ def add_results_panel(gui: viser.GuiApi) -> ResultsPanel:
             for name in RUN_FILES
         }
         report = gui.add_button("Report (HTML)", icon=viser.Icon.FILE_REPORT, disabled=True,
-                                hint="Figures and metrics of the chosen run, as one page")
+                                hint="Figures, metrics and events of the chosen run, as one "
+                                     "page")
         refresh = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
     return ResultsPanel(runs, summary, downloads, report, refresh)
 
 
+def add_view_panel(gui: viser.GuiApi) -> viser.GuiCheckboxHandle:
+    """This screen's view: clinical (default) or with the engineer's details."""
+    with gui.add_folder("View", expand_by_default=False):
+        return gui.add_checkbox(
+            "Engineer view", False,
+            hint="Also show the gains, the sliding variable, θ̂ᵀφ and the loop's timing "
+                 "(this screen only)")
+
+
 @dataclasses.dataclass
-class PlotTabs:
+class PlotPanel:
     panel: viser.PanelHandle
     tracking: viser.GuiTabHandle
-    sliding: viser.GuiTabHandle
 
 
-def add_plot_panel(gui: viser.GuiApi) -> PlotTabs:
-    """A panel docked on the left with two tabs for the live plots."""
+def add_plot_panel(gui: viser.GuiApi, width_px: float) -> PlotPanel:
+    """A panel docked on the left for the live plots."""
     panel = gui.add_panel()
     tracking = panel.add_tab("Tracking", viser.Icon.CHART_LINE)
-    sliding = panel.add_tab("Sliding variable", viser.Icon.WAVE_SINE)
     panel.dock_left()
-    panel.set_width(440)
-    return PlotTabs(panel, tracking, sliding)
+    panel.set_width(width_px)
+    return PlotPanel(panel, tracking)
+
+
+@dataclasses.dataclass
+class EngineerPanel:
+    panel: viser.PanelHandle
+    sliding: viser.GuiTabHandle
+    loop: viser.GuiMarkdownHandle
+
+
+__all__ = [
+    "ESTOP_LABEL",
+    "FIELD_ERROR_CLASS",
+    "NO_RUNS",
+    "EngineerPanel",
+    "GainsPanel",
+    "Inputs",
+    "PlotPanel",
+    "ProtocolPanel",
+    "ResultsPanel",
+    "SafetyPanel",
+    "SessionPanel",
+    "add_gains_panel",
+    "add_input",
+    "add_metrics_panel",
+    "add_plot_panel",
+    "add_protocol_panel",
+    "add_results_panel",
+    "add_safety_panel",
+    "add_session_panel",
+    "add_view_panel",
+    "field_error_html",
+]

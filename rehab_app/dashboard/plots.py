@@ -1,14 +1,20 @@
-"""Live plots (viser's uPlot) over a rolling window of the runner's samples.
+"""Live plots (viser's uPlot) over a rolling window of the running session's samples.
 
-Tab "Tracking": joint angles ``q`` against ``q_d``, the tracking error ``e = q_d − q``, and
-the applied torque ``u`` with the torque limits (``q_d`` and ``e`` are left out during a
-safe stop, when the reference is no longer followed). Tab "Sliding": the sliding variable ``s``
-and the switching gain ``θ̂ᵀφ`` of the AITSMC. Angles are shown in degrees; everything
-else in SI units, written in every title and axis.
+The clinical plots, for every screen: the patient's joint angles against the target
+(solid and dashed, in different shades: they can be told apart in the legend too), the
+tracking error, and the applied torque — scaled to the torque itself, with the torque
+limits as shaded bands beyond them. The engineer's plots, on request: the sliding
+variable ``s`` and the AITSMC's switching gain ``θ̂ᵀφ``.
 
-A plot update sends every array of the plot, so the window is decimated to at most
-:data:`MAX_POINTS` points, picked by absolute sample index so that a point does not
-jitter as the window slides.
+Time is **protocol time** (the time of the reference, which stands still while the
+session is paused: a pause shows as a grey mark), the same time as the progress line.
+During a safe stop the reference is no longer followed: the target and the error are
+left out.
+
+:func:`plot_frame` computes what to draw once per UI tick; each screen's plots then take
+it (:meth:`ClinicalPlots.show`). A plot update sends every array of the plot, so the
+window is decimated to at most :data:`MAX_POINTS` points, picked by absolute sample
+index so that a point does not jitter as the window slides.
 """
 
 from __future__ import annotations
@@ -19,108 +25,90 @@ import math
 import numpy as np
 import viser
 
-from rehab_app.engine.layout import LAYOUT
+from rehab_app.engine.layout import LAYOUT, MODE_PAUSED, MODE_SAFE_STOP
 from rehab_app.exoskeleton import JOINT_NAMES
 
 WINDOW_S = 10.0
-"""Rolling window of the plots, s."""
+"""Rolling window of the plots, s (protocol time)."""
 
 MAX_POINTS = 200
 """Points per plotted series (the ring holds 100 samples per second)."""
 
-JOINT_COLORS = {"shoulder": "#1c7ed6", "elbow": "#e8590c"}
-LIMIT_COLORS = {"shoulder": "#74c0fc", "elbow": "#ffa94d"}
+JOINT_TITLES = {"shoulder": "Shoulder", "elbow": "Elbow"}
+ANGLE_COLORS = {"shoulder": "#1864ab", "elbow": "#d9480f"}
+TARGET_COLORS = {"shoulder": "#74c0fc", "elbow": "#ffa94d"}
+LIMIT_FILL = {"shoulder": "rgba(24, 100, 171, 0.12)", "elbow": "rgba(217, 72, 15, 0.12)"}
+PAUSE_COLOR = "rgba(134, 142, 150, 0.35)"
 GAIN_COLOR = "#2f9e44"
 
-
-_X_SCALE = {"x": viser.uplot.Scale(time=False, auto=True)}
+_BEYOND = 1e9  # a limit band is filled from the limit to here (clipped to the plot)
+_X_SCALE = viser.uplot.Scale(time=False, auto=True)
 _LEGEND = viser.uplot.Legend(show=True, live=False)
-_HEIGHT_PX = 215
+_HEIGHT_PX = 200
 _PADDING = (12, 24, 0, 0)  # top, right, bottom, left (px): room for the top tick label
 
 
-def _series(label: str, color: str, dash: bool = False, width: float = 1.5) -> viser.uplot.Series:
-    series = viser.uplot.Series(label=label, stroke=color, width=width)
-    if dash:
-        series["dash"] = (6.0, 4.0)
-    return series
+@dataclasses.dataclass(frozen=True)
+class PlotFrame:
+    """What every plot shows at one tick: the data of each plot by name."""
+
+    sample_count: int
+    data: dict[str, tuple[np.ndarray, ...]]
+    has_sliding: bool
+    has_gain: bool
 
 
-def _axes(y_label: str) -> tuple[viser.uplot.Axis, viser.uplot.Axis]:
-    return (viser.uplot.Axis(label="t (s)"), viser.uplot.Axis(label=y_label, space=24))
+def decimate(samples: np.ndarray, sample_count: int, max_points: int) -> np.ndarray:
+    """At most ``max_points`` rows of ``samples`` (the last ``len(samples)`` of
+    ``sample_count`` rows ever written), every k-th by absolute index."""
+    n = len(samples)
+    step = max(1, math.ceil(n / max_points))
+    if step == 1:
+        return samples
+    first = sample_count - n
+    offset = (-first) % step
+    return samples[offset::step]
 
 
-def _empty(n: int) -> tuple[np.ndarray, ...]:
-    """Placeholder data: the window's time span with no values.
-
-    Never send zero-length data: the viser client then keeps NaN x bounds forever.
-    """
-    t = np.array([0.0, WINDOW_S])
-    return (t, *(np.full(2, np.nan) for _ in range(n - 1)))
-
-
-@dataclasses.dataclass
-class LivePlots:
-    """Handles of the live plots; :meth:`show` draws a window of samples."""
-
-    angles: viser.GuiUplotHandle
-    error: viser.GuiUplotHandle
-    torque: viser.GuiUplotHandle
-    sliding: viser.GuiUplotHandle
-    gain: viser.GuiUplotHandle
-    note: viser.GuiMarkdownHandle
-    last_count: int = -1
-
-    @property
-    def handles(self) -> tuple[viser.GuiUplotHandle, ...]:
-        return (self.angles, self.error, self.torque, self.sliding, self.gain)
-
-    def clear(self) -> None:
-        for handle in self.handles:
-            handle.data = _empty(len(handle.data))
-        self.last_count = -1
-
-    def show(self, samples: np.ndarray, sample_count: int, torque_limit_nm: np.ndarray) -> bool:
-        """Draw the newest samples (rows of :data:`rehab_app.engine.layout.LAYOUT`).
-
-        Does nothing unless there are new samples since the last call; returns whether
-        the plots were updated.
-        """
-        if sample_count == self.last_count or len(samples) == 0:
-            return False
-        self.last_count = sample_count
-        rows = decimate(samples, sample_count, MAX_POINTS)
-        t = LAYOUT.of(rows, "t")
-        q = np.degrees(LAYOUT.of(rows, "q"))
-        q_d = np.degrees(LAYOUT.of(rows, "q_d"))
-        # During a safe stop the reference is no longer followed: no q_d, no error.
-        q_d[LAYOUT.of(rows, "mode") != 0.0] = np.nan
-        e = q_d - q
-        u = LAYOUT.of(rows, "u")
-        s = LAYOUT.of(rows, "s")
-        ones = np.ones_like(t)
-        angle_series, error_series, torque_series, s_series = [], [], [], []
-        limits = []
-        for i, _ in enumerate(JOINT_NAMES):
-            angle_series += [q[:, i], q_d[:, i]]
-            error_series.append(e[:, i])
-            torque_series.append(u[:, i])
-            limits += [ones * torque_limit_nm[i], ones * -torque_limit_nm[i]]
-            s_series.append(s[:, i])
-        set_data(self.angles, (t, *angle_series))
-        set_data(self.error, (t, *error_series))
-        set_data(self.torque, (t, *torque_series, *limits))
-        has_s = bool(np.isfinite(s).any())
-        gain = LAYOUT.of(rows, "switching_gain")
-        has_gain = bool(np.isfinite(gain).any())
-        self.sliding.visible = has_s
-        self.gain.visible = has_gain
-        if has_s:
-            set_data(self.sliding, (t, *s_series))
-        if has_gain:
-            set_data(self.gain, (t, gain))
-        self.note.visible = not (has_s and has_gain)
-        return True
+def plot_frame(samples: np.ndarray, sample_count: int,
+               torque_limit_nm: np.ndarray) -> PlotFrame | None:
+    """The data of every plot for the newest samples (rows of :data:`LAYOUT`), or
+    ``None`` if there are none."""
+    if len(samples) == 0:
+        return None
+    x = LAYOUT.of(samples, "t_protocol")
+    samples = samples[x >= x[-1] - WINDOW_S]
+    rows = decimate(samples, sample_count, MAX_POINTS)
+    x = LAYOUT.of(rows, "t_protocol")
+    mode = LAYOUT.of(rows, "mode")
+    q = np.degrees(LAYOUT.of(rows, "q"))
+    target = np.degrees(LAYOUT.of(rows, "q_d"))
+    target[mode == MODE_SAFE_STOP] = np.nan
+    error = target - q
+    u = LAYOUT.of(rows, "u")
+    s = LAYOUT.of(rows, "s")
+    gain = LAYOUT.of(rows, "switching_gain")
+    paused = np.where(mode == MODE_PAUSED, 1.0, np.nan)
+    ones = np.ones_like(x)
+    angles, errors, torques, limits, sliding = [], [], [], [], []
+    for i, _ in enumerate(JOINT_NAMES):
+        angles += [q[:, i], target[:, i]]
+        errors.append(error[:, i])
+        torques.append(u[:, i])
+        limits += [ones * torque_limit_nm[i], ones * -torque_limit_nm[i]]
+        sliding.append(s[:, i])
+    return PlotFrame(
+        sample_count=sample_count,
+        data={
+            "angles": (x, *angles, paused),
+            "error": (x, *errors),
+            "torque": (x, *torques, *limits),
+            "sliding": (x, *sliding),
+            "gain": (x, gain),
+        },
+        has_sliding=bool(np.isfinite(s).any()),
+        has_gain=bool(np.isfinite(gain).any()),
+    )
 
 
 def set_data(handle: viser.GuiUplotHandle, data: tuple[np.ndarray, ...]) -> None:
@@ -141,64 +129,133 @@ def set_data(handle: viser.GuiUplotHandle, data: tuple[np.ndarray, ...]) -> None
     queue("data", data)
 
 
-def decimate(samples: np.ndarray, sample_count: int, max_points: int) -> np.ndarray:
-    """At most ``max_points`` rows of ``samples`` (the last ``len(samples)`` of
-    ``sample_count`` rows ever written), every k-th by absolute index."""
-    n = len(samples)
-    step = max(1, math.ceil(n / max_points))
-    if step == 1:
-        return samples
-    first = sample_count - n
-    offset = (-first) % step
-    return samples[offset::step]
+def _empty(n: int) -> tuple[np.ndarray, ...]:
+    """Placeholder data: the window's time span with no values.
+
+    Never send zero-length data: the viser client then keeps NaN x bounds forever.
+    """
+    t = np.array([0.0, WINDOW_S])
+    return (t, *(np.full(2, np.nan) for _ in range(n - 1)))
 
 
-def add_live_plots(gui: viser.GuiApi, tracking: viser.GuiTabHandle,
-                   sliding: viser.GuiTabHandle) -> LivePlots:
-    """Build the plots into two tabs and return their handles."""
-    joint_series = []
-    error_series = []
-    torque_series = []
-    limit_series = []
-    s_series = []
-    for joint in JOINT_NAMES:
-        color = JOINT_COLORS[joint]
-        joint_series += [_series(f"q {joint}", color), _series(f"q_d {joint}", color, dash=True)]
-        error_series.append(_series(f"e {joint}", color))
-        torque_series.append(_series(f"u {joint}", color))
-        limit_series += [
-            _series(f"+limit {joint}", LIMIT_COLORS[joint], dash=True, width=1.0),
-            _series(f"−limit {joint}", LIMIT_COLORS[joint], dash=True, width=1.0),
-        ]
-        s_series.append(_series(f"s {joint}", color))
-    t_series = viser.uplot.Series(label="t (s)")
-    common = {"scales": _X_SCALE, "legend": _LEGEND, "height": _HEIGHT_PX, "padding": _PADDING}
-    with tracking:
-        angles = gui.add_uplot(
-            _empty(5), (t_series, *joint_series), title="Joint angle q vs desired q_d (deg)",
-            axes=_axes("angle (deg)"), **common,
+def _series(label: str, color: str, dash: bool = False, width: float = 1.5,
+            **options) -> viser.uplot.Series:
+    series = viser.uplot.Series(label=label, stroke=color, width=width, **options)
+    if dash:
+        series["dash"] = (7.0, 5.0)
+    return series
+
+
+def _axes(y_label: str) -> tuple[viser.uplot.Axis, viser.uplot.Axis]:
+    return (viser.uplot.Axis(label="protocol time (s)"),
+            viser.uplot.Axis(label=y_label, space=24))
+
+
+_T = viser.uplot.Series(label="t (s)")
+_COMMON = {"legend": _LEGEND, "height": _HEIGHT_PX, "padding": _PADDING}
+
+
+class _Plots:
+    """Handles of some plots, each fed from :class:`PlotFrame` by name."""
+
+    names: tuple[str, ...] = ()
+
+    def __init__(self) -> None:
+        self.last_count = -1
+
+    def handle(self, name: str) -> viser.GuiUplotHandle:
+        return getattr(self, name)
+
+    def clear(self) -> None:
+        for name in self.names:
+            handle = self.handle(name)
+            handle.data = _empty(len(handle.data))
+        self.last_count = -1
+
+    def show(self, frame: PlotFrame | None) -> bool:
+        """Draw ``frame`` unless it was drawn already; returns whether anything was sent."""
+        if frame is None or frame.sample_count == self.last_count:
+            return False
+        self.last_count = frame.sample_count
+        self._draw(frame)
+        return True
+
+    def _draw(self, frame: PlotFrame) -> None:
+        for name in self.names:
+            set_data(self.handle(name), frame.data[name])
+
+
+class ClinicalPlots(_Plots):
+    """Joint angles against the target, tracking error, torque with its limits."""
+
+    names = ("angles", "error", "torque")
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        super().__init__()
+        angle_series, error_series, torque_series, limit_series = [], [], [], []
+        for joint in JOINT_NAMES:
+            title = JOINT_TITLES[joint]
+            angle_series += [_series(f"{title} angle", ANGLE_COLORS[joint], width=2.5),
+                             _series(f"{title} target", TARGET_COLORS[joint], dash=True)]
+            error_series.append(_series(f"{title} error", ANGLE_COLORS[joint], width=2.0))
+            torque_series.append(_series(f"{title} torque", ANGLE_COLORS[joint], width=2.0))
+            limit_series += [
+                _series(f"{title} limit", TARGET_COLORS[joint], width=1.0, scale="limits",
+                        fill=LIMIT_FILL[joint], fillTo=_BEYOND),
+                _series(f"−{title.lower()} limit", TARGET_COLORS[joint], width=1.0,
+                        scale="limits", fill=LIMIT_FILL[joint], fillTo=-_BEYOND, show=True),
+            ]
+        pause = _series("Paused", PAUSE_COLOR, width=6.0, scale="flag", fill=PAUSE_COLOR)
+        self.angles = gui.add_uplot(
+            _empty(6), (_T, *angle_series, pause), title="Joint angle and target (°)",
+            axes=_axes("angle (°)"),
+            scales={"x": _X_SCALE, "flag": viser.uplot.Scale(auto=False, range=(0.0, 1.0))},
+            **_COMMON,
         )
-        error = gui.add_uplot(
-            _empty(3), (t_series, *error_series), title="Tracking error e = q_d − q (deg)",
-            axes=_axes("error (deg)"), **common,
+        self.error = gui.add_uplot(
+            _empty(3), (_T, *error_series), title="Tracking error: target − angle (°)",
+            axes=_axes("error (°)"), scales={"x": _X_SCALE}, **_COMMON,
         )
-        torque = gui.add_uplot(
-            _empty(7), (t_series, *torque_series, *limit_series),
-            title="Applied torque u and torque limits (N·m)", axes=_axes("torque (N·m)"),
-            **common,
+        # The limits are on a scale derived from the torque's: they never stretch it.
+        self.torque = gui.add_uplot(
+            _empty(7), (_T, *torque_series, *limit_series),
+            title="Torque applied by the robot (N·m); beyond the limits: shaded",
+            axes=_axes("torque (N·m)"),
+            scales={"x": _X_SCALE, "limits": viser.uplot.Scale(**{"from": "y"})},
+            **_COMMON,
         )
-    with sliding:
-        s_plot = gui.add_uplot(
-            _empty(3), (t_series, *s_series), title="Sliding variable s (rad/s)",
-            axes=_axes("s (rad/s)"), **common,
+
+
+class EngineerPlots(_Plots):
+    """The sliding variable and the switching gain, for the controller's engineer."""
+
+    names = ("sliding", "gain")
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        super().__init__()
+        s_series = [_series(f"s {joint}", ANGLE_COLORS[joint]) for joint in JOINT_NAMES]
+        self.sliding = gui.add_uplot(
+            _empty(3), (_T, *s_series), title="Sliding variable s (rad/s)",
+            axes=_axes("s (rad/s)"), scales={"x": _X_SCALE}, **_COMMON,
         )
-        gain = gui.add_uplot(
-            _empty(2), (t_series, _series("θ̂ᵀφ", GAIN_COLOR)),
-            title="Adaptive switching gain θ̂ᵀφ (N·m)", axes=_axes("θ̂ᵀφ (N·m)"), **common,
+        self.gain = gui.add_uplot(
+            _empty(2), (_T, _series("θ̂ᵀφ", GAIN_COLOR)),
+            title="Adaptive switching gain θ̂ᵀφ (N·m)", axes=_axes("θ̂ᵀφ (N·m)"),
+            scales={"x": _X_SCALE}, **_COMMON,
         )
-        note = gui.add_markdown(
+        self.note = gui.add_markdown(
             "The selected controller has no sliding variable or no switching gain: "
-            "its plot is hidden.",
-            visible=False,
-        )
-    return LivePlots(angles, error, torque, s_plot, gain, note)
+            "its plot is hidden.", visible=False)
+
+    def _draw(self, frame: PlotFrame) -> None:
+        self.sliding.visible = frame.has_sliding
+        self.gain.visible = frame.has_gain
+        self.note.visible = not (frame.has_sliding and frame.has_gain)
+        if frame.has_sliding:
+            set_data(self.sliding, frame.data["sliding"])
+        if frame.has_gain:
+            set_data(self.gain, frame.data["gain"])
+
+
+__all__ = ["MAX_POINTS", "WINDOW_S", "ClinicalPlots", "EngineerPlots", "PlotFrame",
+           "decimate", "plot_frame", "set_data"]

@@ -1,4 +1,4 @@
-"""The dashboard server: viser, the panels wired to the state, the UI tick, and ``serve``.
+"""The dashboard server: viser, a view per browser tab, the UI tick, and ``serve``.
 
 Threads:
 
@@ -7,14 +7,17 @@ Threads:
   state as it comes up the pipe;
 - viser's thread pool, where GUI callbacks run: they only submit commands to the state
   (which starts or commands the runner) and send notifications or downloads to the
-  browser that asked;
-- the **UI tick** (:data:`TICK_HZ`): reads ``runner.snapshot()`` and the state, and
-  pushes what changed to every browser inside ``server.atomic()``. It is the only thread
-  that updates the shared GUI and the 3D scene; plots are sent only when there are new
-  samples, the arm is posed by setting two frame rotations, text only when it changed.
+  tab that asked;
+- the **UI tick** (:data:`TICK_HZ`): reads ``runner.snapshot()`` and the state, computes
+  one :class:`~rehab_app.dashboard.view.Frame` and has every tab's view show it; it also
+  runs the state's supervision (requests for control, the operator watchdog). It is the
+  only thread that updates the GUI and the 3D scene; plots are sent only when there are
+  new samples, the arm is posed by setting two frame rotations, text only when it changed.
 
-All browsers share one GUI (``server.gui``): they see and drive the same session, and a
-late joiner gets the current state from viser's replay.
+Each tab has its own GUI (:mod:`rehab_app.dashboard.view`), built when it connects; the
+3D scene is shared. The page itself is viser's, with the additions of
+:mod:`rehab_app.dashboard.page`, behind the access control of
+:mod:`rehab_app.dashboard.access`.
 """
 
 from __future__ import annotations
@@ -34,18 +37,17 @@ import numpy as np
 import viser
 from viser import _messages as viser_messages
 
-from rehab_app.dashboard import panels, text
+from rehab_app.dashboard import page, text
 from rehab_app.dashboard.access import Access, Gate, guarded, is_loopback, new_token
-from rehab_app.dashboard.fields import PROTOCOL_FIELDS
-from rehab_app.dashboard.plots import WINDOW_S, add_live_plots
+from rehab_app.dashboard.plots import WINDOW_S, plot_frame
 from rehab_app.dashboard.scene import ArmView, light_scene
-from rehab_app.dashboard.state import DashboardState, Validation
-from rehab_app.engine.layout import LAYOUT
-from rehab_app.engine.runner import Snapshot, Status
+from rehab_app.dashboard.state import ESTOP_REASON, STOP_REASON, DashboardState
+from rehab_app.dashboard.view import ClientView, Frame
+from rehab_app.engine.layout import LAYOUT, MODE_SAFE_STOP
+from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, RecordingError, RehabError, SessionStateError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
-from rehab_app.recording import RunInfo
 from rehab_app.subject import Subject
 
 TICK_HZ = 30.0
@@ -57,14 +59,13 @@ METRICS_EVERY_S = 0.25
 SHUTDOWN_WAIT_S = 15.0
 """How long closing waits for the running session's safe stop and record, s."""
 
-STOP_REASON = "stopped from the dashboard"
-ESTOP_REASON = "emergency stop pressed on the dashboard"
 SHUTDOWN_REASON = "the dashboard was shut down"
 
 _log = logging.getLogger(__name__)
 
+
 class Client(Protocol):
-    """What a callback needs of the browser that triggered it (a ``viser.ClientHandle``)."""
+    """What a command needs of the tab that gave it (a ``viser.ClientHandle``)."""
 
     client_id: int
 
@@ -105,12 +106,12 @@ class Dashboard:
         host: Address to bind (loopback by default).
         port: Port; 0 picks a free one. viser moves to the next free port if it is
             taken, so read the real one from :attr:`port`.
-        access: Who may connect (:mod:`rehab_app.dashboard.access`); by default a new
-            random token, given in :attr:`link`.
         sessions_dir: Session files offered in the dropdown; Save-as writes there.
         runs_dir: Where live sessions are recorded.
         session: Session shown at first (the paper's experiment by default).
         tick_hz: Rate of the UI tick; 0 starts no tick thread (tests call :meth:`tick`).
+        access: Who may connect (:mod:`rehab_app.dashboard.access`); by default a new
+            random token, given in :attr:`link`.
     """
 
     def __init__(
@@ -131,11 +132,22 @@ class Dashboard:
         self.state.warm()
         self.host = host
         self.gate = Gate(self.access)
+        self.views: dict[int, ClientView] = {}
+        self._gone: set[int] = set()
+        """Tabs that left before their view was listed."""
+        self._views_lock = threading.Lock()
+        self._tick_lock = threading.Lock()
+        self._frame: Frame | None = None
+        self._metrics_t = 0.0
+        self._metrics_text = "No session yet."
+        self._finished_revision = -1
+        self._runs: tuple | None = None
+        self._runs_dirty = True
         server = None
         try:
             # viser prints a banner with the address but not the token (whatever
             # ``verbose`` says): it would send people to a refusal, so it is dropped.
-            with guarded(self.gate), contextlib.redirect_stdout(io.StringIO()):
+            with guarded(self.gate, page.serving), contextlib.redirect_stdout(io.StringIO()):
                 server = viser.ViserServer(host=host, port=port, label="rehab_app",
                                            verbose=False)
         except BaseException:
@@ -147,7 +159,15 @@ class Dashboard:
         # Any client may ask viser to open a public share tunnel (through an outside
         # server) with a websocket message, button or not: refuse it.
         self.server._websock_server.unregister_handler(viser_messages.ShareUrlRequest)
-        self._build()
+        gui = server.gui
+        gui.configure_theme(show_share_button=False, control_width="medium")
+        gui.main_panel.dock_right()
+        light_scene(server)
+        first = self.state.validate().session
+        self.arm_view = ArmView(server, first.subject if first is not None else Subject())
+        self._start_posture = np.zeros(len(JOINT_NAMES))
+        server.on_client_connect(self._connected)
+        server.on_client_disconnect(self._disconnected)
         self._closed = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -172,142 +192,135 @@ class Dashboard:
         """The address to open: :attr:`url` with the token."""
         return self.access.url(self.url)
 
-    # -- building -----------------------------------------------------------------------------
+    # -- tabs ---------------------------------------------------------------------------------
 
-    def _build(self) -> None:
-        server, state = self.server, self.state
-        gui = server.gui
-        gui.configure_theme(show_share_button=False, control_width="medium")
-        gui.main_panel.dock_right()
-        values = state.values()
-        tabs = panels.add_plot_panel(gui)
-        self.plots = add_live_plots(gui, tabs.tracking, tabs.sliding)
-        self.controls = panels.add_run_controls(gui)
-        self.metrics = panels.add_metrics_panel(gui)
-        self.session_panel = panels.add_session_panel(
-            gui, values, state.session_choices(), state.source, state.session_name
-        )
-        self.protocol_panel = panels.add_protocol_panel(gui, values)
-        self.gains_panel = panels.add_gains_panel(gui, values, values["controller.name"])
-        self.results = panels.add_results_panel(gui)
-        self.inputs: panels.Inputs = {
-            **self.session_panel.inputs, **self.protocol_panel.inputs, **self.gains_panel.inputs,
-        }
-        first = state.validate().session
-        light_scene(server)
-        self.arm_view = ArmView(server, first.subject if first is not None else Subject())
-        self._start_posture = np.zeros(len(JOINT_NAMES))
-        self._form_revision = -1
-        self._edit_revision = -1
-        self._files_revision: tuple[str, ...] = ()
-        self._locked: bool | None = None
-        self._run_revision = 0
-        self._finished_run: int = -1
-        self._metrics_t = 0.0
-        self._runs: dict[str, RunInfo] = {}
-        self._runs_dirty = True
-        self._shown_run: str | None = None
-        self._shown_name = state.session_name
-        self._pause_requested = False
-        self._connect()
+    def _connected(self, client: viser.ClientHandle) -> None:
+        # viser runs both callbacks in its thread pool: a tab may leave (a reload, a lost
+        # network) before or while its view is built, and must then leave nothing behind.
+        client_id = client.client_id
+        with self._views_lock:
+            if client_id in self._gone:
+                self._gone.discard(client_id)
+                return
+        self.state.connect(client_id)
+        frame = self._frame or self._make_frame()
+        view = ClientView(self, client, frame)
+        with self._views_lock:
+            gone = client_id in self._gone
+            self._gone.discard(client_id)
+            if not gone:
+                self.views[client_id] = view
+        if gone:
+            self.state.disconnect(client_id)
+            return
+        with self._tick_lock:
+            view.show(self._make_frame(runs=True))
 
-    def _connect(self) -> None:
-        """Callbacks: each reads its input, submits one command, and notifies its browser.
+    def _disconnected(self, client: viser.ClientHandle) -> None:
+        with self._views_lock:
+            if self.views.pop(client.client_id, None) is None:
+                self._gone.add(client.client_id)  # its view is not built yet
+        self.state.disconnect(client.client_id)
 
-        Values set from Python (the tick copying the form back) come with no client and
-        are ignored.
-        """
-        for key, handle in self.inputs.items():
-            handle.on_update(self._input_callback(key))
-        sp, c, r = self.session_panel, self.controls, self.results
-
-        def on_user(command, *args):
-            def callback(event: viser.GuiEvent) -> None:
-                if event.client is not None:
-                    command(event.client, *(arg() for arg in args))
-            return callback
-
-        sp.choice.on_update(on_user(self.load_choice, lambda: sp.choice.value))
-        sp.upload.on_upload(on_user(self.upload, lambda: sp.upload.value))
-        sp.download.on_click(on_user(self.download))
-        sp.save.on_click(on_user(self.save_as, lambda: sp.save_name.value))
-        for name, button in self.gains_panel.reset.items():
-            button.on_click(on_user(self.reset_gains, lambda name=name: name))
-        c.start.on_click(on_user(self.start))
-        c.pause.on_click(on_user(self.pause_or_resume))
-        c.stop.on_click(on_user(self.stop))
-        c.emergency_stop.on_click(lambda event: self.emergency_stop(event.client))
-        r.refresh.on_click(on_user(self.refresh_runs))
-        for name, button in r.downloads.items():
-            button.on_click(on_user(self.download_run, lambda: r.runs.value,
-                                    lambda name=name: name))
-        r.report.on_click(on_user(self.download_report, lambda: r.runs.value))
-
-    def _input_callback(self, key: str):
-        def callback(event: viser.GuiEvent) -> None:
-            if event.client is not None:
-                self.state.set_value(key, event.target.value)
-
-        return callback
+    def view_of(self, client_id: int) -> ClientView:
+        """The view of a connected tab (tests and tools)."""
+        with self._views_lock:
+            return self.views[client_id]
 
     # -- commands (callbacks; tests call them directly) ---------------------------------------
 
+    def _refused(self, client: Client | None, title: str, exc: Exception) -> None:
+        color = "yellow" if isinstance(exc, SessionStateError) else "red"
+        _notify(client, title, str(exc), color)
+
     def start(self, client: Client | None) -> bool:
-        """Start the edited session; refused (with a notification) if one is running."""
+        """Start the edited session (the operator's tab only)."""
         try:
-            self.state.start(None if client is None else client.client_id)
+            self.state.start(_id(client))
         except SessionStateError as exc:
-            _notify(client, "Start refused", str(exc), "yellow")
+            self._refused(client, "Start refused", exc)
             return False
         except RehabError as exc:
-            _notify(client, "Cannot start", str(exc), "red")
+            self._refused(client, "Cannot start", exc)
             return False
-        self._pause_requested = False
         return True
 
     def pause_or_resume(self, client: Client | None) -> None:
-        if self._pause_requested:
-            if self.state.resume():
-                self._pause_requested = False
-        elif self.state.pause():
-            self._pause_requested = True
+        try:
+            if self.state.pause_requested:
+                self.state.resume(_id(client))
+            else:
+                self.state.pause(_id(client))
+        except SessionStateError as exc:
+            self._refused(client, "Refused", exc)
 
     def stop(self, client: Client | None) -> None:
-        if not self.state.stop(STOP_REASON):
-            _notify(client, "Stop", "No session is running.", "gray")
+        try:
+            if not self.state.stop(STOP_REASON, _id(client)):
+                _notify(client, "Stop", "No session is running.", "gray")
+        except SessionStateError as exc:
+            self._refused(client, "Stop refused", exc)
 
     def emergency_stop(self, client: Client | None) -> None:
-        """Always accepted; with nothing running there is nothing to stop."""
-        if not self.state.emergency_stop(ESTOP_REASON):
-            _notify(client, "Emergency stop", "No session is running: nothing is moving.",
-                    "gray")
+        """Always accepted, from every tab; it latches until acknowledged."""
+        self.state.emergency_stop(_id(client), ESTOP_REASON)
+        self.tick()  # every screen shows it now, not at the next tick
+
+    def acknowledge(self, client: Client | None) -> bool:
+        try:
+            self.state.acknowledge(_id(client))
+        except SessionStateError as exc:
+            self._refused(client, "Not acknowledged", exc)
+            return False
+        return True
 
     def load_choice(self, client: Client | None, label: str) -> bool:
         """Load an entry of the session dropdown."""
         try:
-            self.state.load_choice(label)
+            self.state.load_choice(label, by=_id(client))
         except (InvalidInputError, SessionStateError) as exc:
             self.state.refresh_form()  # put the dropdown back
-            _notify(client, "Not loaded", str(exc), "red")
+            self._refused(client, "Not loaded", exc)
             return False
         return True
 
     def upload(self, client: Client | None, file: viser.UploadedFile) -> bool:
-        """Load an uploaded session file; an invalid one changes nothing."""
+        """Load an uploaded session file; an invalid one changes nothing and every
+        problem is listed (a dialog on the tab that uploaded it)."""
         try:
-            session = self.state.load_upload(file.name, file.content)
-        except (InvalidInputError, SessionStateError) as exc:
-            _notify(client, "Upload rejected", str(exc), "red")
+            session = self.state.load_upload(file.name, file.content, by=_id(client))
+        except InvalidInputError as exc:
+            self._show_problems(client, f"{file.name[:80]} was not loaded", exc)
+            return False
+        except SessionStateError as exc:
+            self._refused(client, "Upload refused", exc)
             return False
         _notify(client, "Session loaded", f"{file.name[:80]}: {session.summary()}", "green")
         return True
+
+    def _show_problems(self, client: Client | None, title: str,
+                       exc: InvalidInputError) -> None:
+        gui = getattr(client, "gui", None)
+        if gui is None:
+            _notify(client, title, "; ".join(exc.lines()), "red")
+            return
+        count = len(exc.problems)
+        with gui.add_modal(title) as modal:
+            gui.add_markdown(f"{count} problem{'s' if count > 1 else ''} — nothing was "
+                             "changed:")
+            gui.add_markdown(text.upload_problems(exc.problems))
+            close = gui.add_button("Close")
+
+        @close.on_click
+        def _(event: viser.GuiEvent) -> None:
+            modal.close()
 
     def download(self, client: Client | None) -> None:
         """Send the edited session, validated, as a JSON file."""
         try:
             name, content = self.state.export()
         except InvalidInputError as exc:
-            _notify(client, "Cannot download", str(exc), "red")
+            self._show_problems(client, "Cannot download: the session has problems", exc)
             return
         if client is not None:
             client.send_file_download(name, content, save_immediately=True)
@@ -315,16 +328,17 @@ class Dashboard:
     def save_as(self, client: Client | None, name: str,
                 overwrite: bool = False) -> pathlib.Path | None:
         """Save into the sessions folder under the sanitized ``name``; an existing file is
-        only replaced after a confirmation (a dialog on the browser that asked)."""
-        try:
-            if not overwrite and self.state.exists(name):
-                raise FileExistsError(name)
-            path = self.state.save_as(name, overwrite=overwrite)
+        only replaced after a confirmation (a dialog on the tab that asked)."""
+        try:  # who may save is checked before whether the file exists
+            path = self.state.save_as(name, overwrite=overwrite, by=_id(client))
         except FileExistsError:
             self._confirm_overwrite(client, name)
             return None
         except InvalidInputError as exc:
-            _notify(client, "Not saved", str(exc), "red")
+            self._show_problems(client, "Not saved: the session has problems", exc)
+            return None
+        except SessionStateError as exc:
+            self._refused(client, "Not saved", exc)
             return None
         note = "" if path.stem == name else f" (the name {name!r} was made safe)"
         _notify(client, "Saved", f"{path.name} in the sessions folder{note}", "green")
@@ -353,19 +367,19 @@ class Dashboard:
 
     def reset_gains(self, client: Client | None, controller: str) -> None:
         try:
-            self.state.reset_gains(controller)
+            self.state.reset_gains(controller, by=_id(client))
         except (InvalidInputError, SessionStateError) as exc:
-            _notify(client, "Gains not reset", str(exc), "red")
+            self._refused(client, "Gains not reset", exc)
 
     def refresh_runs(self, client: Client | None = None) -> None:
         self._runs_dirty = True
 
     def download_run(self, client: Client | None, run: str, filename: str) -> bool:
-        """Send one file of a listed run folder."""
+        """Send one file of a listed run folder (any tab may)."""
         try:
             content = self.state.run_file(run, filename)
         except InvalidInputError as exc:
-            _notify(client, "Cannot download", str(exc), "red")
+            self._refused(client, "Cannot download", exc)
             return False
         if client is not None:
             client.send_file_download(f"{run}-{filename}", content, save_immediately=True)
@@ -376,7 +390,7 @@ class Dashboard:
         try:
             name, content = self.state.run_report(run)
         except (InvalidInputError, SessionStateError, RecordingError) as exc:
-            _notify(client, "No report", str(exc), "red")
+            self._refused(client, "No report", exc)
             return False
         if client is not None:
             client.send_file_download(name, content, save_immediately=True)
@@ -399,158 +413,107 @@ class Dashboard:
             self._stop.wait(delay)
 
     def tick(self) -> None:
-        """Bring every browser up to date with the state and the running session."""
+        """Supervise, then bring every tab and the 3D view up to date."""
+        with self._tick_lock:
+            self.state.supervise()
+            frame = self._make_frame()
+            self._frame = frame
+            self._show_arm(frame)
+            with self._views_lock:
+                views = list(self.views.values())
+            for view in views:
+                try:
+                    view.show(frame)
+                except Exception:  # a tab that just left, say: the others go on
+                    _log.exception("updating screen %d failed", view.id)
+
+    def _make_frame(self, runs: bool = False) -> Frame:
         state = self.state
         runner = state.runner
-        snapshot = runner.snapshot(WINDOW_S) if runner is not None else None
+        shown = runner is not None and state.shows_run
+        snapshot = runner.snapshot(WINDOW_S) if shown else None
         validation = state.validate()
         locked = state.locked
-        if not locked and validation.session is not None:
-            # Outside the atomic block: building a new subject's arm takes a while.
-            self.arm_view.build(validation.session.subject)
-            self._start_posture = np.radians(
-                validation.session.protocol.start_posture_deg.array_deg()
-            )
-        runs = self._read_runs(snapshot)
-        with self.server.atomic():
-            self._show_session_files()  # first: a saved file must be an option to be shown
-            if state.form_revision != self._form_revision:
-                self._form_revision = state.form_revision
-                self._push_form()
-            if state.edit_revision != self._edit_revision or locked != self._locked:
-                self._edit_revision = state.edit_revision
-                self._show_form(validation, locked)
-            self._locked = locked
-            self._show_controls(validation, snapshot, locked)
-            if snapshot is None or len(snapshot.samples) == 0:
-                self.arm_view.show(self._start_posture, self._start_posture)
-            else:
-                self._show_run(snapshot)
-            if runs is not None:
-                self._show_runs(runs)
-            self._show_selected_run()
-
-    def _push_form(self) -> None:
-        values = self.state.values()
-        for key, handle in self.inputs.items():
-            handle.value = values[key]
-        choice = self.state.source
-        if choice in self.session_panel.choice.options:
-            self.session_panel.choice.value = choice
-        name = self.state.session_name
-        if name != self._shown_name:  # a new session: offer its name for Save-as
-            self._shown_name = name
-            self.session_panel.save_name.value = name
-
-    def _show_form(self, validation: Validation, locked: bool) -> None:
-        values = self.state.values()
-        for handle in self.inputs.values():
-            handle.disabled = locked
-        for joint in JOINT_NAMES:
-            moves = bool(values[f"{joint}.moves"])
-            for field in PROTOCOL_FIELDS[joint][1:]:
-                self.inputs[field.key].disabled = locked or not moves
-        self.inputs["condition.severity"].visible = values["condition.kind"] != "relaxed"
-        controller = values["controller.name"]
-        for name, folder in self.gains_panel.folders.items():
-            folder.visible = name == controller
-        for button in self.gains_panel.reset.values():
-            button.disabled = locked
-        sp = self.session_panel
-        sp.choice.disabled = locked
-        sp.upload.disabled = locked
-        sections = text.problem_sections(validation.problems, controller)
-        _set_text(sp.problems, sections["session"])
-        _set_text(self.protocol_panel.problems, sections["protocol"])
-        _set_text(self.gains_panel.problems, sections["controller"])
-        _set_text(self.protocol_panel.summary, text.protocol_summary(validation.session))
-
-    def _show_session_files(self) -> None:
-        state = self.state
-        choices = state.session_choices()
-        key = (*choices, *state.invalid_files, state.source)
-        if key == self._files_revision:
-            return
-        self._files_revision = key
-        self.session_panel.choice.options = choices
-        _set_text(self.session_panel.files_note,
-                  text.files_note(state.source, state.invalid_files))
-        self.session_panel.files_note.visible = True
-
-    def _show_controls(self, validation: Validation, snapshot: Snapshot | None,
-                       locked: bool) -> None:
-        c = self.controls
-        c.start.disabled = locked or not validation.valid
-        active = snapshot is not None and snapshot.status.active
-        c.pause.disabled = not active or (snapshot is not None
-                                          and snapshot.status == Status.STOPPING)
-        c.stop.disabled = not active
-        if not active:
-            self._pause_requested = False
-        label = "Resume" if self._pause_requested else "Pause"
-        if c.pause.label != label:
-            c.pause.label = label
-            paused = self._pause_requested
-            c.pause.icon = viser.Icon.PLAYER_PLAY if paused else viser.Icon.PLAYER_PAUSE
-        _set_text(c.status, text.status_text(snapshot, validation.valid, self._pause_requested))
-        if snapshot is None:
-            c.progress.value = 0.0
-            _set_text(c.progress_text, "")
-            return
-        c.progress.value = round(100.0 * snapshot.progress, 1)
-        _set_text(c.progress_text, text.progress_text(snapshot))
-
-    def _show_run(self, snapshot: Snapshot) -> None:
-        runner = self.state.runner
-        assert runner is not None
-        if self.state.run_revision != self._run_revision:
-            self._run_revision = self.state.run_revision
-            self.plots.clear()
-        last = snapshot.samples[-1]
-        # During a safe stop the reference is no longer followed: no ghost.
-        self.arm_view.show(LAYOUT.of(last, "q"), LAYOUT.of(last, "q_d"),
-                           ghost=LAYOUT.of(last, "mode") == 0.0)
-        self.plots.show(snapshot.samples, snapshot.sample_count, self.state.torque_limit)
-        now = time.perf_counter()
-        finished = snapshot.status.finished and runner.result is not None
-        if finished and self._finished_run != self._run_revision:
-            self._finished_run = self._run_revision
-            _set_text(self.metrics, text.final_metrics(runner.result.metrics))
-            self._runs_dirty = True
-        elif not finished and now - self._metrics_t >= METRICS_EVERY_S:
-            self._metrics_t = now
-            _set_text(self.metrics, text.live_metrics(snapshot))
-
-    # -- results ------------------------------------------------------------------------------
-
-    def _read_runs(self, snapshot: Snapshot | None) -> list[RunInfo] | None:
-        finished_now = (
-            snapshot is not None and snapshot.status.finished
-            and self._finished_run != self.state.run_revision
+        latch = state.latch
+        by_field, sections = text.field_problems(validation.problems,
+                                                 state.value("controller.name"))
+        status = snapshot.status if snapshot is not None else None
+        active = status is not None and status.active
+        finished = status is not None and status.finished and runner.result is not None
+        metrics, loop = self._metrics(snapshot, finished)
+        without = state.without_operator_s()
+        runs_list = self._read_runs(finished) if not runs else tuple(state.recent_runs())
+        return Frame(
+            snapshot=snapshot,
+            validation=validation,
+            locked=locked,
+            values=state.values(),
+            form_revision=state.form_revision,
+            edit_revision=state.edit_revision,
+            edited_by=state.edited_by,
+            shown_revision=state.shown_revision,
+            status=text.status_text(snapshot, validation.valid, state.pause_requested, latch),
+            watchdog=text.watchdog_text(without, state.operator_timeout_s()),
+            progress=0.0 if snapshot is None else round(100.0 * snapshot.progress, 1),
+            progress_text="" if snapshot is None else text.progress_text(snapshot,
+                                                                         runner.session),
+            start_allowed=not locked and validation.valid and latch is None,
+            pause_allowed=active and status != Status.STOPPING,
+            stop_allowed=active and status != Status.STOPPING,
+            pausing=state.pause_requested,
+            plots=None if snapshot is None else plot_frame(snapshot.samples,
+                                                           snapshot.sample_count,
+                                                           state.torque_limit),
+            metrics=metrics,
+            loop=loop,
+            operator=state.operator,
+            takeover=state.takeover,
+            latch=latch,
+            choices=state.session_choices(),
+            source=state.source,
+            loaded_note=text.loaded_note(state.source, state.unsaved, state.invalid_files),
+            session_name=state.session_name,
+            field_problems=by_field,
+            section_problems=sections,
+            protocol_summary=text.protocol_summary(validation.session),
+            runs=runs_list,
         )
+
+    def _metrics(self, snapshot, finished: bool) -> tuple[str, str]:
+        runner = self.state.runner
+        if snapshot is None:
+            return "No session yet.", text.loop_text(None)
+        if finished:
+            metrics = runner.result.metrics
+            return text.final_metrics(metrics), text.loop_text(snapshot, metrics)
+        now = time.perf_counter()
+        if now - self._metrics_t >= METRICS_EVERY_S:
+            self._metrics_t = now
+            self._metrics_text = text.live_metrics(snapshot)
+        return self._metrics_text, text.loop_text(snapshot)
+
+    def _read_runs(self, finished: bool) -> tuple | None:
+        finished_now = finished and self._finished_revision != self.state.run_revision
+        if finished_now:
+            self._finished_revision = self.state.run_revision
         if not (self._runs_dirty or finished_now):
             return None
         self._runs_dirty = False
-        return self.state.recent_runs()
+        return tuple(self.state.recent_runs())
 
-    def _show_runs(self, runs: list[RunInfo]) -> None:
-        self._runs = {run.label: run for run in runs}
-        options = tuple(self._runs) or (panels.NO_RUNS,)
-        newest_changed = options[0] != self.results.runs.options[0]
-        self.results.runs.options = options
-        if newest_changed:
-            self.results.runs.value = options[0]
-        for button in (*self.results.downloads.values(), self.results.report):
-            button.disabled = not self._runs
-        self._shown_run = None
-
-    def _show_selected_run(self) -> None:
-        name = self.results.runs.value
-        if name == self._shown_run:
+    def _show_arm(self, frame: Frame) -> None:
+        snapshot = frame.snapshot
+        if not frame.locked and frame.validation.session is not None:
+            session = frame.validation.session
+            self.arm_view.build(session.subject)
+            self._start_posture = np.radians(session.protocol.start_posture_deg.array_deg())
+        if snapshot is None or len(snapshot.samples) == 0:
+            self.arm_view.show(self._start_posture, self._start_posture)
             return
-        self._shown_run = name
-        run = self._runs.get(name)
-        _set_text(self.results.summary, "" if run is None else text.run_summary(run))
+        last = snapshot.samples[-1]
+        # During a safe stop the reference is no longer followed: no ghost.
+        self.arm_view.show(LAYOUT.of(last, "q"), LAYOUT.of(last, "q_d"),
+                           ghost=LAYOUT.of(last, "mode") != MODE_SAFE_STOP)
 
     # -- closing ------------------------------------------------------------------------------
 
@@ -559,20 +522,19 @@ class Dashboard:
         if self._closed:
             return
         self._closed = True
-        self.state.close(reason, SHUTDOWN_WAIT_S)
+        self.state.stop_all(reason, SHUTDOWN_WAIT_S)  # the screens show it stopping
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+        self.state.close(reason, SHUTDOWN_WAIT_S)
         self.server.stop()
 
 
 # -- helpers ---------------------------------------------------------------------------------
 
 
-def _set_text(handle: viser.GuiMarkdownHandle, text: str) -> None:
-    """Markdown is re-parsed and re-sent on every assignment: only assign changes."""
-    if handle.content != text:
-        handle.content = text
+def _id(client: Client | None) -> int | None:
+    return None if client is None else client.client_id
 
 
 def _notify(client: Client | None, title: str, body: str, color: str) -> None:

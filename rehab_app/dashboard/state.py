@@ -1,48 +1,41 @@
 """The dashboard's logic, without a GUI.
 
-:class:`DashboardState` is what every connected browser shows (one state, shared):
+:class:`DashboardState` is what every connected browser tab shows (one state, shared):
 
-- the **form**: the value of every input (see :mod:`rehab_app.dashboard.fields`) and the
-  session it was loaded from, which supplies everything the form does not edit (start
-  posture, safety limits, plant options, seed…);
-- its **validation**: the :class:`~rehab_app.protocols.Session` the form describes, or
-  the problems, each naming the field path, the value and what is allowed (the same
-  checks as a session file: ``session_from_data`` then ``check_session``);
+- the **form** (:mod:`rehab_app.dashboard.form`): every input's value, the session it
+  was loaded from, and its validation: the :class:`~rehab_app.protocols.Session` the
+  form describes, or the problems, each naming its field;
+- **who drives** (:mod:`rehab_app.dashboard.control`): one operator tab, any number of
+  viewers, requests for control, the emergency stop's latch, the watchdog;
 - the **live session**: at most one at a time, started here and never twice, in its own
-  process (:mod:`rehab_app.engine.process`); while it runs the form is locked.
+  process (:mod:`rehab_app.engine.process`); while it runs the form is locked. Every
+  command reaches its record as an event naming the screen that gave it.
 
-Every method may be called from any thread (viser runs GUI callbacks concurrently in a
-thread pool); one re-entrant lock guards the state.
+Every command takes ``by``, the client id of the tab that gave it (``None``: a caller
+that is not a browser, such as a test or a script): only the operator's are carried
+out, except the emergency stop, which every tab may press. Every method may be called
+from any thread (viser runs GUI callbacks concurrently in a thread pool); one re-entrant
+lock guards the state.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import math
 import pathlib
-import re
 import threading
+import time
 from typing import Any
 
 import numpy as np
 
-from rehab_app.controllers import CONTROLLER_NAMES, default_config
-from rehab_app.dashboard.fields import (
-    CUSTOM_SUBJECT,
-    DEFAULT_MOTION,
-    FIELDS,
-    GAIN_FIELDS,
-    PROTOCOL_FIELDS,
-    SUBJECT_PRESETS,
-    Field,
-    Kind,
-)
+from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
+from rehab_app.dashboard.fields import FIELDS
+from rehab_app.dashboard.form import Form, Validation
 from rehab_app.device import limits_of
 from rehab_app.engine.process import LiveSession, LiveSessions
 from rehab_app.engine.runner import Status
-from rehab_app.errors import InvalidInputError, Problem, SessionStateError, UnknownNameError
-from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
+from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError
+from rehab_app.exoskeleton import DEFAULT_EXOSKELETON
 from rehab_app.files import (
     MAX_JSON_BYTES,
     display_name,
@@ -51,7 +44,6 @@ from rehab_app.files import (
     read_capped,
     sanitize_name,
 )
-from rehab_app.human import CONDITION_KINDS, condition_from_kind
 from rehab_app.protocols import (
     Session,
     list_sessions,
@@ -73,20 +65,10 @@ RUN_FILES = ("samples.csv", "metrics.json", "session.json")
 MAX_DOWNLOAD_BYTES = 200_000_000
 """Largest file sent to a browser (a 10-minute session's samples are about 150 MB)."""
 
-_NUMBER_SPLIT = re.compile(r"[,;\s]+")
+STOP_REASON = "stopped from the dashboard"
+ESTOP_REASON = "emergency stop pressed on the dashboard"
+
 DEFAULT_EXOSKELETON_EFFORT = np.array([j.effort_limit_nm for j in DEFAULT_EXOSKELETON.joints])
-
-
-@dataclasses.dataclass(frozen=True)
-class Validation:
-    """The session the form describes, or why there is none."""
-
-    session: Session | None
-    problems: tuple[Problem, ...]
-
-    @property
-    def valid(self) -> bool:
-        return self.session is not None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +87,7 @@ class DashboardState:
             there and nowhere else.
         runs_dir: Folder where live sessions are recorded.
         session: The session loaded at first (the paper's experiment by default).
+        clock: Monotonic time, s (tests pass their own).
     """
 
     def __init__(
@@ -112,178 +95,118 @@ class DashboardState:
         sessions_dir: pathlib.Path | str = "sessions",
         runs_dir: pathlib.Path | str = "runs",
         session: Session | None = None,
+        clock=time.monotonic,
     ) -> None:
         self.sessions_dir = pathlib.Path(sessions_dir)
         self.runs_dir = pathlib.Path(runs_dir)
+        self.clock = clock
         self._lock = threading.RLock()
-        self._form: dict[str, Any] = {}
-        self._base: dict[str, Any] = {}
-        # Configurations kept per controller and per condition kind, so that switching
-        # away and back keeps what was loaded or edited.
-        self._controllers: dict[str, dict[str, Any]] = {
-            name: default_config(name).model_dump(mode="json") for name in CONTROLLER_NAMES
-        }
-        self._conditions: dict[str, dict[str, Any]] = {
-            kind: condition_from_kind(kind).model_dump(mode="json") for kind in CONDITION_KINDS
-        }
-        self._validation = Validation(None, ())
-        self._validated_revision = -1
+        self._form = Form(session if session is not None else paper_reproduction())
+        self.control = Control()
         self._runner: LiveSession | None = None
         self._live = LiveSessions()
         self._started_by: int | None = None
+        self._watchdog_stopped: LiveSession | None = None
+        self._pause_requested = False
         self._choices: dict[str, SessionChoice] = {}
         self.invalid_files: tuple[str, ...] = ()
-        self.form_revision = 0
-        """Bumped when the form changes other than by typing in an input (load, preset,
-        reset, refused edit): the GUI copies the form back into its inputs."""
-        self.edit_revision = 0
-        """Bumped on every change of the form."""
         self.run_revision = 0
         """Bumped when a session starts."""
+        self.shown_revision = 0
+        """Bumped when what the live view shows must be cleared: a session starts, or
+        another session is loaded."""
+        self.edited_by: int | None = None
+        """The tab that typed the last edit (the others are shown it)."""
         self.source = BUILTIN_SESSION
         """Where the loaded session came from (a dropdown entry, a file name)."""
-        self._init_form()
+        self.shows_run = False
+        """The last live session is what the screens show (it started after the last
+        load); loading another session clears it from view."""
         self.refresh_session_files()
-        self.load(session if session is not None else paper_reproduction(), BUILTIN_SESSION)
 
     # -- the form -----------------------------------------------------------------------------
 
-    def _init_form(self) -> None:
-        for joint in JOINT_NAMES:
-            self._set_motion(joint, None)
-        for controller in CONTROLLER_NAMES:
-            self._set_gains(controller)
-        self._form["condition.severity"] = 1.0
+    @property
+    def form_revision(self) -> int:
+        return self._form.form_revision
+
+    @property
+    def edit_revision(self) -> int:
+        return self._form.edit_revision
 
     def value(self, key: str) -> Any:
-        """The current value of input ``key``."""
+        """The current value of input ``key`` (numbers: the text typed)."""
         with self._lock:
-            return self._form[key]
+            return self._form.value(key)
 
     def values(self) -> dict[str, Any]:
         """A copy of every input's value, by key."""
         with self._lock:
-            return dict(self._form)
+            return self._form.values()
 
-    def set_value(self, key: str, value: Any) -> bool:
+    def set_value(self, key: str, value: Any, by: int | None = None) -> bool:
         """An input changed (a user typed). Returns whether the form changed.
 
-        Refused while a session runs (the inputs are locked; a client may still send an
-        edit): the form stays and ``form_revision`` is bumped so the GUI puts it back.
+        Refused while a session runs and from a viewer (a client may still send an
+        edit): the form stays, and ``form_revision`` is bumped so the GUI puts it back.
         """
-        field = FIELDS.get(key)
-        if field is None:
-            raise UnknownNameError("input", key, FIELDS)
-        value = _coerce(field, value)
         with self._lock:
-            if self.locked:
-                self.form_revision += 1
+            if self.locked or not self.control.is_operator(by):
+                if key not in FIELDS:
+                    raise UnknownNameError("input", key, FIELDS)
+                self._form.refresh()
                 return False
-            if _same(self._form.get(key), value):
-                return False
-            self._form[key] = value
-            self.edit_revision += 1
-            if key == "subject.preset":
-                self._apply_preset(value)
-            elif key.startswith("subject."):
-                self._match_preset()
-            return True
+            changed = self._form.set_value(key, value)
+            if changed:
+                self.edited_by = by
+            return changed
 
     def refresh_form(self) -> None:
         """Ask the GUI to copy the form into its inputs again (an input shows a value the
         state refused)."""
         with self._lock:
-            self.form_revision += 1
+            self._form.refresh()
 
-    def reset_gains(self, controller: str) -> None:
+    def reset_gains(self, controller: str, by: int | None = None) -> None:
         """Put the default gains (the paper's, for the AITSMC) back for ``controller``."""
-        if controller not in CONTROLLER_NAMES:
-            raise UnknownNameError("controller.name", controller, CONTROLLER_NAMES)
         with self._lock:
-            self._check_unlocked("reset the gains")
-            self._controllers[controller] = default_config(controller).model_dump(mode="json")
-            self._set_gains(controller)
-            self._changed()
+            self._check(by, "reset the gains")
+            self._form.reset_gains(controller)
 
-    def _apply_preset(self, name: str) -> None:
-        subject = SUBJECT_PRESETS.get(name)
-        if subject is None:
-            return  # "Custom" (or an unknown entry): keep the numbers
-        self._form["subject.height_m"] = subject.height_m
-        self._form["subject.mass_kg"] = subject.mass_kg
-        self._form["subject.sex"] = subject.sex
-        self._form["subject.anthropometry"] = subject.anthropometry
-        self.form_revision += 1
-
-    def _match_preset(self) -> None:
-        preset = CUSTOM_SUBJECT
-        for name, subject in SUBJECT_PRESETS.items():
-            if (
-                self._form.get("subject.height_m") == subject.height_m
-                and self._form.get("subject.mass_kg") == subject.mass_kg
-                and self._form.get("subject.sex") == subject.sex
-                and self._form.get("subject.anthropometry") == subject.anthropometry
-            ):
-                preset = name
-                break
-        if self._form.get("subject.preset") != preset:
-            self._form["subject.preset"] = preset
-            self.form_revision += 1
-
-    def _set_motion(self, joint: str, motion: dict[str, Any] | None) -> None:
-        """Form values of one joint's motion; ``None`` keeps the shown values (or the
-        defaults) and unticks the joint."""
-        fields = {f.key.split(".", 1)[1]: f for f in PROTOCOL_FIELDS[joint]}
-        shown = motion
-        if shown is None:
-            if f"{joint}.period_s" in self._form:
-                self._form[fields["moves"].key] = False
-                return
-            shown = DEFAULT_MOTION[joint]
-        a, b = shown["range_deg"]
-        self._form[fields["moves"].key] = motion is not None
-        self._form[fields["from_deg"].key] = float(a)
-        self._form[fields["to_deg"].key] = float(b)
-        for name in ("period_s", "repetitions", "ramp_s", "hold_s"):
-            self._form[fields[name].key] = float(shown.get(name, DEFAULT_MOTION[joint][name]))
-
-    def _set_gains(self, controller: str) -> None:
-        config = self._controllers[controller]
-        for field in GAIN_FIELDS[controller]:
-            self._form[field.key] = _to_form(field, _get_path(config, _config_path(field)))
-
-    # -- loading and saving -------------------------------------------------------------------
-
-    def load(self, session: Session, source: str) -> None:
-        """Show ``session`` in the form (refused while a session runs)."""
-        data = session_to_json_data(session)
+    def validate(self) -> Validation:
+        """The session the form describes, or its problems (cached per edit)."""
         with self._lock:
-            self._check_unlocked("load another session")
-            self._base = copy.deepcopy(data)
-            protocol = data["protocol"]
-            for joint in JOINT_NAMES:
-                self._set_motion(joint, protocol.get(joint))
-            subject = data["subject"]
-            for key in ("height_m", "mass_kg", "sex", "anthropometry"):
-                self._form[f"subject.{key}"] = _to_form(FIELDS[f"subject.{key}"], subject[key])
-            self._match_preset()
-            condition = data["condition"]
-            self._conditions[condition["kind"]] = copy.deepcopy(condition)
-            self._form["condition.kind"] = condition["kind"]
-            if "severity" in condition:
-                self._form["condition.severity"] = float(condition["severity"])
-            controller = data["controller"]
-            self._controllers[controller["name"]] = copy.deepcopy(controller)
-            self._form["controller.name"] = controller["name"]
-            self._set_gains(controller["name"])
-            self.source = source
-            self._changed()
+            return self._form.validate()
+
+    def valid_session(self) -> Session:
+        validation = self.validate()
+        if validation.session is None:
+            raise InvalidInputError(validation.problems)
+        return validation.session
+
+    @property
+    def unsaved(self) -> bool:
+        """The form differs from the session loaded (or last saved)."""
+        with self._lock:
+            return self._form.dirty
 
     @property
     def session_name(self) -> str:
         """Name of the loaded (or last saved) session."""
         with self._lock:
-            return str(self._base.get("name", "session"))
+            return self._form.session_name
+
+    # -- loading and saving -------------------------------------------------------------------
+
+    def load(self, session: Session, source: str, by: int | None = None) -> None:
+        """Show ``session`` in the form (refused while a session runs); what the last
+        session showed is cleared."""
+        with self._lock:
+            self._check(by, "load another session")
+            self._form.load(session)
+            self.source = source
+            self.shows_run = False
+            self.shown_revision += 1
 
     def session_choices(self) -> tuple[str, ...]:
         """Labels of the session dropdown: the built-in default, then valid files."""
@@ -304,22 +227,23 @@ class DashboardState:
             self._choices = choices
             self.invalid_files = tuple(invalid)
 
-    def load_choice(self, label: str) -> Session:
+    def load_choice(self, label: str, by: int | None = None) -> Session:
         """Load a dropdown entry (the file is read and validated again)."""
         with self._lock:
+            self._check(by, "load another session")
             choice = self._choices.get(label)
         if choice is None:
             raise UnknownNameError("session", label, self.session_choices())
         session = paper_reproduction() if choice.path is None else load_session(choice.path)
-        self.load(session, label)
+        self.load(session, label, by)
         return session
 
-    def load_upload(self, filename: str, content: bytes) -> Session:
-        """Load an uploaded session file; an invalid one raises and changes nothing.
-
-        The size is checked before anything is parsed.
-        """
-        source = filename[:80] or "upload"
+    def load_upload(self, filename: str, content: bytes, by: int | None = None) -> Session:
+        """Load an uploaded session file; an invalid one raises (with every problem) and
+        changes nothing. The size is checked before anything is parsed."""
+        with self._lock:
+            self._check(by, "load another session")
+        source = display_name(filename[:80]) or "upload"
         if len(content) > MAX_JSON_BYTES:
             raise InvalidInputError.single(
                 "(file)", f"{len(content)} bytes",
@@ -327,7 +251,7 @@ class DashboardState:
                 source=source,
             )
         session = session_from_data(parse_json(content, source=source), source=source)
-        self.load(session, f"upload {source}")
+        self.load(session, f"upload {source}", by)
         return session
 
     def export(self) -> tuple[str, bytes]:
@@ -335,18 +259,20 @@ class DashboardState:
         session = self.valid_session()
         return f"{session.name}.json", dumps_json(session_to_json_data(session)).encode()
 
-    def save_as(self, name: str, overwrite: bool = False) -> pathlib.Path:
+    def save_as(self, name: str, overwrite: bool = False, by: int | None = None) -> pathlib.Path:
         """Write the session as ``sessions_dir/<sanitized name>.json`` (atomically).
 
         Raises :class:`FileExistsError` if that file exists and ``overwrite`` is false.
         """
-        session = self.valid_session()
+        with self._lock:  # what is written is what is marked saved, edits or not
+            self._check(by, "save the session")
+            session = self.valid_session()
+            data, _ = self._form.session_data()
         safe = sanitize_name(name)
         path = save_session(session, self.sessions_dir, name=safe, overwrite=overwrite)
         with self._lock:
-            self._base["name"] = safe
+            self._form.mark_saved(safe, data)
             self.source = safe
-            self._changed()
         self.refresh_session_files()
         return path
 
@@ -357,63 +283,54 @@ class DashboardState:
     def exists(self, name: str) -> bool:
         return (self.sessions_dir / f"{sanitize_name(name)}.json").exists()
 
-    # -- validation ---------------------------------------------------------------------------
+    # -- who drives ---------------------------------------------------------------------------
 
-    def validate(self) -> Validation:
-        """The session the form describes, or its problems (cached per edit)."""
+    @property
+    def operator(self) -> int | None:
+        """The client id of the operator tab, if one is connected."""
+        return self.control.operator
+
+    @property
+    def takeover(self) -> Takeover | None:
+        """A viewer's request for control awaiting the operator's answer."""
+        return self.control.takeover
+
+    @property
+    def latch(self) -> Latch | None:
+        """The emergency stop's latch, while it is not acknowledged."""
+        return self.control.latch
+
+    def connect(self, client: int) -> None:
+        """A tab connected (it operates if nobody does)."""
         with self._lock:
-            if self._validated_revision == self.edit_revision:
-                return self._validation
-            data, problems = self._session_data()
-            session = None
-            try:
-                session = session_from_data(data)
-            except InvalidInputError as exc:
-                problems.extend(exc.problems)
-            self._validation = Validation(None if problems else session, tuple(problems))
-            self._validated_revision = self.edit_revision
-            return self._validation
+            if self.control.connect(client, self.clock()):
+                self._note("control", f"{client_name(client)} operates", by=client)
 
-    def valid_session(self) -> Session:
-        validation = self.validate()
-        if validation.session is None:
-            raise InvalidInputError(validation.problems)
-        return validation.session
+    def disconnect(self, client: int) -> None:
+        with self._lock:
+            was = self.control.operator == client
+            self.control.disconnect(client, self.clock())
+            if was:
+                self._note("control", f"{client_name(client)} (the operator) disconnected",
+                           by=client)
 
-    def _session_data(self) -> tuple[dict[str, Any], list[Problem]]:
-        """The session's JSON data from the form, and the inputs that are not even numbers."""
-        form = self._form
-        problems: list[Problem] = []
-        data = copy.deepcopy(self._base)
-        protocol = data.setdefault("protocol", {})
-        for joint in JOINT_NAMES:
-            if form[f"{joint}.moves"]:
-                protocol[joint] = {
-                    "range_deg": [form[f"{joint}.from_deg"], form[f"{joint}.to_deg"]],
-                    "period_s": form[f"{joint}.period_s"],
-                    "repetitions": _json(FIELDS[f"{joint}.repetitions"],
-                                         form[f"{joint}.repetitions"], problems),
-                    "ramp_s": form[f"{joint}.ramp_s"],
-                    "hold_s": form[f"{joint}.hold_s"],
-                }
-            else:
-                protocol.pop(joint, None)
-        subject = data.setdefault("subject", {})
-        for key in ("height_m", "mass_kg", "sex", "anthropometry"):
-            subject[key] = form[f"subject.{key}"]
-        kind = form["condition.kind"]
-        condition = copy.deepcopy(self._conditions.get(kind, {"kind": kind}))
-        if kind != "relaxed":
-            condition["severity"] = form["condition.severity"]
-        data["condition"] = condition
-        name = form["controller.name"]
-        controller = copy.deepcopy(self._controllers.get(name, {"name": name}))
-        for field in GAIN_FIELDS.get(name, ()):
-            value = _json(field, form[field.key], problems)
-            if value is not _INVALID:
-                _set_path(controller, _config_path(field), value)
-        data["controller"] = controller
-        return data, problems
+    def take_control(self, client: int) -> bool:
+        """``client`` takes control: at once if nobody operates (``True``), else the
+        operator is asked (``False``)."""
+        with self._lock:
+            before = self.control.operator
+            granted = self.control.take_control(client, self.clock())
+            if granted and before != client:
+                self._note("control", f"{client_name(client)} took control", by=client)
+            return granted
+
+    def answer_takeover(self, by: int, hand_over: bool, asked: int | None = None) -> None:
+        """The operator's answer to a request for control (by ``asked``, if given)."""
+        with self._lock:
+            new = self.control.answer(by, hand_over, asked)
+            if new is not None:
+                self._note("control", f"{client_name(by)} handed control to {client_name(new)}",
+                           by=by)
 
     # -- the live session ---------------------------------------------------------------------
 
@@ -430,59 +347,126 @@ class DashboardState:
 
     @property
     def started_by(self) -> int | None:
-        """Client id of the browser that started the current session."""
+        """Client id of the tab that started the current session."""
         return self._started_by
 
-    def start(self, client_id: int | None = None) -> LiveSession:
+    @property
+    def pause_requested(self) -> bool:
+        """Pause was pressed and Resume not yet."""
+        return self._pause_requested and self.locked
+
+    def start(self, by: int | None = None) -> LiveSession:
         """Start the session the form describes, live (paced to the wall clock).
 
-        Raises :class:`SessionStateError` if one is already running (from any browser)
-        and :class:`InvalidInputError` if the form is not valid.
+        Raises :class:`SessionStateError` if one is already running (from any tab), the
+        emergency stop is latched or ``by`` does not operate, and
+        :class:`InvalidInputError` if the form is not valid.
         """
         with self._lock:
             if self.locked:
-                by = self._started_by
-                who = "" if by is None else f" (started from browser {by})"
                 raise SessionStateError(
-                    f"a session is already running{who}: stop it before starting another"
-                )
+                    f"a session is already running (started from "
+                    f"{client_name(self._started_by)}): stop it before starting another")
+            self._check(by, "start a session")
+            self.control.check_can_start()
             session = self.valid_session()
             runner = self._live.start(session, self.runs_dir)
             self._runner = runner
-            self._started_by = client_id
+            if self.control.operator is None:  # started by a program: watched from now
+                self.control.operator_left_at = self.clock()
+            self._started_by = by
+            self._pause_requested = False
             self.run_revision += 1
+            self.shown_revision += 1
+            self.shows_run = True
+            self._note("start", f"started from {client_name(by)}", by=by)
             return runner
 
-    def pause(self) -> bool:
+    def pause(self, by: int | None = None) -> bool:
         """Pause the running session; ``False`` if none is running."""
-        runner = self._runner
-        if runner is None or runner.status != Status.RUNNING:
-            return False
-        runner.pause()
-        return True
+        with self._lock:
+            self._check(by, "pause")
+            runner = self._runner
+            if runner is None or runner.status != Status.RUNNING:
+                return False
+            runner.pause(source=_source(by))
+            self._pause_requested = True
+            return True
 
-    def resume(self) -> bool:
-        runner = self._runner
-        if runner is None or runner.status not in (Status.PAUSED, Status.RUNNING):
-            return False
-        runner.resume()
-        return True
+    def resume(self, by: int | None = None) -> bool:
+        with self._lock:
+            self._check(by, "resume")
+            runner = self._runner
+            if runner is None or runner.status not in (Status.PAUSED, Status.RUNNING):
+                return False
+            runner.resume(source=_source(by))
+            self._pause_requested = False
+            return True
 
-    def stop(self, reason: str = "stopped from the dashboard") -> bool:
+    def stop(self, reason: str = STOP_REASON, by: int | None = None) -> bool:
         """Stop the session through the supervisor's safe stop."""
-        runner = self._runner
-        if runner is None or runner.status.finished:
-            return False
-        runner.stop(reason)
-        return True
+        with self._lock:
+            self._check(by, "stop")
+            runner = self._runner
+            if runner is None or runner.status.finished:
+                return False
+            runner.stop(reason, source=_source(by))
+            return True
 
-    def emergency_stop(self, reason: str = "emergency stop pressed on the dashboard") -> bool:
-        """Safe stop at once (shortest deceleration); the reason goes into the record."""
+    def emergency_stop(self, by: int | None = None, reason: str = ESTOP_REASON) -> bool:
+        """Latch the emergency stop and, if a session runs, stop it at once (shortest
+        deceleration); every tab may. Returns whether a session was stopped."""
+        with self._lock:
+            self.control.press_emergency_stop(by, self.clock())
+            runner = self._runner
+            if runner is None or runner.status.finished:
+                return False
+            runner.emergency_stop(f"{reason} ({client_name(by)})", source=_source(by))
+            return True
+
+    def acknowledge(self, by: int | None = None) -> None:
+        """Clear the emergency stop's latch (the operator, once the arm is at rest)."""
+        with self._lock:
+            self.control.acknowledge(by, arm_at_rest=not self.locked)
+
+    def operator_timeout_s(self) -> float:
+        """How long a live session may run with no operator tab (the session's safety
+        settings, within the device's)."""
         runner = self._runner
-        if runner is None or runner.status.finished:
-            return False
-        runner.emergency_stop(reason)
-        return True
+        session = runner.session if runner is not None else self.validate().session
+        limits = limits_of(session or paper_reproduction())
+        return float(limits.operator_timeout_s)
+
+    def supervise(self) -> str | None:
+        """Called often (the UI tick): grant requests for control left unanswered, and
+        stop a session that has had no operator tab for too long. Returns the reason
+        if it stopped one."""
+        with self._lock:
+            now = self.clock()
+            new = self.control.expire(now)
+            if new is not None:
+                self._note("control",
+                           f"{client_name(new)} took control (the operator did not answer)",
+                           by=new)
+            if not self.locked:
+                return None
+            timeout = self.operator_timeout_s()
+            if not self.control.watchdog_expired(now, timeout):
+                return None
+            runner = self._runner
+            if runner is None or runner is self._watchdog_stopped:
+                return None
+            reason = f"no operator screen connected for {timeout:g} s"
+            runner.stop(reason, source="watchdog")
+            self._watchdog_stopped = runner  # once: the stop is under way
+            return reason
+
+    def without_operator_s(self) -> float | None:
+        """How long a running session has had no operator tab, or ``None``."""
+        with self._lock:
+            if not self.locked:
+                return None
+            return self.control.without_operator_s(self.clock())
 
     @property
     def torque_limit(self) -> np.ndarray:
@@ -495,13 +479,29 @@ class DashboardState:
         """Start the next live session's process now, so that Start does not wait for it."""
         self._live.warm()
 
-    def close(self, reason: str, wait_s: float) -> None:
-        """Stop the live session (its record is finished) and the warm process."""
+    def stop_all(self, reason: str, wait_s: float) -> None:
+        """Stop the live session, if one runs, and wait for its record to be finished."""
         runner = self._runner
         if runner is not None and not runner.status.finished:
             runner.stop(reason, source="dashboard")
             runner.wait(timeout=wait_s)
+
+    def close(self, reason: str, wait_s: float) -> None:
+        """Stop the live session (its record is finished) and the warm process."""
+        self.stop_all(reason, wait_s)
         self._live.close()
+
+    def _check(self, by: int | None, what: str) -> None:
+        if self.locked and what in ("load another session", "reset the gains",
+                                    "save the session"):
+            raise SessionStateError(f"cannot {what} while a session is running")
+        self.control.check(by, what)
+
+    def _note(self, kind: str, detail: str, by: int | None) -> None:
+        """Who started the session, and changes of control, into its record."""
+        runner = self._runner
+        if runner is not None and not runner.status.finished:
+            runner.note(kind, detail, source=_source(by))
 
     # -- results ------------------------------------------------------------------------------
 
@@ -556,103 +556,18 @@ class DashboardState:
         return f"{sanitize_name(run_name, 'run')}-report.html", \
             self_contained_html(path).encode("utf-8")
 
-    # -- helpers ------------------------------------------------------------------------------
-
-    def _changed(self) -> None:
-        self.edit_revision += 1
-        self.form_revision += 1
-
-    def _check_unlocked(self, what: str) -> None:
-        if self.locked:
-            raise SessionStateError(f"cannot {what} while a session is running")
 
 
-_INVALID = object()
-
-
-def _config_path(field: Field) -> str:
-    return field.path.removeprefix("controller.")
-
-
-def _coerce(field: Field, value: Any) -> Any:
-    """A GUI value in the form's type (anything else is kept for validation to reject)."""
-    if field.kind in (Kind.NUMBER, Kind.INTEGER):
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-    elif field.kind is Kind.PER_JOINT:
-        if isinstance(value, list | tuple) and len(value) == len(JOINT_NAMES):
-            try:
-                return tuple(float(v) for v in value)
-            except (TypeError, ValueError):
-                pass
-    elif field.kind is Kind.FLAG:
-        return bool(value)
-    elif field.kind in (Kind.NUMBERS, Kind.CHOICE):
-        return str(value)
-    return value
-
-
-def _same(a: Any, b: Any) -> bool:
-    return type(a) is type(b) and a == b
-
-
-def _to_form(field: Field, value: Any) -> Any:
-    """A session value shown in an input."""
-    if field.kind in (Kind.NUMBER, Kind.INTEGER):
-        return float(value)
-    if field.kind is Kind.PER_JOINT:
-        if isinstance(value, list | tuple):
-            return tuple(float(v) for v in value)
-        return (float(value),) * len(JOINT_NAMES)
-    if field.kind is Kind.NUMBERS:
-        values = value if isinstance(value, list | tuple) else [value]
-        return ", ".join(f"{float(v):g}" for v in values)
-    return value
-
-
-def _json(field: Field, value: Any, problems: list[Problem]) -> Any:
-    """A form value as session JSON; text that is not numbers becomes a problem."""
-    if field.kind is Kind.INTEGER:
-        if isinstance(value, float) and math.isfinite(value) and value.is_integer():
-            return int(value)
-        return value
-    if field.kind is Kind.PER_JOINT:
-        if isinstance(value, tuple) and len(set(value)) == 1:
-            return value[0]
-        return list(value) if isinstance(value, tuple) else value
-    if field.kind is Kind.NUMBERS:
-        tokens = [t for t in _NUMBER_SPLIT.split(str(value).strip()) if t]
-        try:
-            numbers = [float(t) for t in tokens]
-        except ValueError:
-            numbers = []
-        if not numbers:
-            problems.append(
-                Problem(field.path, value, "must be numbers separated by commas")
-            )
-            return _INVALID
-        return numbers[0] if len(numbers) == 1 else numbers
-    return value
-
-
-def _get_path(data: dict[str, Any], path: str) -> Any:
-    node: Any = data
-    for part in path.split("."):
-        node = node[part]
-    return node
-
-
-def _set_path(data: dict[str, Any], path: str, value: Any) -> None:
-    parts = path.split(".")
-    node = data
-    for part in parts[:-1]:
-        node = node.setdefault(part, {})
-    node[parts[-1]] = value
+def _source(by: int | None) -> str:
+    """Who gave a command, as the record says it."""
+    return "dashboard" if by is None else client_name(by)
 
 
 __all__ = [
     "BUILTIN_SESSION",
+    "ESTOP_REASON",
     "RUN_FILES",
+    "STOP_REASON",
     "DashboardState",
     "SessionChoice",
     "Validation",

@@ -1,27 +1,31 @@
 """What the panels say: status, progress, problems, metrics and run summaries as markdown.
 
-viser renders markdown with raw HTML, so every piece of text that comes from a user or a
-file (names, values, reasons) goes through :func:`escape`. Angles are in degrees,
-torques in N·m, times in s.
+The words are for a therapist (:mod:`rehab_app.dashboard.messages`); the technical
+detail stays one click away (an HTML disclosure, or a tooltip). viser renders markdown
+with raw HTML, so every piece of text that comes from a user or a file (names, values,
+reasons) goes through :func:`escape`. Angles are in degrees, torques in N·m, times in s.
 """
 
 from __future__ import annotations
 
 import html
+import math
 from typing import Any
 
 import numpy as np
 
-from rehab_app.dashboard.fields import describe, field_for_problem
+from rehab_app.dashboard.control import Latch, Takeover, client_name
+from rehab_app.dashboard.fields import field_for_problem
+from rehab_app.dashboard.messages import clinical_reason, plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.protocols import Session
+from rehab_app.protocols import Protocol, Session
 from rehab_app.recording import RunInfo
 
-RED = "#e03131"
-ORANGE = "#e8590c"
-GREEN = "#2f9e44"
+RED = "#c92a2a"
+ORANGE = "#d9480f"
+GREEN = "#2b8a3e"
 
 STATUS_COLORS = {
     Status.COMPLETED: GREEN,
@@ -31,7 +35,8 @@ STATUS_COLORS = {
 }
 
 SECTIONS = ("session", "protocol", "controller")
-"""Folders that show problems: the protocol's, the gains' (``controller``), the rest."""
+"""Folders that show problems not shown at an input: the protocol's, the gains'
+(``controller``), the rest."""
 
 
 def escape(text: Any) -> str:
@@ -43,6 +48,12 @@ def colored(text: str, color: str) -> str:
     return f'<span style="color:{color}">{text}</span>'
 
 
+def details(summary: str, body: str) -> str:
+    """A disclosure: ``summary`` shown, ``body`` (already escaped) on a click."""
+    return (f"<details><summary>{summary}</summary>"
+            f'<div style="font-size:0.85em">{body}</div></details>')
+
+
 def number(value: Any, digits: int = 2) -> str:
     if value is None or (isinstance(value, float) and not np.isfinite(value)):
         return "–"
@@ -52,9 +63,11 @@ def number(value: Any, digits: int = 2) -> str:
 # -- problems --------------------------------------------------------------------------------
 
 
-def problem_sections(problems: tuple[Problem, ...], controller: str) -> dict[str, str]:
-    """The problems as red lines under the folder that holds each one's input, each
-    naming the input, the field path, the value and what is allowed."""
+def field_problems(problems: tuple[Problem, ...],
+                   controller: str) -> tuple[dict[str, tuple[str, str]], dict[str, str]]:
+    """The problems, sorted: ``(by input key: (plain words, technical line)``, ``by
+    section: markdown`` for those that belong to no input)."""
+    by_field: dict[str, tuple[str, str]] = {}
     lines: dict[str, list[str]] = {section: [] for section in SECTIONS}
     paths = [p.field for p in problems]
     for problem in problems:
@@ -63,42 +76,123 @@ def problem_sections(problems: tuple[Problem, ...], controller: str) -> dict[str
             other.startswith(problem.field + "[") for other in paths
         ):
             continue
+        field = field_for_problem(problem.field, controller)
+        plain = plain_problem(problem, field)
+        if field is not None:
+            if field.key not in by_field:
+                by_field[field.key] = (plain, str(problem))
+            continue
         root = problem.field.split(".")[0].split("[")[0]
         section = root if root in SECTIONS else "session"
-        field = field_for_problem(problem.field, controller)
-        label = describe(field) if field is not None else problem.field or "file"
-        lines[section].append(f"⚠ **{escape(label)}**: {escape(problem)}")
-    return {
+        lines[section].append(f'<span title="{escape(problem)}">⚠ {escape(plain)}</span>')
+    sections = {
         section: colored("  \n".join(found), RED) if found else ""
         for section, found in lines.items()
     }
+    return by_field, sections
+
+
+def upload_problems(problems: tuple[Problem, ...]) -> str:
+    """Every problem of a refused file, one per line, in plain words."""
+    lines = []
+    for problem in problems:
+        field = field_for_problem(problem.field, "")
+        lines.append(f"- {escape(plain_problem(problem, field))}  \n"
+                     f'  <span style="font-size:0.8em;color:#868e96">'
+                     f"{escape(problem)}</span>")
+    return "\n".join(lines)
 
 
 # -- status and progress ---------------------------------------------------------------------
 
 
-def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False) -> str:
-    """The status line: ready / not ready before a run; then the run's status, its
-    reason and, once finished, its run folder."""
+def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
+                latch: Latch | None = None) -> str:
+    """The status: ready / not ready before a run; then the run's state; at its end a
+    clinical headline with the technical reason behind a disclosure. A latched
+    emergency stop comes first, whatever else is true."""
+    lines = []
+    if latch is not None:
+        lines.append(colored(f"**Emergency stop** (pressed on {escape(client_name(latch.by))}):"
+                             " the arm is stopped and held. Acknowledge to continue.", RED))
     if snapshot is None:
-        if valid:
-            return "**Status: ready**"
-        return colored("**Status: not ready**: fix the fields marked below", RED)
+        if latch is None:
+            lines.append("**Ready**" if valid else
+                         colored("**Not ready**: fix the fields marked in red", RED))
+        return "  \n".join(lines)
     status = snapshot.status
-    label = "pausing" if status == Status.RUNNING and pausing else status.value
-    text = f"**Status: {label}**"
-    if snapshot.reason:
-        text += f" — {escape(snapshot.reason)}"
-    if status.finished and snapshot.run_dir is not None:
-        text += f"  \nRecorded in `{escape(snapshot.run_dir.name)}`"
-    color = STATUS_COLORS.get(status)
-    return colored(text, color) if color else text
+    if not status.finished:
+        if status == Status.STOPPING:
+            lines.append(colored("**Stopping safely…**", ORANGE))
+        elif status == Status.PAUSED:
+            lines.append("**Paused**: the arm is held")
+        elif pausing:
+            lines.append("**Pausing…**")
+        else:
+            lines.append("**Running**")
+        return "  \n".join(lines)
+    headline, detail = clinical_reason(snapshot.reason, status.value)
+    if latch is None or "emergency stop" not in (snapshot.reason or "").lower():
+        color = STATUS_COLORS.get(status)
+        text = f"**{escape(headline)}**"
+        lines.append(colored(text, color) if color else text)
+    technical = []
+    if detail:
+        technical.append(escape(detail))
+    if snapshot.run_dir is not None:
+        technical.append(f"Recorded in <code>{escape(snapshot.run_dir.name)}</code>")
+    if technical:
+        lines.append(details("Details", "<br>".join(technical)))
+    return "  \n".join(lines)
 
 
-def progress_text(snapshot: Snapshot) -> str:
-    k, n = snapshot.repetition
-    return (f"Repetition {k}/{n} · {snapshot.protocol_t_s:.1f} s / "
-            f"{snapshot.duration_s:.1f} s")
+def watchdog_text(without_operator_s: float | None, timeout_s: float) -> str:
+    """The warning while a running session has no operator screen."""
+    if without_operator_s is None:
+        return ""
+    left = max(0.0, timeout_s - without_operator_s)
+    return colored(f"**No operator screen**: the session stops in {math.ceil(left):d} s "
+                   "unless a screen takes control", RED)
+
+
+def repetitions(protocol: Protocol, t_s: float) -> dict[str, tuple[int, int]]:
+    """Per moving joint: the repetition under way at protocol time ``t_s`` and how many."""
+    done = {}
+    for joint in JOINT_NAMES:
+        motion = getattr(protocol, joint)
+        if motion is None:
+            continue
+        k = min(int(max(t_s, 0.0) // motion.cycle_s) + 1, motion.repetitions)
+        done[joint] = (k, motion.repetitions)
+    return done
+
+
+def progress_text(snapshot: Snapshot, session: Session) -> str:
+    """Each joint's repetition, and the time left."""
+    parts = [f"{joint.capitalize()} {k}/{n}"
+             for joint, (k, n) in repetitions(session.protocol, snapshot.protocol_t_s).items()]
+    left = max(0.0, snapshot.duration_s - snapshot.protocol_t_s)
+    if snapshot.status.finished:
+        parts.append(f"{snapshot.protocol_t_s:.0f} s of {snapshot.duration_s:.0f} s")
+    else:
+        parts.append(f"{left:.0f} s left")
+    return " · ".join(parts)
+
+
+def role_text(client: int, operator: int | None, takeover: Takeover | None) -> str:
+    """Who operates, as this screen sees it."""
+    if operator == client:
+        text = "You operate this session from this screen."
+        if takeover is not None:
+            text += colored(f" {escape(client_name(takeover.by))} asks to take control.",
+                            ORANGE)
+        return text
+    if operator is None:
+        return colored("Nobody operates: take control to run a session.", ORANGE)
+    text = f"Viewing: {escape(client_name(operator))} operates."
+    if takeover is not None and takeover.by == client:
+        text += " Waiting for its answer…"
+    return text
 
 
 def protocol_summary(session: Session | None) -> str:
@@ -107,8 +201,12 @@ def protocol_summary(session: Session | None) -> str:
     return f"Duration {session.run_duration_s:g} s: {escape(session.protocol.summary())}"
 
 
-def files_note(source: str, invalid_files: tuple[str, ...]) -> str:
-    lines = [f"Loaded: {escape(source)}"]
+def loaded_note(source: str, unsaved: bool, invalid_files: tuple[str, ...]) -> str:
+    """What is loaded, whether it has been changed since, and the files not offered."""
+    text = f"Loaded: **{escape(source)}**"
+    if unsaved:
+        text += " " + colored("● unsaved changes", ORANGE)
+    lines = [text]
     if invalid_files:
         lines.append(colored(
             "Invalid files in the sessions folder (not offered): "
@@ -129,58 +227,78 @@ def joint_table(metrics: dict[str, Any]) -> list[str]:
     return [
         "| | " + " | ".join(JOINT_NAMES) + " |",
         "|:--|" + "--:|" * len(JOINT_NAMES),
-        _row("RMSE (deg)", metrics.get("rmse_deg")),
-        _row("max &#124;e&#124; (deg)", metrics.get("max_abs_error_deg")),
-        _row("peak &#124;u&#124; (N·m)", metrics.get("peak_torque_nm")),
+        _row("RMSE (°)", metrics.get("rmse_deg")),
+        _row("largest error (°)", metrics.get("max_abs_error_deg")),
+        _row("peak torque (N·m)", metrics.get("peak_torque_nm")),
     ]
 
 
+def paused_line(metrics: dict[str, Any]) -> str:
+    paused = metrics.get("paused_s")
+    if not paused:
+        return ""
+    return (f"Paused {paused:.1f} s in all (tracking is measured while the arm moves "
+            "only).")
+
+
 def live_metrics(snapshot: Snapshot) -> str:
-    """Metrics so far and the loop's health: simulated-time lag behind the wall clock
-    and steps per second."""
-    lines = [*joint_table(snapshot.metrics), ""]
-    lines.append(
-        f"Loop: {snapshot.t_s:.1f} s simulated, lag behind wall clock "
-        f"{1000.0 * snapshot.lag_s:.1f} ms, {snapshot.steps_per_s:.0f} steps/s"
-    )
-    if snapshot.warnings:
-        t, message = snapshot.warnings[-1]
-        lines.append(f"  \n{len(snapshot.warnings)} warning(s); last at {t:.1f} s: "
-                     f"{escape(message)}")
+    """Metrics so far."""
+    lines = [*joint_table(snapshot.metrics)]
+    paused = paused_line(snapshot.metrics)
+    if paused:
+        lines += ["", paused]
     return "\n".join(lines)
 
 
 def final_metrics(metrics: dict[str, Any]) -> str:
-    """The record's metrics at the end: tracking, torque, and the lag statistics."""
-    lines = [*joint_table(metrics), ""]
-    wall = metrics.get("wall_time_s") or 0.0
-    steps = metrics.get("steps", 0)
-    loop = (
-        f"Final: {metrics.get('duration_s', 0.0):.1f} s simulated in {wall:.1f} s wall time"
-        f" ({steps / wall if wall else 0.0:.0f} steps/s)"
-    )
-    lag = metrics.get("lag")
-    if lag:
-        loop += (f"; lag p50 {1000.0 * lag.get('p50_s', 0.0):.1f} ms, "
-                 f"p99 {1000.0 * lag.get('p99_s', 0.0):.1f} ms, "
-                 f"max {1000.0 * lag.get('max_s', 0.0):.1f} ms")
-    lines.append(loop)
-    warnings = metrics.get("warnings") or []
-    if warnings:
-        lines.append(f"  \n{len(warnings)} warning(s); last: "
-                     f"{escape(warnings[-1]['message'])}")
+    """The record's metrics at the end."""
+    lines = [*joint_table(metrics)]
+    paused = paused_line(metrics)
+    if paused:
+        lines += ["", paused]
     return "\n".join(lines)
 
 
+def loop_text(snapshot: Snapshot | None, metrics: dict[str, Any] | None = None) -> str:
+    """The 1 kHz loop's timing (the engineer's view), live or at the end."""
+    if metrics:
+        wall = metrics.get("wall_time_s") or 0.0
+        steps = metrics.get("steps", 0)
+        text = (f"Final: {metrics.get('duration_s', 0.0):.1f} s simulated in {wall:.1f} s "
+                f"wall time ({steps / wall if wall else 0.0:.0f} steps/s)")
+        lag = metrics.get("lag")
+        if lag:
+            text += (f"; lag p50 {1000.0 * lag.get('p50_s', 0.0):.1f} ms, "
+                     f"p99 {1000.0 * lag.get('p99_s', 0.0):.1f} ms, "
+                     f"max {1000.0 * lag.get('max_s', 0.0):.1f} ms")
+        warnings = metrics.get("warnings") or []
+        if warnings:
+            text += f"  \n{len(warnings)} warning(s); last: {escape(warnings[-1]['message'])}"
+        return text
+    if snapshot is None:
+        return "No session yet."
+    text = (f"Loop: {snapshot.t_s:.1f} s simulated, lag behind wall clock "
+            f"{1000.0 * snapshot.lag_s:.1f} ms, {snapshot.steps_per_s:.0f} steps/s")
+    if snapshot.warnings:
+        t, message = snapshot.warnings[-1]
+        text += (f"  \n{len(snapshot.warnings)} warning(s); last at {t:.1f} s: "
+                 f"{escape(message)}")
+    return text
+
+
 def run_summary(run: RunInfo) -> str:
-    """One recorded run: name, status, reason and its per-joint metrics."""
+    """One recorded run: name, outcome in plain words, its per-joint metrics."""
     if run.damaged:
         return colored(f"**{escape(run.label)}**: damaged — {escape(run.problem)}", RED)
     m = run.metrics
     reason = m.get("fault_reason") or m.get("stop_reason")
-    text = f"**{escape(run.name)}**: {escape(run.status)}"
+    if run.status == "incomplete":
+        headline = "Interrupted: the record has no end"
+    else:
+        headline, _ = clinical_reason(reason, run.status)
+    text = f"**{escape(run.name)}**: {escape(headline)}"
     if reason:
-        text += f" — {escape(reason)}"
+        text += "  \n" + details("Details", escape(reason))
     if "rmse_deg" in m:
         text += "\n\n" + "\n".join(joint_table(m))
     return text

@@ -1,0 +1,401 @@
+"""One screen of the dashboard: the GUI of one browser tab, and what it sends.
+
+Each tab gets its own panels (viser's per-client GUI), so that what a tab may do
+depends on who it is: the operator edits and runs; a viewer sees everything live,
+can press the emergency stop and can take control. Every tab shows the same
+:class:`Frame`, computed once per UI tick by the dashboard (:mod:`.server`): the view
+only copies what changed into its handles, and turns clicks into the dashboard's
+commands, which say why when they are refused.
+
+Layout: a panel docked above the controls holds the emergency stop, the status, the
+progress, Start/Pause/Stop and who operates, so none of it scrolls away; the plots are
+docked on the left, narrower in a smaller window, or under that panel when the window
+is too narrow for the 3D view between them (:meth:`ClientView.arrange`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from typing import TYPE_CHECKING, Any
+
+import viser
+
+from rehab_app.dashboard import panels, text
+from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Latch, Takeover, client_name
+from rehab_app.dashboard.fields import PROTOCOL_FIELDS
+from rehab_app.dashboard.form import Validation
+from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots, PlotFrame
+from rehab_app.engine.runner import Snapshot
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.recording import RunInfo
+
+if TYPE_CHECKING:
+    from rehab_app.dashboard.server import Dashboard
+
+_log = logging.getLogger(__name__)
+
+CONTROLS_WIDTH_PX = 320  # viser's "medium" control width (20 em)
+LAYOUTS = (  # (smallest window width, where the plots go, their width or height)
+    (1200, "left", 440),
+    (960, "left", 320),
+    (0, "stacked", 270),
+)
+"""The plots beside the 3D view while it keeps about 400 px; narrower windows stack
+them under the safety panel."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Frame:
+    """What every screen shows at one UI tick (computed once, for every tab)."""
+
+    snapshot: Snapshot | None
+    validation: Validation
+    locked: bool
+    values: dict[str, Any]
+    form_revision: int
+    edit_revision: int
+    edited_by: int | None
+    shown_revision: int
+    status: str
+    watchdog: str
+    progress: float
+    progress_text: str
+    start_allowed: bool
+    pause_allowed: bool
+    stop_allowed: bool
+    pausing: bool
+    plots: PlotFrame | None
+    metrics: str
+    loop: str
+    operator: int | None
+    takeover: Takeover | None
+    latch: Latch | None
+    choices: tuple[str, ...]
+    source: str
+    loaded_note: str
+    session_name: str
+    field_problems: dict[str, tuple[str, str]]
+    section_problems: dict[str, str]
+    protocol_summary: str
+    runs: tuple[RunInfo, ...] | None
+
+
+class ClientView:
+    """The panels of one tab (see the module docstring)."""
+
+    def __init__(self, dashboard: Dashboard, client: viser.ClientHandle,
+                 frame: Frame) -> None:
+        self.dashboard = dashboard
+        self.client = client
+        self.id = client.client_id
+        gui = client.gui
+        values = frame.values
+        self.safety = panels.add_safety_panel(gui)
+        self.layout = LAYOUTS[0][1:]
+        self.plot_panel = panels.add_plot_panel(gui, self.layout[1])
+        with self.plot_panel.tracking:
+            self.plots = ClinicalPlots(gui)
+        self.metrics = panels.add_metrics_panel(gui)
+        self.session_panel = panels.add_session_panel(
+            gui, values, frame.choices, frame.source, frame.session_name)
+        self.protocol_panel = panels.add_protocol_panel(gui, values)
+        self.gains_panel = panels.add_gains_panel(gui, values, values["controller.name"])
+        self.results = panels.add_results_panel(gui)
+        self.engineer_view = panels.add_view_panel(gui)
+        self.inputs: panels.Inputs = {**self.session_panel.inputs,
+                                      **self.protocol_panel.inputs, **self.gains_panel.inputs}
+        self.errors = {**self.session_panel.errors, **self.protocol_panel.errors,
+                       **self.gains_panel.errors}
+        self.engineer: _Engineer | None = None
+        self._sent: dict[tuple[int, str], Any] = {}
+        self._form_revision = frame.form_revision
+        self._shown_revision = frame.shown_revision
+        self._finished_revision = -1
+        self._runs: dict[str, RunInfo] = {}
+        self._shown_run: str | None = None
+        self._shown_name = frame.session_name
+        self._takeover_modal: viser.GuiModalHandle | None = None
+        self._takeover_asked: Takeover | None = None
+        self._edit_revision = frame.edit_revision
+        self._connect()
+
+    # -- callbacks ----------------------------------------------------------------------------
+
+    def _connect(self) -> None:
+        d, c = self.dashboard, self.client
+        for key, handle in self.inputs.items():
+            handle.on_update(self._input_callback(key))
+        sp, s, r = self.session_panel, self.safety, self.results
+
+        def on_user(command, *args):
+            def callback(event: viser.GuiEvent) -> None:
+                if event.client is not None:
+                    command(c, *(arg() for arg in args))
+            return callback
+
+        s.emergency_stop.on_click(lambda event: d.emergency_stop(c))
+        s.start.on_click(on_user(d.start))
+        s.pause.on_click(on_user(d.pause_or_resume))
+        s.stop.on_click(on_user(d.stop))
+        s.acknowledge.on_click(on_user(d.acknowledge))
+        s.take_control.on_click(on_user(self._take_control))
+        sp.choice.on_update(on_user(d.load_choice, lambda: sp.choice.value))
+        sp.upload.on_upload(on_user(d.upload, lambda: sp.upload.value))
+        sp.download.on_click(on_user(d.download))
+        sp.save.on_click(on_user(d.save_as, lambda: sp.save_name.value))
+        for name, button in self.gains_panel.reset.items():
+            button.on_click(on_user(d.reset_gains, lambda name=name: name))
+        r.refresh.on_click(on_user(d.refresh_runs))
+        for name, button in r.downloads.items():
+            button.on_click(on_user(d.download_run, lambda: r.runs.value,
+                                    lambda name=name: name))
+        r.report.on_click(on_user(d.download_report, lambda: r.runs.value))
+        self.engineer_view.on_update(lambda event: self._toggle_engineer())
+        c.camera.on_update(lambda camera: self.arrange(camera.image_width))
+
+    def _input_callback(self, key: str):
+        def callback(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self.dashboard.state.set_value(key, event.target.value, by=self.id)
+
+        return callback
+
+    def _take_control(self, client: viser.ClientHandle) -> None:
+        state = self.dashboard.state
+        if state.operator is None:
+            state.take_control(self.id)
+            return
+        gui = client.gui
+        with gui.add_modal("Take control?") as modal:
+            gui.add_markdown(f"{escape_name(state.operator)} operates. It will be asked to "
+                             "hand over; without an answer within "
+                             f"{TAKEOVER_TIMEOUT_S:g} s, control passes to this screen.")
+            ask = gui.add_button("Ask for control", color="orange")
+            cancel = gui.add_button("Cancel")
+
+        @ask.on_click
+        def _(event: viser.GuiEvent) -> None:
+            modal.close()
+            state.take_control(self.id)
+
+        @cancel.on_click
+        def _(event: viser.GuiEvent) -> None:
+            modal.close()
+
+    def _show_takeover_question(self, takeover: Takeover | None, operator: bool) -> None:
+        """The operator is asked, once per request; a request from another screen
+        replaces the question."""
+        asked = takeover if operator else None
+        if asked == self._takeover_asked:
+            return
+        if self._takeover_modal is not None:
+            self._takeover_modal.close()
+            self._takeover_modal = None
+        self._takeover_asked = asked
+        if asked is None:
+            return
+        gui = self.client.gui
+        state = self.dashboard.state
+        with gui.add_modal(f"{client_name(takeover.by).capitalize()} asks to take control") \
+                as modal:
+            gui.add_markdown("Hand over, or keep control? Without an answer within "
+                             f"{TAKEOVER_TIMEOUT_S:g} s, control passes to it.")
+            hand_over = gui.add_button("Hand over", color="orange")
+            keep = gui.add_button("Keep control", color="green")
+        self._takeover_modal = modal
+
+        @hand_over.on_click
+        def _(event: viser.GuiEvent) -> None:
+            state.answer_takeover(self.id, hand_over=True, asked=takeover.by)
+
+        @keep.on_click
+        def _(event: viser.GuiEvent) -> None:
+            state.answer_takeover(self.id, hand_over=False, asked=takeover.by)
+
+    def _toggle_engineer(self) -> None:
+        on = bool(self.engineer_view.value)
+        self.gains_panel.folder.visible = on
+        if on and self.engineer is None:
+            self.engineer = _Engineer(self.client.gui, self.plot_panel.panel)
+        elif not on and self.engineer is not None:
+            self.engineer.remove()
+            self.engineer = None
+
+    # -- layout -------------------------------------------------------------------------------
+
+    def arrange(self, canvas_px: int) -> None:
+        """Place the plots for this tab's window (see :data:`LAYOUTS`); ``canvas_px``
+        is the 3D view's width, which the browser reports."""
+        window = canvas_px + CONTROLS_WIDTH_PX + (self.layout[1] if self.layout[0] == "left"
+                                                  else 0)
+        wanted = next((where, size) for least, where, size in LAYOUTS if window >= least)
+        if wanted == self.layout:
+            return
+        self.layout = wanted
+        panel = self.plot_panel.panel
+        where, size = wanted
+        if where == "left":
+            panel.dock_left()
+            panel.set_width(size)
+        else:
+            panel.dock_below(self.safety.panel)
+            panel.set_height(size)
+        self.safety.panel.set_height(panels.SAFETY_PANEL_HEIGHT_PX)
+
+    # -- showing a frame ----------------------------------------------------------------------
+
+    def _set(self, handle: Any, attr: str, value: Any) -> None:
+        """Assign only what changed: every assignment is a message to the browser."""
+        key = (id(handle), attr)
+        if self._sent.get(key, _UNSET) == value:
+            return
+        self._sent[key] = value
+        setattr(handle, attr, value)
+
+    def show(self, frame: Frame) -> None:
+        """Bring this tab up to date with ``frame``."""
+        operator = frame.operator == self.id
+        with self.client.atomic():
+            if frame.form_revision != self._form_revision:
+                self._form_revision = frame.form_revision
+                self._push_form(frame)
+            elif frame.edit_revision != self._edit_revision and frame.edited_by != self.id:
+                self._push_values(frame)  # another screen typed: show it here too
+            self._edit_revision = frame.edit_revision
+            self._show_form(frame, operator)
+            self._show_safety(frame, operator)
+            if frame.shown_revision != self._shown_revision:
+                self._shown_revision = frame.shown_revision
+                self.plots.clear()
+                if self.engineer is not None:
+                    self.engineer.plots.clear()
+            self.plots.show(frame.plots)
+            self._set(self.metrics, "content", frame.metrics)
+            if self.engineer is not None:
+                self.engineer.plots.show(frame.plots)
+                self._set(self.engineer.loop, "content", frame.loop)
+            if frame.runs is not None:
+                self._show_runs(frame.runs)
+            self._show_selected_run()
+        self._show_takeover_question(frame.takeover, operator)
+
+    def _push_form(self, frame: Frame) -> None:
+        for key, handle in self.inputs.items():
+            handle.value = frame.values[key]
+            self._sent.pop((id(handle), "value"), None)
+        choice = frame.source
+        sp = self.session_panel
+        self._set(sp.choice, "options", frame.choices)  # a session saved just now is one
+        if choice in sp.choice.options:
+            sp.choice.value = choice
+        if frame.session_name != self._shown_name:  # a new session: offer its name
+            self._shown_name = frame.session_name
+            sp.save_name.value = frame.session_name
+
+    def _push_values(self, frame: Frame) -> None:
+        """Copy only the inputs whose value differs (the tab that typed is left alone:
+        what it shows is what it typed)."""
+        for key, handle in self.inputs.items():
+            if handle.value != frame.values[key]:
+                handle.value = frame.values[key]
+
+    def _show_form(self, frame: Frame, operator: bool) -> None:
+        values = frame.values
+        editable = operator and not frame.locked
+        for handle in self.inputs.values():
+            self._set(handle, "disabled", not editable)
+        for joint in JOINT_NAMES:
+            moves = bool(values[f"{joint}.moves"])
+            for field in PROTOCOL_FIELDS[joint][1:]:
+                self._set(self.inputs[field.key], "disabled", not editable or not moves)
+        self._set(self.inputs["condition.severity"], "visible",
+                  values["condition.kind"] != "relaxed")
+        controller = values["controller.name"]
+        for name, folder in self.gains_panel.folders.items():
+            self._set(folder, "visible", name == controller)
+        for button in self.gains_panel.reset.values():
+            self._set(button, "disabled", not editable)
+        for key, error in self.errors.items():
+            problem = frame.field_problems.get(key)
+            self._set(error, "visible", problem is not None)
+            if problem is not None:
+                self._set(error, "content", panels.field_error_html(*problem))
+        sp = self.session_panel
+        self._set(sp.choice, "options", frame.choices)
+        self._set(sp.choice, "disabled", not editable)
+        self._set(sp.upload, "disabled", not editable)
+        self._set(sp.save, "disabled", not operator)
+        self._set(sp.loaded, "content", frame.loaded_note)
+        self._set(sp.problems, "content", frame.section_problems["session"])
+        self._set(self.protocol_panel.problems, "content", frame.section_problems["protocol"])
+        self._set(self.gains_panel.problems, "content", frame.section_problems["controller"])
+        self._set(self.protocol_panel.summary, "content", frame.protocol_summary)
+
+    def _show_safety(self, frame: Frame, operator: bool) -> None:
+        s = self.safety
+        status = frame.status + ("  \n" + frame.watchdog if frame.watchdog else "")
+        self._set(s.status, "content", status)
+        latched = frame.latch is not None
+        self._set(s.acknowledge, "visible", latched)
+        self._set(s.acknowledge, "disabled", not operator or frame.locked)
+        for button in (s.start, s.pause, s.stop):  # nothing to start or stop until then
+            self._set(button, "visible", not latched)
+        self._set(s.start, "disabled", not (operator and frame.start_allowed))
+        self._set(s.pause, "disabled", not (operator and frame.pause_allowed))
+        self._set(s.stop, "disabled", not (operator and frame.stop_allowed))
+        label = "Resume" if frame.pausing else "Pause"
+        self._set(s.pause, "label", label)
+        self._set(s.pause, "icon", viser.Icon.PLAYER_PLAY if frame.pausing
+                  else viser.Icon.PLAYER_PAUSE)
+        self._set(s.progress, "value", frame.progress)
+        self._set(s.progress_text, "content", frame.progress_text)
+        self._set(s.role, "content", text.role_text(self.id, frame.operator, frame.takeover))
+        self._set(s.take_control, "visible", not operator)
+        asked = frame.takeover is not None and frame.takeover.by == self.id
+        self._set(s.take_control, "disabled", asked)
+
+    def _show_runs(self, runs: tuple[RunInfo, ...]) -> None:
+        self._runs = {run.label: run for run in runs}
+        options = tuple(self._runs) or (panels.NO_RUNS,)
+        handle = self.results.runs
+        newest_changed = options[0] != handle.options[0]
+        self._set(handle, "options", options)
+        if newest_changed:
+            handle.value = options[0]
+        for button in (*self.results.downloads.values(), self.results.report):
+            self._set(button, "disabled", not self._runs)
+        self._shown_run = None
+
+    def _show_selected_run(self) -> None:
+        name = self.results.runs.value
+        if name == self._shown_run:
+            return
+        self._shown_run = name
+        run = self._runs.get(name)
+        self._set(self.results.summary, "content", "" if run is None else text.run_summary(run))
+
+
+class _Engineer:
+    """The engineer's panel: sliding variable, switching gain, the loop's timing."""
+
+    def __init__(self, gui: viser.GuiApi, below: viser.PanelHandle) -> None:
+        self.panel = gui.add_panel()
+        with self.panel.add_tab("Engineer", viser.Icon.WAVE_SINE):
+            self.plots = EngineerPlots(gui)
+            self.loop = gui.add_markdown("")
+        self.panel.dock_below(below)
+
+    def remove(self) -> None:
+        self.panel.remove()
+
+
+_UNSET = object()
+
+
+def escape_name(client: int | None) -> str:
+    return text.escape(client_name(client)).capitalize()
+
+
+__all__ = ["ClientView", "Frame"]
+

@@ -172,6 +172,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from rehab_app.engine.runner import SessionRunner
 
         session = _session_with_overrides(args)
+        clinic = None
+        if args.patient is not None:
+            session, clinic = _for_patient(session, args)
         runner = SessionRunner(session, runs_dir=None if args.no_record else args.out,
                                keep_samples=False)
     bar = None if args.quiet else _TimeBar(session.run_duration_s)
@@ -192,6 +195,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"  RMSE {rmse}; peak torque {peak}")
     if result.run_dir is not None:
         print(f"  recorded in {result.run_dir}")
+        if clinic is not None:
+            indexed = clinic.index_run(result.run_dir)
+            print(f"  added to {session.patient}'s history in {clinic.data_dir}/"
+                  if indexed is not None else
+                  f"  not added to {session.patient}'s history: the run folder is unreadable")
         if args.report and not received:
             from rehab_app.report import write_report
 
@@ -200,6 +208,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"rehab-app: {SIGNAL_REASONS[received[0]]}", file=sys.stderr)
         return 128 + int(received[0])
     return EXIT_OK if result.status.value == "completed" else EXIT_FAILED
+
+
+def _for_patient(session, args: argparse.Namespace):
+    """The session as run for ``--patient`` (refused if it leaves the measured range), and
+    the clinic that will index the run."""
+    from rehab_app.clinic import Clinic
+    from rehab_app.clinic_cli import find_patient
+    from rehab_app.patients import prepare
+
+    if args.no_record:
+        raise InvalidInputError.single("--patient", args.patient,
+                                       "a patient's run is recorded in their history: "
+                                       "drop --no-record (or --patient)")
+    clinic = Clinic(args.data)
+    return prepare(session, find_patient(clinic, args.patient, "--patient")), clinic
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -308,7 +331,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     access = Access.from_options(args.host, token=args.token, no_token=args.no_token)
     serve(host=args.host, port=args.port, sessions_dir=args.sessions, runs_dir=args.runs,
-          access=access)
+          access=access, data_dir=args.data)
     return EXIT_OK
 
 
@@ -339,6 +362,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from rehab_app import __version__
+    from rehab_app.clinic_cli import add_parsers, data_option
     from rehab_app.controllers import CONTROLLER_NAMES
     from rehab_app.human import CONDITION_KINDS
 
@@ -370,6 +394,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--device", type=pathlib.Path, metavar="FILE",
                        help="device profile (safety limits) instead of the shipped one")
+    run.add_argument("--patient", metavar="CODE",
+                     help="run for this patient: their body and measured range of motion "
+                     "(refused if the protocol leaves it), added to their history")
+    data_option(run)
     run.set_defaults(func=_cmd_run)
 
     sweep = sub.add_parser("sweep", help="run a session over a population of subjects",
@@ -432,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="no access token (only with a loopback --host: every program "
                        "on this machine may then drive the arm; other sites' pages are "
                        "still refused)")
+    data_option(serve)
     serve.set_defaults(func=_cmd_serve)
 
     urdf = sub.add_parser("urdf", help="write the arm URDF of a subject",
@@ -480,6 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="skip the cold-cache measurements (they compile the kernels)")
     speed.add_argument("--out", type=_folder, default=pathlib.Path("bench-out"))
     bench.set_defaults(func=_cmd_bench)
+    add_parsers(sub)
     return parser
 
 

@@ -12,6 +12,7 @@ import pathlib
 import re
 import stat
 import tempfile
+import unicodedata
 from typing import Any
 
 from rehab_app.errors import WHOLE, InvalidInputError, Problem
@@ -44,13 +45,34 @@ def check_name(name: str, field: str = "name") -> str:
     return name
 
 
+_LATIN_LETTERS = str.maketrans({
+    "ß": "ss", "ẞ": "SS", "æ": "ae", "Æ": "AE", "œ": "oe", "Œ": "OE", "ø": "o", "Ø": "O",
+    "đ": "d", "Đ": "D", "ł": "l", "Ł": "L", "þ": "th", "Þ": "Th", "ð": "d", "Ð": "D",
+})
+"""Latin letters that Unicode does not decompose into a base letter and accents."""
+
+
+def transliterate(text: str) -> str:
+    """``text`` with accented Latin letters as plain ones: ``"séance"`` → ``"seance"``,
+    ``"Müller"`` → ``"Muller"``, ``"ß"`` → ``"ss"`` (compatibility forms such as ``ﬁ`` or
+    full-width letters become their plain letters too). Other scripts are left as they
+    are."""
+    decomposed = unicodedata.normalize("NFKD", str(text).translate(_LATIN_LETTERS))
+    return "".join(c for c in decomposed if not unicodedata.combining(c))
+
+
 def sanitize_name(text: str, fallback: str = "session") -> str:
     """A safe file name made from free text (e.g. a title typed in the dashboard).
 
-    Characters outside ``[A-Za-z0-9._-]`` become ``-``; leading dots and dashes go;
-    ``..`` collapses. Returns ``fallback`` if nothing usable is left.
+    Accented Latin letters lose their accents first (:func:`transliterate`:
+    ``"Mme Dupont séance 1"`` → ``Mme-Dupont-seance-1``); then characters outside
+    ``[A-Za-z0-9._-]`` (spaces, other scripts, symbols) become ``-``, NUL characters are
+    dropped, leading dots and dashes go and ``..`` collapses; the result is cut to 64
+    characters. Returns ``fallback`` if nothing usable is left or the name is one that
+    Windows reserves (``con``, ``nul``, ``com1``…).
     """
-    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "-", str(text).replace("\x00", "")).strip("-.")
+    cleaned = transliterate(str(text).replace("\x00", ""))
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "-", cleaned).strip("-.")
     cleaned = re.sub(r"\.{2,}", ".", cleaned)[:64].rstrip("-.")
     if not cleaned or is_reserved(cleaned):
         return fallback

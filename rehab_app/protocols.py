@@ -5,7 +5,8 @@ A **protocol** says how each joint moves: a flexion/extension between two angles
 (``ramp_s``) and optional holds at both ends (``hold_s``). A **session** is a protocol
 plus everything else needed to run it: subject, patient condition, controller and
 gains, plant and safety options, seed. Sessions are JSON files in ``sessions/`` with a
-``format_version``.
+``format_version``. A session's ``name`` is its file name (safe on every system); its
+optional ``title`` is the name as a person typed it, in any script, for showing.
 
 The reference trajectory of each joint is described in :mod:`rehab_app.trajectory`: the
 cycles between the two angles inside a smooth start and end (``q_d``, ``q̇_d`` and ``q̈_d``
@@ -19,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+import unicodedata
 from typing import Any, TypeVar
 
 import numpy as np
@@ -52,6 +54,8 @@ from rehab_app.trajectory import peaks
 BaseModelT = TypeVar("BaseModelT", bound=BaseModel)
 
 FORMAT_VERSION = 1
+
+MAX_TITLE_LENGTH = 120
 
 class _Frozen(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
@@ -135,6 +139,8 @@ class Session(_Frozen):
 
     format_version: int = Field(FORMAT_VERSION, ge=1)
     name: str = "session"
+    title: str = Field("", description="The name as typed, for showing (any script); "
+                                        "empty: the name is shown")
     description: str = Field("", max_length=2000)
     protocol: Protocol
     subject: Subject = Subject()
@@ -146,6 +152,9 @@ class Session(_Frozen):
     duration_s: float | None = Field(
         None, gt=0.0, le=86_400.0, description="Run this long instead of the protocol's length"
     )
+    patient: str = Field(
+        "", max_length=16, pattern=r"^([A-Z][A-Z0-9-]{0,15})?$",
+        description="Code of the patient the run is for (the clinic's record); empty: a demo")
 
     @field_validator("name")
     @classmethod
@@ -153,6 +162,32 @@ class Session(_Frozen):
         if not NAME_RE.fullmatch(name) or ".." in name or is_reserved(name):
             raise ValueError(NAME_RULE)
         return name
+
+    @field_validator("title")
+    @classmethod
+    def _check_title(cls, title: str) -> str:
+        """NFC-normalised and stripped of surrounding spaces; control and other invisible
+        characters (tabs, line breaks, zero-width and direction marks) are refused, since a
+        title is shown on one line and two titles that look alike should be alike."""
+        title = unicodedata.normalize("NFC", title)
+        for k, c in enumerate(title):
+            if not (c.isprintable() or c == " "):
+                raise ValueError(
+                    f"must be printable text on one line: character {k + 1} "
+                    f"({repr(c)[1:-1]}, {unicodedata.name(c, 'a control character')}) "
+                    "is not"
+                )
+        title = title.strip(" ")
+        if len(title) > MAX_TITLE_LENGTH:
+            raise ValueError(
+                f"must be at most {MAX_TITLE_LENGTH} characters (it has {len(title)})"
+            )
+        return title
+
+    @property
+    def display_name(self) -> str:
+        """What to call the session on screen and in reports: its title, or its name."""
+        return self.title or self.name
 
     @property
     def run_duration_s(self) -> float:
@@ -170,6 +205,18 @@ class Session(_Frozen):
         for key, value in changes.items():
             data[key] = value.model_dump(mode="json") if isinstance(value, BaseModel) else value
         return session_from_data(data)
+
+
+def describe(session: Session) -> str:
+    """A one-line plain description of ``session`` made from its own values: subject,
+    condition, protocol and controller (what a saved session's ``description`` says, so
+    that it never describes other values than the file holds)."""
+    subject = session.subject
+    return (
+        f"Subject {subject.height_m:g} m, {subject.mass_kg:g} kg, {subject.sex}; "
+        f"condition {session.condition.summary()}; {session.protocol.summary()}; "
+        f"controller {session.controller.name}."
+    )
 
 
 # -- validation ------------------------------------------------------------------------------
@@ -390,7 +437,12 @@ def load_session(path: pathlib.Path | str) -> Session:
 
 
 def session_to_json_data(session: Session) -> dict[str, Any]:
-    return session.model_dump(mode="json", exclude_none=True)
+    """The session as JSON data; an empty title is left out, so that a session without
+    one is written as it was before titles existed."""
+    data = session.model_dump(mode="json", exclude_none=True)
+    if not data.get("title"):
+        data.pop("title", None)
+    return data
 
 
 def save_session(

@@ -66,6 +66,11 @@ def metrics_summary(m: np.void, dt_s: float, steady_after_s: float) -> dict[str,
         "energy_j": _list(m["energy"]),
         "paused_s": round(int(m["paused_steps"]) * dt_s, 6),
         "pauses": int(m["pauses"]),
+        "range_reached_deg": [[lo, hi] for lo, hi in zip(_list(np.degrees(m["q_min"])),
+                                                        _list(np.degrees(m["q_max"])),
+                                                        strict=True)],
+        "resistance_nm": _list(m["abs_tau_hum"] / all_steps),
+        "protocol_t_s": round(float(m["last_t_protocol"]), 6),
     }
 
 
@@ -185,11 +190,14 @@ class RunInfo:
     Attributes:
         path: The folder.
         label: Its name as text that can be shown anywhere (escaped).
-        name: The session's name (the folder's label if it cannot be read).
+        name: The session's title, or its name if it has none (the folder's label if
+            neither can be read).
         status: ``completed``, ``stopped``, ``fault``, ``incomplete`` (interrupted) or
             ``damaged`` (its ``metrics.json`` cannot be trusted: ``problem`` says why).
         metrics: The metrics (empty if damaged).
         problem: Why the run is damaged, or ``None``.
+        patient: The code of the patient the run was for ("" for a demo run).
+        started_at: When it started (ISO 8601), if recorded.
     """
 
     path: pathlib.Path
@@ -198,6 +206,14 @@ class RunInfo:
     metrics: dict[str, Any]
     problem: str | None = None
     label: str = ""
+    patient: str = ""
+    started_at: str = ""
+
+    @property
+    def title(self) -> str:
+        """What a list of runs shows: patient (or demo), date and time, session."""
+        when = self.started_at[:16].replace("T", " ") if self.started_at else self.label
+        return f"{self.patient or 'demo'} · {when} · {self.name}"
 
     @property
     def complete(self) -> bool:
@@ -250,13 +266,21 @@ def read_run(path: pathlib.Path) -> RunInfo:
             problem = f"metrics.json: {exc.problems[0]}"
     problem = problem or metrics_problem(metrics)
     name = label
+    about: dict[str, str] = {}
     with contextlib.suppress(InvalidInputError, KeyError, TypeError, AttributeError):
-        session_name = read_json_file(path / "session.json")["session"]["name"]
+        record = read_json_file(path / "session.json")
+        session = record["session"]
+        for key, value in (("patient", session.get("patient")),
+                           ("started_at", record.get("started_at"))):
+            if isinstance(value, str):
+                about[key] = printable(value)[:40]
+        session_name = session.get("title") or session["name"]
         if isinstance(session_name, str):
             name = printable(session_name)
     if problem is not None:
-        return RunInfo(path, name, "damaged", {}, problem=problem, label=label)
-    return RunInfo(path, name, str(metrics.get("status", "incomplete")), metrics, label=label)
+        return RunInfo(path, name, "damaged", {}, problem=problem, label=label, **about)
+    return RunInfo(path, name, str(metrics.get("status", "incomplete")), metrics, label=label,
+                   **about)
 
 
 def list_runs(runs_dir: pathlib.Path, limit: int | None = None) -> list[RunInfo]:

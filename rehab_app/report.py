@@ -8,9 +8,16 @@ same folder,
   ``τ_hum``, per joint (the paper's figures 2–4);
 - ``report-error.png``: the tracking error ``e = q_d − q`` per joint;
 - ``report-gain.png``: the switching gain ``θ̂ᵀφ``, for controllers that have one;
-- ``report.html``: a page without external resources that shows the session, the
-  outcome, the metrics table, the events (commands with who asked, faults, warnings) and
-  the figures above.
+- ``report.html``: a page without external resources, laid out as a clinic would file
+  it: a clinical summary first (patient, date and time, session, the protocol in plain
+  words, what was achieved per joint, time paused, emergency stops and stops with their
+  reasons, the outcome, the therapist's note from ``therapist-note.json``), then the
+  figures above, then an appendix of engineering detail (gains, seed, software, the
+  metrics table, the events with who asked, loop timing). It prints on A4 portrait.
+
+The patient's details come from the caller (``write_report(run_dir, patient)``); the
+report reads nothing but the run folder, so without a record it shows the patient's code
+alone (and a demo run says so).
 
 A run that ended in a fault or a stop is marked: the time of the stop is drawn on every
 figure, the safe stop that followed is shaded, and the reason is shown. A run that was
@@ -25,7 +32,9 @@ object-oriented API is used (no ``pyplot`` state), so the dashboard may call
 from __future__ import annotations
 
 import base64
+import contextlib
 import dataclasses
+import datetime as _dt
 import html
 import io
 import math
@@ -36,13 +45,17 @@ from typing import Any
 
 import numpy as np
 
+from rehab_app.clinic import NOTE_FILE
 from rehab_app.engine.jit import records
 from rehab_app.engine.kernels.metrics import METRICS, add_rows
 from rehab_app.engine.layout import LAYOUT, MODE_SAFE_STOP
 from rehab_app.errors import InvalidInputError, RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_bytes, atomic_write_text, display_name, read_json_file
+from rehab_app.patients import Patient
+from rehab_app.protocols import session_from_data
 from rehab_app.recording import load_samples, metrics_summary, read_run
+from rehab_app.trajectory import repetitions_done
 
 REPORT_FILE = "report.html"
 MAX_PLOT_POINTS = 20_000
@@ -363,7 +376,7 @@ def _events_table(events: Any) -> str:
         for e in events if isinstance(e, dict))
     if not rows:
         return ""
-    return ("<h2>Events</h2><table class='events'><thead><tr><th>time (s)</th><th>what</th>"
+    return ("<h3>Events</h3><table class='events'><thead><tr><th>time (s)</th><th>what</th>"
             f"<th>detail</th><th>who asked</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
@@ -371,6 +384,8 @@ def _summary_rows(run: RunRecord) -> list[tuple[str, str]]:
     s = run.session
     m = run.metrics
     rows: list[tuple[str, str]] = []
+    if s.get("title") and s.get("name"):  # the heading shows the title
+        rows.append(("Session file", f"{s['name']}.json"))
     if s.get("description"):
         rows.append(("Description", str(s["description"])))
     protocol = s.get("protocol", {})
@@ -415,7 +430,7 @@ def _summary_rows(run: RunRecord) -> list[tuple[str, str]]:
     return rows
 
 
-_CSS = """
+PAGE_CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:2rem auto;max-width:60rem;
 color:#202124;padding:0 1rem;line-height:1.45}
 h1{font-size:1.6rem;margin-bottom:.2rem} h2{font-size:1.2rem;margin-top:2rem}
@@ -423,16 +438,215 @@ h1{font-size:1.6rem;margin-bottom:.2rem} h2{font-size:1.2rem;margin-top:2rem}
 .notice{border-left:4px solid;padding:.5rem 1rem;margin:1rem 0;background:#f8f9fa}
 table{border-collapse:collapse;margin:.5rem 0} th,td{padding:.3rem .7rem;text-align:left;
 border-bottom:1px solid #e0e0e0;vertical-align:top} table.metrics td{text-align:right}
-figure{margin:1.5rem 0} figure img{width:100%;height:auto;border:1px solid #e0e0e0}
-figcaption{color:#5f6368;font-size:.9rem}
+figure{margin:1.5rem 0} figure img{width:100%;max-width:100%;height:auto;
+border:1px solid #e0e0e0} figcaption{color:#5f6368;font-size:.9rem}
+h3{font-size:1.05rem;margin-top:1.5rem} .note{white-space:pre-wrap;overflow-wrap:anywhere}
+table.clinical th[scope=row]{width:12rem;max-width:40%} td.num{text-align:right}
+td,th{overflow-wrap:break-word} .muted{color:#5f6368} ul.stops{margin:0;padding-left:1.2rem}
+@page{size:A4 portrait;margin:15mm}
+@media print{
+body{margin:0;padding:0;max-width:none;font-size:10pt;line-height:1.3}
+h1{font-size:15pt} h2{font-size:12pt;margin-top:1.2rem} h3{font-size:10.5pt}
+h1,h2,h3{break-after:avoid;page-break-after:avoid}
+table{width:100%} th,td{padding:.15rem .4rem}
+tr,figure,img,.notice{break-inside:avoid;page-break-inside:avoid}
+thead{display:table-header-group}
+figure{margin:.8rem 0} figure img{border:0}
+.status{-webkit-print-color-adjust:exact;print-color-adjust:exact;border:1px solid #202124}
+.appendix{break-before:page;page-break-before:always}
+}
 """
+"""The pages' style (the progress report uses it too): screen, and print on A4 portrait
+with 15 mm margins, no table row or figure split across pages, nothing wider than the
+page."""
 
 
-def _page(run: RunRecord, figures: Sequence[tuple[str, str]]) -> str:
+# -- clinical summary ------------------------------------------------------------------------
+
+_STOP_KINDS = {"emergency stop": "Emergency stop", "stop": "Stop"}
+_STOP_SOURCES = {"cli": "the command line"}
+
+
+def when_text(started_at: Any) -> str:
+    """An ISO time stamp as ``YYYY-MM-DD HH:MM`` (the text as recorded if not one)."""
+    if not isinstance(started_at, str) or not started_at:
+        return "–"
+    try:
+        when = _dt.datetime.fromisoformat(started_at)
+    except ValueError:
+        return started_at
+    return f"{when:%Y-%m-%d %H:%M}"
+
+
+def protocol_words(protocol: Any) -> str:
+    """The protocol of a session (``session.json``'s ``protocol``) in plain words."""
+    if not isinstance(protocol, dict):
+        return "–"
+    parts = []
+    for joint in JOINT_NAMES:
+        motion = protocol.get(joint)
+        if not isinstance(motion, dict):
+            parts.append(f"{joint} held still")
+            continue
+        try:
+            a, b = (float(x) for x in motion["range_deg"])
+            reps, period = int(motion["repetitions"]), float(motion["period_s"])
+            hold = float(motion.get("hold_s") or 0.0)
+        except (KeyError, TypeError, ValueError):
+            parts.append(f"{joint}: (unreadable motion)")
+            continue
+        text = (f"{joint} from {a:g}° to {b:g}° and back, {reps} "
+                f"repetition{'' if reps == 1 else 's'} of {period:g} s")
+        if hold:
+            text += f", holding {hold:g} s at each end"
+        parts.append(text)
+    text = "; ".join(parts)
+    return text[:1].upper() + text[1:] + "."
+
+
+def _repetitions(run: RunRecord) -> list[int | None] | None:
+    """Repetitions completed per joint (``None``: cannot be told)."""
+    t = run.metrics.get("protocol_t_s")
+    if isinstance(t, bool) or not isinstance(t, int | float):
+        return None
+    try:
+        session = session_from_data(run.session)
+    except InvalidInputError:
+        return None
+    return repetitions_done(session.protocol, float(t), step_s=session.plant.dt_s)
+
+
+def _pair(values: Any, i: int) -> tuple[Any, Any]:
+    pair = values[i] if isinstance(values, list) and i < len(values) else None
+    return (pair[0], pair[1]) if isinstance(pair, list | tuple) and len(pair) == 2 else (None, None)
+
+
+def _at(values: Any, i: int) -> Any:
+    return values[i] if isinstance(values, list) and i < len(values) else None
+
+
+def range_text(lo: Any, hi: Any) -> str:
+    """An achieved range ``min–max°`` (``–`` if unknown)."""
+    if _num(lo) == "–" or _num(hi) == "–":
+        return "–"
+    return f"{lo:.1f}–{hi:.1f}°"
+
+
+def _achieved_table(run: RunRecord) -> str:
+    m = run.metrics
+    done = _repetitions(run)
+    protocol = run.session.get("protocol")
+    rows = []
+    for i, joint in enumerate(JOINT_NAMES):
+        motion = protocol.get(joint) if isinstance(protocol, dict) else None
+        planned = motion.get("repetitions") if isinstance(motion, dict) else None
+        if planned is None:
+            reps = "held still"
+        else:
+            reps = f"{'–' if done is None or done[i] is None else done[i]} / {planned}"
+        rows.append(
+            f"<tr><th scope='row'>{_e(joint)}</th><td class='num'>{_e(reps)}</td>"
+            f"<td class='num'>{_e(range_text(*_pair(m.get('range_reached_deg'), i)))}</td>"
+            f"<td class='num'>{_num(_at(m.get('rmse_deg'), i), 3)}</td>"
+            f"<td class='num'>{_num(_at(m.get('resistance_nm'), i), 2)}</td></tr>")
+    return ("<table class='achieved'><thead><tr><th>joint</th><th>repetitions done / "
+            "planned</th><th>achieved range (min–max)</th><th>RMSE (°)</th><th>resistance, "
+            "mean |patient torque| (N·m)</th></tr></thead>"
+            f"<tbody>{''.join(rows)}</tbody></table>")
+
+
+def _stops(run: RunRecord) -> tuple[int, str]:
+    """The number of emergency stops, and the stops (HTML list, or ``None``) from the
+    events."""
+    events = run.metrics.get("events")
+    items, emergency = [], 0
+    for event in events if isinstance(events, list) else []:
+        if not isinstance(event, dict) or event.get("kind") not in _STOP_KINDS:
+            continue
+        emergency += event["kind"] == "emergency stop"
+        source = str(event.get("source") or "")
+        who = f" (asked by {_e(_STOP_SOURCES.get(source, source))})" if source else ""
+        reason = str(event.get("detail") or "no reason recorded")
+        items.append(f"<li>t = {_num(event.get('t_s'), 2)} s: "
+                     f"{_STOP_KINDS[event['kind']]}: {_e(reason)}{who}</li>")
+    return emergency, (f"<ul class='stops'>{''.join(items)}</ul>" if items else "None")
+
+
+def _outcome(run: RunRecord) -> str:
+    text = _STATUS_TEXT.get(run.status, run.status)
+    if run.status in ("fault", "stopped"):
+        return f"{text}: {run.reason or 'no reason recorded'}"
+    return text
+
+
+def therapist_note(run_dir: pathlib.Path | str) -> str:
+    """The therapist's note kept in the run folder (``""`` if none)."""
+    with contextlib.suppress(InvalidInputError, KeyError, TypeError, OSError):
+        note = read_json_file(pathlib.Path(run_dir) / NOTE_FILE)["note"]
+        if isinstance(note, str):
+            return note.strip()
+    return ""
+
+
+def patient_rows(patient: Patient) -> list[tuple[str, str]]:
+    """The record's profile as (label, text) rows (plain text: escape it)."""
+    rows = []
+    if patient.birth_year is not None:
+        rows.append(("Born", str(patient.birth_year)))
+    rows += [("Sex", patient.sex), ("Height", f"{patient.height_m:.2f} m"),
+             ("Mass", f"{patient.mass_kg:g} kg"), ("Affected side", patient.affected_side),
+             ("Diagnosis", patient.diagnosis or "–")]
+    for joint in JOINT_NAMES:
+        rom = patient.rom(joint)
+        rows.append((f"Measured range, {joint}", rom.text() if rom is not None
+                     else "not measured"))
+    return rows
+
+
+def _clinical_summary(run: RunRecord, patient: Patient | None) -> str:
+    s, m = run.session, run.metrics
+    code = str(s.get("patient") or "")
+    rows: list[tuple[str, str]] = []  # (label, HTML)
+    notice = ""
+    if not code:
+        rows.append(("Patient", "Demo run (no patient)"))
+    elif patient is not None and patient.code == code:
+        rows.append(("Patient", _e(patient.label)))
+        rows += [(k, _e(v)) for k, v in patient_rows(patient)]
+    else:
+        rows.append(("Patient", _e(code)))
+    if patient is not None and patient.code != code:
+        notice = ("<div class='notice' style='border-color:#b26a00'>The patient record given "
+                  f"({_e(patient.code)}) is not this run's patient; its details are not "
+                  "shown.</div>")
+    rows.append(("Date and time", _e(when_text(run.record.get("started_at")))))
+    rows.append(("Session", _e(s.get("title") or s.get("name", run.path.name))))
+    rows.append(("Protocol", _e(protocol_words(s.get("protocol")))))
+    rows.append(("Outcome", _e(_outcome(run))))
+    paused, pauses = m.get("paused_s"), m.get("pauses")
+    if _num(paused) == "–":
+        rows.append(("Time paused", "–"))
+    else:
+        count = (f" ({pauses} pause{'' if pauses == 1 else 's'})"
+                 if isinstance(pauses, int) and not isinstance(pauses, bool) else "")
+        rows.append(("Time paused", f"{_num(paused, 1)} s{count}"))
+    emergency, stops = _stops(run)
+    rows.append(("Emergency stops", str(emergency)))
+    rows.append(("Stops", stops))
+    note = therapist_note(run.path)
+    rows.append(("Therapist's note", f"<span class='note'>{_e(note)}</span>" if note
+                 else "<span class='muted'>No note</span>"))
+    table = "".join(f"<tr><th scope='row'>{_e(k)}</th><td>{v}</td></tr>" for k, v in rows)
+    return (f"<h2>Clinical summary</h2>{notice}<table class='clinical'>{table}</table>"
+            f"<h3>Achieved</h3>{_achieved_table(run)}")
+
+
+def _page(run: RunRecord, figures: Sequence[tuple[str, str]],
+          patient: Patient | None = None) -> str:
     s, m = run.session, run.metrics
     status = run.status
     colour = _STATUS_COLOUR.get(status, "#5f6368")
-    name = s.get("name", run.path.name)
+    name = s.get("title") or s.get("name", run.path.name)  # as Session.display_name
     notices = []
     if status in ("fault", "stopped"):
         at = f" at t = {run.stop_time_s:.3f} s" if run.stop_time_s is not None else ""
@@ -457,7 +671,7 @@ def _page(run: RunRecord, figures: Sequence[tuple[str, str]]) -> str:
     if warnings:
         items = "".join(f"<li>t = {_num(w.get('t_s'), 3)} s: {_e(w.get('message', ''))}</li>"
                         for w in warnings if isinstance(w, dict))
-        warning_html = f"<h2>Warnings</h2><ul>{items}</ul>"
+        warning_html = f"<h3>Warnings</h3><ul>{items}</ul>"
     figure_html = "".join(
         f"<figure><img src='{_e(file)}' alt='{_e(caption)}'>"
         f"<figcaption>{_e(caption)}</figcaption></figure>"
@@ -466,26 +680,32 @@ def _page(run: RunRecord, figures: Sequence[tuple[str, str]]) -> str:
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
         "<meta name='viewport' content='width=device-width, initial-scale=1'>"
-        f"<title>Session report: {_e(name)}</title><style>{_CSS}</style></head><body>"
+        f"<title>Session report: {_e(name)}</title><style>{PAGE_CSS}</style></head><body>"
         f"<h1>Session report: {_e(name)}</h1>"
         f"<p><span class='status' style='background:{colour}'>"
         f"{_e(_STATUS_TEXT.get(status, status))}</span> &nbsp;run folder "
         f"<code>{_e(run.path.name)}</code></p>"
         f"{notice_html}"
-        f"<h2>Session</h2><table>{summary}</table>"
-        f"<h2>Metrics</h2>{_metrics_table(m)}"
+        f"{_clinical_summary(run, patient)}"
+        f"<h2>Figures</h2>{figure_html}"
+        "<section class='appendix'><h2>Appendix: engineering detail</h2>"
+        f"<h3>Session</h3><table>{summary}</table>"
+        f"<h3>Metrics</h3>{_metrics_table(m)}"
         "<p>Angles in degrees, torques in N·m; e = q_d − q. Tracking metrics cover the "
         "protocol while it moves (not while held paused, nor the safe stop); torque "
         "metrics cover every recorded step.</p>"
         f"{warning_html}"
         f"{_events_table(m.get('events'))}"
-        f"<h2>Figures</h2>{figure_html}"
-        "</body></html>\n"
+        "</section></body></html>\n"
     )
 
 
-def write_report(run_dir: pathlib.Path | str) -> pathlib.Path:
+def write_report(run_dir: pathlib.Path | str, patient: Patient | None = None) -> pathlib.Path:
     """Write the report of the run folder ``run_dir`` into it; returns the HTML's path.
+
+    ``patient`` is the record of the run's patient (the code in ``session.json``), for the
+    header's profile and measured ranges; without it the code alone is shown. A record of
+    another patient is not shown (the page says so).
 
     Raises:
         InvalidInputError: ``run_dir`` is not a readable run folder.
@@ -498,7 +718,7 @@ def write_report(run_dir: pathlib.Path | str) -> pathlib.Path:
             for file, caption, fig in _figures(run):
                 atomic_write_bytes(run.path / file, _png(fig))
                 written.append((file, caption))
-        atomic_write_text(path, _page(run, written))
+        atomic_write_text(path, _page(run, written, patient))
     except OSError as exc:
         raise RecordingError(f"cannot write the report into {display_name(str(run.path))}: "
                              f"{exc.strerror or exc}") from None
@@ -521,4 +741,16 @@ def self_contained_html(report_path: pathlib.Path | str) -> str:
     return _IMG_SRC.sub(inline, report_path.read_text(encoding="utf-8"))
 
 
-__all__ = ["REPORT_FILE", "RunRecord", "read_run_record", "self_contained_html", "write_report"]
+__all__ = [
+    "PAGE_CSS",
+    "REPORT_FILE",
+    "RunRecord",
+    "patient_rows",
+    "protocol_words",
+    "range_text",
+    "read_run_record",
+    "self_contained_html",
+    "therapist_note",
+    "when_text",
+    "write_report",
+]

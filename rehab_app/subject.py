@@ -16,7 +16,9 @@ Two published tables are available (see ``docs``/README for the full citation):
     given along the wrist–third-metacarpal (MET3) length, taken as the table's mean
     fraction of stature (86.2 mm of 1741 mm, male; 78.0 mm of 1735 mm, female).
 
-Segment lengths come from Winter's figure 4.1 for both tables: upper arm 0.186 H,
+Segment lengths, unless measured ones are given (``upper_arm_length_m``,
+``forearm_length_m``: a patient's record), come from Winter's figure 4.1 for both
+tables: upper arm 0.186 H,
 forearm 0.146 H, hand 0.108 H (wrist to fingertip, used for drawing only).
 
 All quantities are SI: metres, kilograms, kg·m². Inertias are about the segment's
@@ -41,6 +43,9 @@ HAND_LENGTH_FRACTION = 0.108
 
 HEIGHT_RANGE_M = (1.40, 2.10)
 MASS_RANGE_KG = (35.0, 150.0)
+UPPER_ARM_RANGE_M = (0.20, 0.45)
+FOREARM_RANGE_M = (0.15, 0.40)
+"""Measured segment lengths accepted (adults, joint centre to joint centre)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,12 +122,18 @@ class Subject(BaseModel):
     anthropometry: Anthropometry = Field(
         "winter", description="Anthropometric table: 'winter' (unisex) or 'de_leva'"
     )
+    upper_arm_length_m: float | None = Field(
+        None, ge=UPPER_ARM_RANGE_M[0], le=UPPER_ARM_RANGE_M[1],
+        description="Measured shoulder-elbow length (instead of the table's fraction of height)")
+    forearm_length_m: float | None = Field(
+        None, ge=FOREARM_RANGE_M[0], le=FOREARM_RANGE_M[1],
+        description="Measured elbow-wrist length (instead of the table's fraction of height)")
 
     def segments(self) -> ArmSegments:
         """Segment lengths, masses, centres of mass and inertias from the chosen table."""
         height, mass = self.height_m, self.mass_kg
-        l_upper = UPPER_ARM_LENGTH_FRACTION * height
-        l_fore = FOREARM_LENGTH_FRACTION * height
+        l_upper = self.upper_arm_length_m or UPPER_ARM_LENGTH_FRACTION * height
+        l_fore = self.forearm_length_m or FOREARM_LENGTH_FRACTION * height
         l_hand = HAND_LENGTH_FRACTION * height
         if self.anthropometry == "winter":
             upper = _from_fractions(_WINTER_UPPER_ARM, mass, l_upper)
@@ -140,7 +151,12 @@ class Subject(BaseModel):
         )
 
     def label(self) -> str:
-        return f"{self.height_m:.2f} m, {self.mass_kg:.0f} kg, {self.sex}, {self.anthropometry}"
+        measured = "".join(
+            f", {what} {length:.3f} m" for what, length in
+            (("upper arm", self.upper_arm_length_m), ("forearm", self.forearm_length_m))
+            if length is not None)
+        return (f"{self.height_m:.2f} m, {self.mass_kg:.0f} kg, {self.sex}, "
+                f"{self.anthropometry}{measured}")
 
 
 def _from_fractions(f: _SegmentFractions, body_mass_kg: float, length_m: float) -> Segment:

@@ -107,3 +107,17 @@ def repetition(protocol: Protocol, t_s: float) -> tuple[int, int]:
     lead = max((m for m in protocol.motions() if m is not None), key=lambda m: m.active_s)
     k = min(int(t_s // lead.cycle_s) + 1, lead.repetitions)
     return k, lead.repetitions
+
+
+def repetitions_done(protocol: Protocol, t_s: float, step_s: float = 0.001) -> list[int | None]:
+    """Per joint, the repetitions completed by protocol time ``t_s`` (the time of the last
+    sample recorded, one ``step_s`` before the end it stands for); ``None`` for a joint
+    that does not move."""
+    done: list[int | None] = []
+    for motion in protocol.motions():
+        if motion is None:
+            done.append(None)
+            continue
+        cycles = int((max(t_s, 0.0) + step_s) / motion.cycle_s + 1e-9)
+        done.append(min(cycles, motion.repetitions))
+    return done

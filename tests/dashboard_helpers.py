@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.protocols import (
     JointMotion,
     Protocol,
@@ -409,7 +410,7 @@ def dashboard_with_tabs(root: pathlib.Path, tabs: int = 2,
 
     options = {"port": 0, "sessions_dir": sessions_folder(root), "runs_dir": root / "runs",
                "tick_hz": 0, **kwargs}
-    dashboard = Dashboard(**options)
+    dashboard = Dashboard(**options, patient=DEMO)
     opened: list[Tab] = []
     problem: Exception | None = None
     try:

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.errors import InvalidInputError
 from rehab_app.protocols import Session, paper_reproduction, session_from_data, session_to_json_data
 from rehab_app.recording import load_samples, read_run
@@ -162,7 +163,7 @@ def test_every_layer_names_the_same_field_for_the_same_bad_value(tmp_path, path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and f"{field} = " in proc.stderr
 
-    state = DashboardState(tmp_path / "sessions", tmp_path / "runs")
+    state = DashboardState(tmp_path / "sessions", tmp_path / "runs", patient=DEMO)
     state.set_value(key, value[1] if isinstance(value, list) else value)
     validation = state.validate()
     assert not validation.valid

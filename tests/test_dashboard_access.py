@@ -31,6 +31,7 @@ from rehab_app.dashboard.access import (
     check_token,
     is_loopback,
 )
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.errors import InvalidInputError
 from tests.dashboard_helpers import CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium
 
@@ -167,7 +168,7 @@ def test_is_loopback(host, loopback):
 def served(tmp_path_factory):
     root = tmp_path_factory.mktemp("access")
     dashboard = Dashboard(port=0, sessions_dir=root / "sessions", runs_dir=root / "runs",
-                          tick_hz=0, access=Access(TOKEN, "127.0.0.1"))
+                          tick_hz=0, access=Access(TOKEN, "127.0.0.1"), patient=DEMO)
     yield dashboard
     dashboard.close()
 

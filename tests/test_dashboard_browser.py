@@ -17,6 +17,7 @@ import pytest
 
 from rehab_app import device
 from rehab_app.dashboard import Dashboard
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.engine.runner import Status
 from rehab_app.protocols import JointMotion, Protocol
 from rehab_app.safety import SafetyConfig
@@ -52,7 +53,8 @@ def live(tmp_path_factory):
     rig = device_profile(root, lag_fault_s=LAG_FAULT_S)
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv(device.ENV, str(rig))
-        dashboard = Dashboard(port=0, sessions_dir=sessions_folder(root), runs_dir=root / "runs")
+        dashboard = Dashboard(port=0, sessions_dir=sessions_folder(root), runs_dir=root / "runs",
+                              patient=DEMO)
         yield dashboard
         dashboard.close()
 

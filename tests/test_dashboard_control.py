@@ -11,6 +11,7 @@ from __future__ import annotations
 import pytest
 
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Control, Takeover, client_name
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.state import ESTOP_REASON, STOP_REASON, DashboardState
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, SessionStateError
@@ -39,7 +40,7 @@ def clock() -> FakeClock:
 
 def make_state(tmp_path, clock, session: Session | None = None) -> DashboardState:
     return DashboardState(sessions_folder(tmp_path), tmp_path / "runs", session=session,
-                          clock=clock)
+                          clock=clock, patient=DEMO)
 
 
 @pytest.fixture

@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rehab_app.controllers import CONTROLLER_NAMES
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, GAIN_FIELDS, SUBJECT_PRESETS, Kind
 from rehab_app.dashboard.form import (
     TEXT_KINDS,
@@ -36,7 +37,7 @@ def form() -> Form:
 
 @pytest.fixture
 def state(tmp_path):
-    state = DashboardState(sessions_folder(tmp_path), tmp_path / "runs")
+    state = DashboardState(sessions_folder(tmp_path), tmp_path / "runs", patient=DEMO)
     yield state
     state.close("test teardown", wait_s=30)
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from rehab_app.controllers import CONTROLLER_NAMES
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.fields import FIELDS, JOINT_TITLES, Kind, field_for_problem
 from rehab_app.dashboard.messages import (
     clinical_reason,
@@ -43,7 +44,7 @@ a number written as ``170.0``."""
 
 @pytest.fixture
 def form(tmp_path):
-    state = DashboardState(tmp_path / "sessions", tmp_path / "runs")
+    state = DashboardState(tmp_path / "sessions", tmp_path / "runs", patient=DEMO)
     yield state
     state.close("test over", 0.0)
 
@@ -108,7 +109,7 @@ def test_a_range_beyond_the_joint_limits_says_where_the_joint_moves(form):
 def test_a_period_too_short_for_the_range_says_how_fast_the_joint_would_move(tmp_path):
     slow = paper_reproduction().model_copy(
         update={"safety": SafetyConfig(max_reference_speed_deg_s=60.0)})
-    state = DashboardState(tmp_path, tmp_path / "runs", session=slow)
+    state = DashboardState(tmp_path, tmp_path / "runs", session=slow, patient=DEMO)
     try:
         sentence = about(state, "elbow.period_s", 1.5,
                          **{"elbow.from_deg": 10, "elbow.to_deg": 49.5})

@@ -30,6 +30,7 @@ from viser import _messages as viser_messages
 from rehab_app.dashboard import Dashboard
 from rehab_app.dashboard.access import is_loopback
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.plots import WINDOW_S
 from rehab_app.dashboard.server import check_bindable, url_of
 from rehab_app.dashboard.view import ClientView
@@ -705,10 +706,11 @@ def test_save_as_makes_names_safe_and_says_so(two_tabs):
     assert path.name == "outside.json"
     assert "made safe" in operator.notifications[0][1]
     dashboard.tick()
-    for view in (operator.view, viewer.view):
-        assert "outside" in view.session_panel.choice.options
-        assert view.session_panel.save_name.value == "outside"
-        assert "Loaded: **outside**" in view.session_panel.loaded.content
+    assert load_session(path).title == "../../outside"  # the file name alone is made safe
+    for view in (operator.view, viewer.view):  # the name typed is shown, as its title
+        assert "../../outside" in view.session_panel.choice.options
+        assert view.session_panel.save_name.value == "../../outside"
+        assert "Loaded: **../../outside**" in view.session_panel.loaded.content
     files = sorted(dashboard.state.sessions_dir.iterdir())
     assert dashboard.save_as(operator.handle, "_hidden") is None
     modal = operator.wait_for_modal("Not saved: the session has problems")
@@ -733,7 +735,8 @@ def test_a_viewer_saving_under_an_existing_name_is_refused_at_once(two_tabs):
 def test_invalid_files_in_the_sessions_folder_are_named(tmp_path):
     folder = sessions_folder(tmp_path)
     (folder / "broken.json").write_text('{"format_version": 99}')
-    dashboard = Dashboard(port=0, sessions_dir=folder, runs_dir=tmp_path / "runs", tick_hz=0)
+    dashboard = Dashboard(port=0, sessions_dir=folder, runs_dir=tmp_path / "runs", tick_hz=0,
+                          patient=DEMO)
     try:
         tab = Tab(dashboard)
         dashboard.tick()
@@ -891,7 +894,7 @@ def test_closing_stops_the_session_and_finishes_its_record(tmp_path):
 def bare(tmp_path):
     """A dashboard without tabs."""
     dashboard = Dashboard(port=0, sessions_dir=sessions_folder(tmp_path),
-                          runs_dir=tmp_path / "runs", tick_hz=0)
+                          runs_dir=tmp_path / "runs", tick_hz=0, patient=DEMO)
     yield dashboard
     dashboard.close()
 

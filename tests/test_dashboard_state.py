@@ -15,6 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
 from rehab_app.dashboard.form import read_number, read_numbers
 from rehab_app.dashboard.state import BUILTIN_SESSION, STOP_REASON, DashboardState
@@ -34,7 +35,7 @@ from tests.dashboard_helpers import QUICK, SESSIONS, long_session, sessions_fold
 
 @pytest.fixture
 def state(tmp_path):
-    state = DashboardState(sessions_folder(tmp_path), tmp_path / "runs")
+    state = DashboardState(sessions_folder(tmp_path), tmp_path / "runs", patient=DEMO)
     yield state
     state.close("test teardown", wait_s=30)
 
@@ -345,7 +346,8 @@ def test_save_as_refuses_to_overwrite_without_confirmation(state):
     ("../../escape", "escape"),
     ("/etc/passwd", "etc-passwd"),
     ("a/b\\c", "a-b-c"),
-    ("nul\x00byte", "nulbyte"),
+    ("Mme Dupont coude séance 1", "Mme-Dupont-coude-seance-1"),
+    ("リハビリ", "session"),
     ("con", "session"),
     ("LPT1.json", "session"),
     ("  spaces and * ? < > | : \"  ", "spaces-and"),
@@ -356,7 +358,8 @@ def test_save_as_names_stay_inside_the_sessions_folder(state, tmp_path, name, sa
     folder = state.sessions_dir.resolve()
     assert path.parent == folder
     assert path.name == f"{saved}.json"
-    files = [p.resolve() for p in tmp_path.rglob("*") if p.is_file()]
+    files = [p.resolve() for p in tmp_path.rglob("*")
+             if p.is_file() and p.relative_to(tmp_path).parts[0] != "clinic"]
     assert all(p.parent == folder for p in files), files
 
 

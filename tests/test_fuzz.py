@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rehab_app import device
+from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import MAX_JSON_BYTES, read_capped
@@ -230,7 +231,7 @@ def test_every_problem_of_a_damaged_upload_is_listed(tmp_path):
     data["duration_s"] = -3
     data["subject"]["mass_kg"] = "73"
     data["controller"]["gains"]["epsilon"] = 0
-    state = DashboardState(tmp_path / "sessions", tmp_path / "runs")
+    state = DashboardState(tmp_path / "sessions", tmp_path / "runs", patient=DEMO)
     with pytest.raises(InvalidInputError) as info:
         state.load_upload("damaged.json", json.dumps(data).encode())
     assert {"seed", "duration_s", "subject.mass_kg", "controller.gains.epsilon"} <= \
@@ -363,7 +364,7 @@ def test_the_dashboard_starts_with_special_files_in_its_folders(tmp_path):
     special_files(tmp_path / "sessions")
     runs = tmp_path / "runs"
     damaged_runs(runs)
-    state = DashboardState(tmp_path / "sessions", runs)
+    state = DashboardState(tmp_path / "sessions", runs, patient=DEMO)
     state.refresh_session_files()
     assert len(state.invalid_files) >= 4
     assert len(state.recent_runs(limit=None)) == len(DAMAGED)
@@ -490,7 +491,7 @@ def test_damaged_runs_do_not_break_the_dashboards_list_or_downloads(tmp_path):
     runs = tmp_path / "runs"
     damaged_runs(runs)
     good = _good_run(runs)
-    state = DashboardState(tmp_path / "sessions", runs)
+    state = DashboardState(tmp_path / "sessions", runs, patient=DEMO)
     listed = {run.label: run for run in state.recent_runs(limit=None)}
     assert len(listed) == len(DAMAGED) + 1
     assert state.run_file(good.name, "metrics.json").startswith(b"{")
@@ -522,7 +523,7 @@ def test_names_that_are_not_utf8_or_hold_escapes_are_shown_escaped(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "caf\\xe9" in proc.stdout and "\\x1b[2Jclear" in proc.stdout
     assert "\x1b" not in proc.stdout and "\t" not in proc.stdout
-    state = DashboardState(sessions, runs)
+    state = DashboardState(sessions, runs, patient=DEMO)
     names = [choice for choice in state.session_choices()]
     assert any("caf\\xe9" in n for n in names) and not any("\x1b" in n for n in names)
     (listed,) = state.recent_runs()

@@ -103,7 +103,7 @@ def test_report_shows_the_events_and_the_time_held_paused(tmp_path):
     result = runner.run()
     assert result.status == Status.STOPPED
     page = write_report(result.run_dir).read_text(encoding="utf-8")
-    events = page.split("<h2>Events</h2>", 1)[1].split("</table>", 1)[0]
+    events = page.split("<h3>Events</h3>", 1)[1].split("</table>", 1)[0]
     assert "<th>time (s)</th><th>what</th><th>detail</th><th>who asked</th>" in events
     rows = re.findall(r"<tr><td>([^<]*)</td><td>([^<]*)</td><td>([^<]*)</td><td>([^<]*)</td>"
                       r"</tr>", events)
@@ -197,3 +197,147 @@ def test_envelope_keeps_the_extremes_of_long_series():
     assert np.all(np.diff(te) >= 0.0), "points stay in time order"
     short_t, short_y = envelope(t[:100], y[:100], max_points=2_000)
     assert np.array_equal(short_t, t[:100]) and np.array_equal(short_y, y[:100])
+
+
+# -- the clinical summary, the appendix, print ------------------------------------------------
+
+
+def section(page: str, start: str, end: str) -> str:
+    assert start in page, start
+    return page.split(start, 1)[1].split(end, 1)[0]
+
+
+def achieved_rows(page: str) -> dict[str, tuple[str, ...]]:
+    table = section(page, "<table class='achieved'>", "</table>")
+    rows = re.findall(r"<tr><th scope='row'>([^<]*)</th><td class='num'>([^<]*)</td>"
+                      r"<td class='num'>([^<]*)</td><td class='num'>([^<]*)</td>"
+                      r"<td class='num'>([^<]*)</td></tr>", table)
+    return {row[0]: row[1:] for row in rows}
+
+
+def clinical_rows(page: str) -> dict[str, str]:
+    table = section(page, "<table class='clinical'>", "</table>")
+    return dict(re.findall(r"<tr><th scope='row'>([^<]*)</th><td>(.*?)</td></tr>", table,
+                           flags=re.S))
+
+
+PATIENT = {
+    "code": "P-0042", "display_name": "Ann <b>Bold</b>", "sex": "female", "height_m": 1.62,
+    "mass_kg": 58.0, "birth_year": 1957, "affected_side": "left",
+    "diagnosis": "stroke <i>2023</i>",
+    "rom_shoulder": {"from_deg": -10.0, "to_deg": 90.0, "measured_on": "2024-03-01"},
+    "rom_elbow": {"from_deg": 0.0, "to_deg": 120.0, "measured_on": "2024-03-02"},
+}
+
+
+@pytest.fixture(scope="module")
+def patient_run(tmp_path_factory):
+    """The whole short protocol (one repetition per joint) run for a patient, with a note."""
+    from rehab_app.clinic import NOTE_FILE
+    from rehab_app.patients import patient_from_data, prepare
+
+    patient = patient_from_data(PATIENT)
+    session = prepare(short_session(duration_s=None, title="Week <2>"), patient)
+    result = run_session(session, runs_dir=tmp_path_factory.mktemp("runs"), keep_samples=False)
+    assert result.status == Status.COMPLETED
+    (result.run_dir / NOTE_FILE).write_text(
+        json.dumps({"note": "Tired <b>early</b> & sore\nbetter at the end"}), encoding="utf-8")
+    return result, patient
+
+
+def test_report_opens_with_the_clinical_summary_then_figures_then_the_appendix(patient_run):
+    result, patient = patient_run
+    page = write_report(result.run_dir, patient=patient).read_text(encoding="utf-8")
+    order = [page.index(h) for h in ("<h2>Clinical summary</h2>", "<h2>Figures</h2>",
+                                     "<h2>Appendix: engineering detail</h2>")]
+    assert order == sorted(order)
+    appendix = page.split("<h2>Appendix: engineering detail</h2>", 1)[1]
+    for detail in ("<h3>Session</h3>", "<h3>Metrics</h3>", "<h3>Events</h3>",
+                   "<th scope='row'>Controller</th>", "<th scope='row'>Seed</th>",
+                   "<th scope='row'>Software</th>", "<th scope='row'>Computation</th>",
+                   "<table class='metrics'>", "<table class='events'>"):
+        assert detail in appendix, detail
+        assert detail not in page.split("<h2>Appendix", 1)[0], detail
+    images = assert_figures_exist(result.run_dir, page)
+    assert all(page.index(f"'{name}'") < page.index("<h2>Appendix") for name in images)
+
+
+def test_clinical_summary_shows_the_patient_and_what_was_achieved(patient_run):
+    result, patient = patient_run
+    page = write_report(result.run_dir, patient=patient).read_text(encoding="utf-8")
+    rows = clinical_rows(page)
+    assert rows["Patient"] == "P-0042 · Ann &lt;b&gt;Bold&lt;/b&gt;"
+    assert rows["Sex"] == "female" and rows["Height"] == "1.62 m" and rows["Mass"] == "58 kg"
+    assert rows["Born"] == "1957" and rows["Affected side"] == "left"
+    assert rows["Diagnosis"] == "stroke &lt;i&gt;2023&lt;/i&gt;"
+    assert rows["Measured range, shoulder"] == "-10–90° (2024-03-01)"
+    assert rows["Measured range, elbow"] == "0–120° (2024-03-02)"
+    started = json.loads((result.run_dir / "session.json").read_text())["started_at"]
+    assert rows["Date and time"] == f"{started[:10]} {started[11:16]}"
+    assert rows["Session"] == "Week &lt;2&gt;"
+    assert rows["Protocol"] == ("Shoulder from 0° to 30° and back, 1 repetition of 4 s; elbow "
+                                "from 10° to 50° and back, 1 repetition of 4 s.")
+    assert rows["Outcome"] == "Completed"
+    assert rows["Time paused"] == "0.0 s (0 pauses)"
+    assert rows["Emergency stops"] == "0" and rows["Stops"] == "None"
+    assert rows["Therapist&#x27;s note"] == ("<span class='note'>Tired &lt;b&gt;early&lt;/b&gt; "
+                                             "&amp; sore\nbetter at the end</span>")
+    assert "<b>" not in page and "<i>" not in page
+    m = json.loads((result.run_dir / "metrics.json").read_text())
+    achieved = achieved_rows(page)
+    assert list(achieved) == ["shoulder", "elbow"]
+    for i, joint in enumerate(("shoulder", "elbow")):
+        lo, hi = m["range_reached_deg"][i]
+        assert achieved[joint] == ("1 / 1", f"{lo:.1f}–{hi:.1f}°", f"{m['rmse_deg'][i]:.3f}",
+                                   f"{m['resistance_nm'][i]:.2f}")
+
+
+def test_without_the_record_the_report_shows_the_code_alone(patient_run):
+    result, _ = patient_run
+    page = write_report(result.run_dir).read_text(encoding="utf-8")
+    rows = clinical_rows(page)
+    assert rows["Patient"] == "P-0042"
+    assert "Sex" not in rows and "Ann" not in page and "Diagnosis" not in rows
+    from rehab_app.patients import patient_from_data
+
+    other = patient_from_data({**PATIENT, "code": "P-0007", "display_name": "Someone Else"})
+    page = write_report(result.run_dir, patient=other).read_text(encoding="utf-8")
+    assert clinical_rows(page)["Patient"] == "P-0042" and "Someone Else" not in page
+    assert "The patient record given (P-0007) is not this run's patient" in page
+
+
+def test_a_demo_run_says_so_and_has_no_note(completed_run):
+    page = write_report(completed_run).read_text(encoding="utf-8")
+    rows = clinical_rows(page)
+    assert rows["Patient"] == "Demo run (no patient)"
+    assert rows["Therapist&#x27;s note"] == "<span class='muted'>No note</span>"
+    assert achieved_rows(page)["elbow"][0] == "0 / 1"  # 2 s of a 4 s cycle
+
+
+def test_clinical_summary_lists_the_stops_with_their_reasons(tmp_path):
+    runner = SessionRunner(short_session(3.0), runs_dir=tmp_path, keep_samples=False)
+    runner.call_at(400, lambda: runner.pause(source="tablet"))
+    runner.call_at(1400, lambda: runner.resume(source="tablet"))
+    runner.call_at(2000, lambda: runner.emergency_stop("arm <b>hurts</b>", source="tablet"))
+    result = runner.run()
+    assert result.status == Status.STOPPED
+    rows = clinical_rows(write_report(result.run_dir).read_text(encoding="utf-8"))
+    assert rows["Outcome"] == "Stopped: arm &lt;b&gt;hurts&lt;/b&gt;"
+    assert rows["Emergency stops"] == "1"
+    assert rows["Stops"] == ("<ul class='stops'><li>t = 2.00 s: Emergency stop: arm "
+                             "&lt;b&gt;hurts&lt;/b&gt; (asked by tablet)</li></ul>")
+    assert rows["Time paused"] == f"{result.metrics['paused_s']:.1f} s (1 pause)"
+
+
+def test_report_prints_on_a4_portrait(completed_run):
+    page = write_report(completed_run).read_text(encoding="utf-8")
+    style = section(page, "<style>", "</style>")
+    assert "@page{size:A4 portrait;margin:15mm}" in style
+    printing = style.split("@media print{", 1)[1]
+    assert "tr,figure,img,.notice{break-inside:avoid;page-break-inside:avoid}" in printing
+    assert "max-width:none" in printing
+    assert "max-width:100%" in style
+    widths = re.findall(r"(?<![-\w])(?:min-)?width:\s*([0-9.]+)(px|rem|em|mm|cm|in)", style)
+    assert all(float(v) <= 20 for v, unit in widths if unit in ("rem", "em")), widths
+    assert not [w for w in widths if w[1] in ("px", "mm", "cm", "in")], widths
+    assert "http" not in page

@@ -40,6 +40,7 @@ from rehab_app.errors import InvalidInputError, Problem, UnknownNameError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.human import CONDITION_KINDS, condition_from_kind
 from rehab_app.protocols import Session, session_from_data, session_to_json_data
+from rehab_app.subject import Subject
 
 TEXT_KINDS = (Kind.NUMBER, Kind.INTEGER, Kind.PER_JOINT, Kind.NUMBERS)
 """Kinds whose input is a text box read as number(s)."""
@@ -253,23 +254,37 @@ class Form:
         self._changed()
         self.mark_saved()
 
+    def show_subject(self, subject: Subject) -> None:
+        """Show ``subject``'s body in the subject inputs (a patient was chosen: the
+        session is run with the patient's, whatever these say)."""
+        data = subject.model_dump(mode="json")
+        for key in ("height_m", "mass_kg", "sex", "anthropometry"):
+            self._values[f"subject.{key}"] = _to_form(FIELDS[f"subject.{key}"], data[key])
+        self._match_preset()
+        self._changed()
+
     def mark_saved(self, name: str | None = None,
-                   data: dict[str, Any] | None = None) -> None:
+                   data: dict[str, Any] | None = None, **fields: Any) -> None:
         """What is on file is the form as it is now, or the session ``data`` that was
-        written (under ``name``, if given)."""
+        written (under ``name``, if given, and with the other top-level ``fields`` it was
+        written with, such as its ``title`` and ``description``)."""
+        changes = dict(fields)
         if name is not None:
-            self._base["name"] = name
+            changes["name"] = name
+        if changes:
+            self._base.update(changes)
             self._changed()
         if data is None:
             data, _ = self.session_data()
         self._loaded = copy.deepcopy(data)
-        if name is not None:
-            self._loaded["name"] = name
+        self._loaded.update(changes)
         self._validated_revision = -1
 
     @property
     def session_name(self) -> str:
-        return str(self._base.get("name", "session"))
+        """What the loaded (or last saved) session is called: its title (as typed, in any
+        script) if it has one, else its file name."""
+        return str(self._base.get("title") or self._base.get("name", "session"))
 
     @property
     def dirty(self) -> bool:

@@ -119,6 +119,46 @@ def add_safety_panel(gui: viser.GuiApi) -> SafetyPanel:
 
 
 @dataclasses.dataclass
+class PatientPanel:
+    search: viser.GuiTextHandle
+    choice: viser.GuiDropdownHandle
+    new: viser.GuiButtonHandle
+    profile: viser.GuiMarkdownHandle
+
+
+def add_patient_panel(gui: viser.GuiApi, options: tuple[str, ...],
+                      selected: str) -> PatientPanel:
+    """Whom the session is for: search, the picker, New patient, the chosen profile."""
+    with gui.add_folder("Patient"):
+        search = gui.add_text("Search", "", hint="Part of a code, name or diagnosis")
+        choice = gui.add_dropdown("Patient", options, initial_value=selected,
+                                  hint="The session is run for this patient (their arm "
+                                       "model and range of motion), or as a demo")
+        new = gui.add_button("New patient", icon=viser.Icon.USER_PLUS)
+        profile = gui.add_markdown("")
+    return PatientPanel(search, choice, new, profile)
+
+
+@dataclasses.dataclass
+class HistoryTab:
+    table: viser.GuiHtmlHandle
+    report: viser.GuiButtonHandle
+
+
+def add_history_tab(gui: viser.GuiApi, panel: viser.PanelHandle) -> tuple[HistoryTab, Any]:
+    """The selected patient's sessions (a table) and progress; returns the tab's handles
+    and the tab (the progress plots go in it)."""
+    tab = panel.add_tab("History", viser.Icon.HISTORY)
+    with tab:
+        report = gui.add_button("Progress report (HTML)", icon=viser.Icon.FILE_REPORT,
+                                disabled=True,
+                                hint="Every session of the patient with the progress plots, "
+                                     "as one printable page")
+        table = gui.add_html("")
+    return HistoryTab(table, report), tab
+
+
+@dataclasses.dataclass
 class SessionPanel:
     choice: viser.GuiDropdownHandle
     loaded: viser.GuiMarkdownHandle
@@ -224,6 +264,8 @@ def add_metrics_panel(gui: viser.GuiApi) -> viser.GuiMarkdownHandle:
 class ResultsPanel:
     runs: viser.GuiDropdownHandle
     summary: viser.GuiMarkdownHandle
+    note: viser.GuiTextHandle
+    save_note: viser.GuiButtonHandle
     downloads: dict[str, viser.GuiButtonHandle]
     report: viser.GuiButtonHandle
     refresh: viser.GuiButtonHandle
@@ -234,6 +276,10 @@ def add_results_panel(gui: viser.GuiApi) -> ResultsPanel:
     with gui.add_folder("Results", expand_by_default=False):
         runs = gui.add_dropdown("Run", (NO_RUNS,), hint="Recorded runs, newest first")
         summary = gui.add_markdown("")
+        note = gui.add_text("Therapist note", "", multiline=True,
+                            hint="How the session went; kept with the run and printed in "
+                                 "its report")
+        save_note = gui.add_button("Save note", icon=viser.Icon.NOTES, disabled=True)
         downloads = {
             name: gui.add_button(f"Download {name}", icon=viser.Icon.DOWNLOAD, disabled=True)
             for name in RUN_FILES
@@ -242,7 +288,7 @@ def add_results_panel(gui: viser.GuiApi) -> ResultsPanel:
                                 hint="Figures, metrics and events of the chosen run, as one "
                                      "page")
         refresh = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
-    return ResultsPanel(runs, summary, downloads, report, refresh)
+    return ResultsPanel(runs, summary, note, save_note, downloads, report, refresh)
 
 
 def add_view_panel(gui: viser.GuiApi) -> viser.GuiCheckboxHandle:
@@ -282,15 +328,19 @@ __all__ = [
     "NO_RUNS",
     "EngineerPanel",
     "GainsPanel",
+    "HistoryTab",
     "Inputs",
+    "PatientPanel",
     "PlotPanel",
     "ProtocolPanel",
     "ResultsPanel",
     "SafetyPanel",
     "SessionPanel",
     "add_gains_panel",
+    "add_history_tab",
     "add_input",
     "add_metrics_panel",
+    "add_patient_panel",
     "add_plot_panel",
     "add_protocol_panel",
     "add_results_panel",

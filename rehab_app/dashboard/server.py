@@ -37,8 +37,9 @@ import numpy as np
 import viser
 from viser import _messages as viser_messages
 
-from rehab_app.dashboard import page, text
+from rehab_app.dashboard import history, page, text
 from rehab_app.dashboard.access import Access, Gate, guarded, is_loopback, new_token
+from rehab_app.dashboard.messages import plain_problem
 from rehab_app.dashboard.plots import WINDOW_S, plot_frame
 from rehab_app.dashboard.scene import ArmView, light_scene
 from rehab_app.dashboard.state import ESTOP_REASON, STOP_REASON, DashboardState
@@ -112,6 +113,9 @@ class Dashboard:
         tick_hz: Rate of the UI tick; 0 starts no tick thread (tests call :meth:`tick`).
         access: Who may connect (:mod:`rehab_app.dashboard.access`); by default a new
             random token, given in :attr:`link`.
+        data_dir: The clinic's data: its database of patients and runs
+            (:mod:`rehab_app.clinic`); by default ``clinic`` beside ``runs_dir``.
+        patient: The patient picker's entry chosen at first (nobody by default).
     """
 
     def __init__(
@@ -123,12 +127,15 @@ class Dashboard:
         session: Session | None = None,
         tick_hz: float = TICK_HZ,
         access: Access | None = None,
+        data_dir: pathlib.Path | str | None = None,
+        patient: str | None = None,
     ) -> None:
         check_bindable(host, port)
         self.access = access if access is not None else Access(new_token(), host)
         if self.access.host != host:
             raise ValueError(f"access is for host {self.access.host}, not {host}")
-        self.state = DashboardState(sessions_dir, runs_dir, session)
+        self.state = DashboardState(sessions_dir, runs_dir, session, data_dir=data_dir,
+                                    patient=patient)
         self.state.warm()
         self.host = host
         self.gate = Gate(self.access)
@@ -143,6 +150,7 @@ class Dashboard:
         self._finished_revision = -1
         self._runs: tuple | None = None
         self._runs_dirty = True
+        self._history_cache: dict[str, Any] = {}
         server = None
         try:
             # viser prints a banner with the address but not the token (whatever
@@ -371,6 +379,57 @@ class Dashboard:
         except (InvalidInputError, SessionStateError) as exc:
             self._refused(client, "Gains not reset", exc)
 
+    def select_patient(self, client: Client | None, option: str) -> bool:
+        """Choose whom the next session is for (the picker)."""
+        try:
+            self.state.select_patient(option, by=_id(client))
+        except (InvalidInputError, SessionStateError) as exc:
+            self._refused(client, "Patient not chosen", exc)
+            return False
+        return True
+
+    def add_patient(self, client: Client | None, data: dict[str, Any]) -> list[str]:
+        """Add the patient of the New patient dialog; returns its problems (in plain
+        words; empty: added and selected)."""
+        try:
+            patient = self.state.add_patient(data, by=_id(client))
+        except InvalidInputError as exc:
+            return [plain_problem(problem, None) for problem in exc.problems]
+        except SessionStateError as exc:
+            return [str(exc)]
+        _notify(client, "Patient added", f"{patient.label} is selected", "green")
+        return []
+
+    def save_note(self, client: Client | None, run: str, note: str) -> bool:
+        """Keep the therapist's note with a listed run."""
+        try:
+            self.state.set_run_note(run, note, by=_id(client))
+        except (InvalidInputError, SessionStateError) as exc:
+            self._refused(client, "Note not saved", exc)
+            return False
+        self._runs_dirty = True
+        _notify(client, "Note saved", "It is kept with the run and printed in its report.",
+                "green")
+        return True
+
+    def download_progress_report(self, client: Client | None) -> bool:
+        """The selected patient's progress report, as one HTML page."""
+        from rehab_app.progress_report import write_progress_report
+
+        patient = self.state.desk.patient
+        if patient is None:
+            _notify(client, "No report", "Choose a patient first.", "yellow")
+            return False
+        clinic = self.state.desk.clinic
+        try:
+            path = write_progress_report(clinic, patient.code, clinic.data_dir / "reports")
+        except (InvalidInputError, RecordingError, OSError) as exc:
+            self._refused(client, "No report", exc)
+            return False
+        if client is not None:
+            client.send_file_download(path.name, path.read_bytes(), save_immediately=True)
+        return True
+
     def refresh_runs(self, client: Client | None = None) -> None:
         self._runs_dirty = True
 
@@ -435,7 +494,9 @@ class Dashboard:
         validation = state.validate()
         locked = state.locked
         latch = state.latch
-        by_field, sections = text.field_problems(validation.problems,
+        desk = state.desk
+        for_patient = state.patient_problems()
+        by_field, sections = text.field_problems((*validation.problems, *for_patient),
                                                  state.value("controller.name"))
         status = snapshot.status if snapshot is not None else None
         active = status is not None and status.active
@@ -452,12 +513,15 @@ class Dashboard:
             edit_revision=state.edit_revision,
             edited_by=state.edited_by,
             shown_revision=state.shown_revision,
-            status=text.status_text(snapshot, validation.valid, state.pause_requested, latch),
+            status=(text.status_text(snapshot, validation.valid, state.pause_requested, latch)
+                    if desk.chosen or snapshot is not None or latch is not None
+                    else "**Choose a patient** (or the demo) to start"),
             watchdog=text.watchdog_text(without, state.operator_timeout_s()),
             progress=0.0 if snapshot is None else round(100.0 * snapshot.progress, 1),
             progress_text="" if snapshot is None else text.progress_text(snapshot,
                                                                          runner.session),
-            start_allowed=not locked and validation.valid and latch is None,
+            start_allowed=(not locked and validation.valid and latch is None and desk.chosen
+                           and not for_patient),
             pause_allowed=active and status != Status.STOPPING,
             stop_allowed=active and status != Status.STOPPING,
             pausing=state.pause_requested,
@@ -477,7 +541,24 @@ class Dashboard:
             section_problems=sections,
             protocol_summary=text.protocol_summary(validation.session),
             runs=runs_list,
+            patient_options=desk.options(),
+            patient_option=desk.selected_option(),
+            patient_profile=history.profile_text(desk.choice, desk.patient),
+            patient_selected=desk.patient is not None,
+            **self._history(),
         )
+
+    def _history(self) -> dict[str, Any]:
+        """The history table and progress data, computed again only when they change."""
+        desk = self.state.desk
+        if self._history_cache.get("history_revision") != desk.revision:
+            records = desk.history()
+            self._history_cache = {
+                "history_revision": desk.revision,
+                "history_table": history.history_table(records) if desk.patient else "",
+                "progress_data": history.progress_data(records, desk.patient),
+            }
+        return self._history_cache
 
     def _metrics(self, snapshot, finished: bool) -> tuple[str, str]:
         runner = self.state.runner
@@ -551,6 +632,7 @@ def serve(
     sessions_dir: pathlib.Path | str = "sessions",
     runs_dir: pathlib.Path | str = "runs",
     access: Access | None = None,
+    data_dir: pathlib.Path | str = "clinic",
 ) -> None:
     """Run the dashboard until Ctrl-C (or SIGTERM, SIGHUP), then stop cleanly.
 
@@ -559,7 +641,7 @@ def serve(
     reach the port drives the arm, over unencrypted HTTP.
     """
     dashboard = Dashboard(host=host, port=port, sessions_dir=sessions_dir, runs_dir=runs_dir,
-                          access=access)
+                          access=access, data_dir=data_dir)
     stop = threading.Event()
     why: list[str] = []
     previous: dict[int, Any] = {}

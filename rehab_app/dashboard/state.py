@@ -28,7 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from rehab_app.clinic import Clinic
 from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
+from rehab_app.dashboard.desk import Desk
 from rehab_app.dashboard.fields import FIELDS
 from rehab_app.dashboard.form import Form, Validation
 from rehab_app.device import limits_of
@@ -46,6 +48,7 @@ from rehab_app.files import (
 )
 from rehab_app.protocols import (
     Session,
+    describe,
     list_sessions,
     load_session,
     paper_reproduction,
@@ -88,6 +91,11 @@ class DashboardState:
         runs_dir: Folder where live sessions are recorded.
         session: The session loaded at first (the paper's experiment by default).
         clock: Monotonic time, s (tests pass their own).
+        data_dir: The clinic's data (its database of patients and runs); by default
+            ``clinic`` beside ``runs_dir``.
+        patient: The patient picker's entry chosen at first (a code, or
+            :data:`~rehab_app.dashboard.desk.DEMO` for a script's demo runs); by default
+            nobody, and nothing can be started until someone is chosen.
     """
 
     def __init__(
@@ -96,6 +104,8 @@ class DashboardState:
         runs_dir: pathlib.Path | str = "runs",
         session: Session | None = None,
         clock=time.monotonic,
+        data_dir: pathlib.Path | str | None = None,
+        patient: str | None = None,
     ) -> None:
         self.sessions_dir = pathlib.Path(sessions_dir)
         self.runs_dir = pathlib.Path(runs_dir)
@@ -103,6 +113,11 @@ class DashboardState:
         self._lock = threading.RLock()
         self._form = Form(session if session is not None else paper_reproduction())
         self.control = Control()
+        self.desk = Desk(Clinic(data_dir if data_dir is not None
+                                else self.runs_dir.parent / "clinic"))
+        self._indexed: LiveSession | None = None
+        if patient is not None:
+            self.desk.select(patient)
         self._runner: LiveSession | None = None
         self._live = LiveSessions()
         self._started_by: int | None = None
@@ -192,7 +207,8 @@ class DashboardState:
 
     @property
     def session_name(self) -> str:
-        """Name of the loaded (or last saved) session."""
+        """What the loaded (or last saved) session is called: its title if it has one
+        (as typed), else its file name."""
         with self._lock:
             return self._form.session_name
 
@@ -214,13 +230,22 @@ class DashboardState:
             return tuple(self._choices)
 
     def refresh_session_files(self) -> None:
-        """Read the sessions folder again (valid files are offered, invalid ones named)."""
+        """Read the sessions folder again (valid files are offered, invalid ones named).
+
+        A file is offered under its session's title (what the "Loaded:" line then shows)
+        if it has one that no other entry is called, else under its file name.
+        """
         choices = {BUILTIN_SESSION: SessionChoice(BUILTIN_SESSION, None)}
         invalid = []
         if self.sessions_dir.is_dir():
-            for entry in list_sessions(self.sessions_dir):
+            entries = list_sessions(self.sessions_dir)
+            taken = {BUILTIN_SESSION, *(entry.name for entry in entries)}
+            for entry in entries:
                 if entry.session is not None:
-                    choices[entry.name] = SessionChoice(entry.name, entry.path)
+                    title = entry.session.title
+                    label = entry.name if not title or title in taken else title
+                    taken.add(label)
+                    choices[label] = SessionChoice(label, entry.path)
                 else:
                     invalid.append(display_name(entry.path.name))
         with self._lock:
@@ -262,6 +287,11 @@ class DashboardState:
     def save_as(self, name: str, overwrite: bool = False, by: int | None = None) -> pathlib.Path:
         """Write the session as ``sessions_dir/<sanitized name>.json`` (atomically).
 
+        The text typed is kept as the session's ``title`` (stripped of surrounding spaces;
+        a control character in it is refused, naming ``title``), the file name is made
+        from it by :func:`~rehab_app.files.sanitize_name`, and the ``description`` is made
+        again from the values saved (:func:`~rehab_app.protocols.describe`).
+
         Raises :class:`FileExistsError` if that file exists and ``overwrite`` is false.
         """
         with self._lock:  # what is written is what is marked saved, edits or not
@@ -269,11 +299,16 @@ class DashboardState:
             session = self.valid_session()
             data, _ = self._form.session_data()
         safe = sanitize_name(name)
-        path = save_session(session, self.sessions_dir, name=safe, overwrite=overwrite)
-        with self._lock:
-            self._form.mark_saved(safe, data)
-            self.source = safe
+        session = session.with_changes(name=safe, title=str(name),
+                                       description=describe(session))
+        path = save_session(session, self.sessions_dir, overwrite=overwrite)
         self.refresh_session_files()
+        with self._lock:
+            self._form.mark_saved(safe, data, title=session.title,
+                                  description=session.description)
+            self.source = next((label for label, choice in self._choices.items()
+                                if choice.path is not None and choice.path.resolve() == path),
+                               safe)
         return path
 
     def saved_name(self, name: str) -> str:
@@ -369,7 +404,7 @@ class DashboardState:
                     f"{client_name(self._started_by)}): stop it before starting another")
             self._check(by, "start a session")
             self.control.check_can_start()
-            session = self.valid_session()
+            session = self.desk.prepare(self.valid_session())
             runner = self._live.start(session, self.runs_dir)
             self._runner = runner
             if self.control.operator is None:  # started by a program: watched from now
@@ -448,6 +483,7 @@ class DashboardState:
                 self._note("control",
                            f"{client_name(new)} took control (the operator did not answer)",
                            by=new)
+            self._index_finished()
             if not self.locked:
                 return None
             timeout = self.operator_timeout_s()
@@ -491,9 +527,51 @@ class DashboardState:
         self.stop_all(reason, wait_s)
         self._live.close()
 
+    # -- patients ------------------------------------------------------------------------------
+
+    def select_patient(self, option: str, by: int | None = None) -> None:
+        """Choose whom the next session is for: a patient's entry, the demo or nobody."""
+        with self._lock:
+            self._check(by, "choose the patient")
+            self.desk.select(option)
+            patient = self.desk.patient
+            if patient is not None:  # the form shows the patient's body
+                self._form.show_subject(patient.subject())
+
+    def add_patient(self, data: dict[str, Any], by: int | None = None):
+        """Add a patient record (the New patient dialog) and select it."""
+        with self._lock:
+            self._check(by, "add a patient")
+            patient = self.desk.add(data)
+            self._form.show_subject(patient.subject())
+            return patient
+
+    def patient_problems(self):
+        """Why the form's session cannot be run for the selected patient."""
+        with self._lock:
+            return self.desk.problems(self.validate().session)
+
+    def set_run_note(self, title: str, note: str, by: int | None = None):
+        """The therapist's note on a listed run (kept in its folder)."""
+        with self._lock:
+            self.control.check(by, "write a note")
+        run = self._listed_run(title)
+        with self._lock:
+            return self.desk.set_note(run.path, note)
+
+    def _index_finished(self) -> None:
+        """A run that ended joins the clinic's index (once)."""
+        runner = self._runner
+        if runner is None or runner is self._indexed or not runner.status.finished \
+                or runner.result is None or runner.run_dir is None:
+            return
+        self._indexed = runner
+        self.desk.index(runner.run_dir)
+
     def _check(self, by: int | None, what: str) -> None:
         if self.locked and what in ("load another session", "reset the gains",
-                                    "save the session"):
+                                    "save the session", "choose the patient",
+                                    "add a patient"):
             raise SessionStateError(f"cannot {what} while a session is running")
         self.control.check(by, what)
 
@@ -529,11 +607,11 @@ class DashboardState:
                 f"{run.label}")
         return read_capped(path, MAX_DOWNLOAD_BYTES)
 
-    def _listed_run(self, label: str) -> RunInfo:
-        runs = {run.label: run for run in self.recent_runs(limit=None)}
-        if label not in runs:
-            raise InvalidInputError.single("run", label, "must be one of the listed runs")
-        return runs[label]
+    def _listed_run(self, title: str) -> RunInfo:
+        runs = titled(self.recent_runs(limit=None))
+        if title not in runs:
+            raise InvalidInputError.single("run", title, "must be one of the listed runs")
+        return runs[title]
 
     def run_report(self, run_name: str) -> tuple[str, bytes]:
         """Write the report of the listed run ``run_name`` into its folder and return a
@@ -556,6 +634,18 @@ class DashboardState:
         return f"{sanitize_name(run_name, 'run')}-report.html", \
             self_contained_html(path).encode("utf-8")
 
+
+
+def titled(runs: list[RunInfo]) -> dict[str, RunInfo]:
+    """Runs by the title a list shows (patient, date, session), made unique."""
+    out: dict[str, RunInfo] = {}
+    for run in runs:
+        title, n = run.title, 1
+        while title in out:
+            n += 1
+            title = f"{run.title} ({n})"
+        out[title] = run
+    return out
 
 
 def _source(by: int | None) -> str:

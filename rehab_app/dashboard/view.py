@@ -16,18 +16,23 @@ is too narrow for the 3D view between them (:meth:`ClientView.arrange`).
 from __future__ import annotations
 
 import dataclasses
+import datetime as _dt
 import logging
 from typing import TYPE_CHECKING, Any
 
 import viser
 
+from rehab_app.clinic import read_note
 from rehab_app.dashboard import panels, text
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Latch, Takeover, client_name
-from rehab_app.dashboard.fields import PROTOCOL_FIELDS
-from rehab_app.dashboard.form import Validation
+from rehab_app.dashboard.fields import JOINT_TITLES, PROTOCOL_FIELDS, SUBJECT_FIELDS
+from rehab_app.dashboard.form import Validation, read_number
+from rehab_app.dashboard.history import ProgressPlots
 from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots, PlotFrame
+from rehab_app.dashboard.state import titled
 from rehab_app.engine.runner import Snapshot
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.patients import SEXES, SIDES
 from rehab_app.recording import RunInfo
 
 if TYPE_CHECKING:
@@ -79,6 +84,13 @@ class Frame:
     section_problems: dict[str, str]
     protocol_summary: str
     runs: tuple[RunInfo, ...] | None
+    patient_options: tuple[str, ...]
+    patient_option: str
+    patient_profile: str
+    patient_selected: bool
+    history_revision: int
+    history_table: str
+    progress_data: dict | None
 
 
 class ClientView:
@@ -96,6 +108,11 @@ class ClientView:
         self.plot_panel = panels.add_plot_panel(gui, self.layout[1])
         with self.plot_panel.tracking:
             self.plots = ClinicalPlots(gui)
+        self.history, history_tab = panels.add_history_tab(gui, self.plot_panel.panel)
+        with history_tab:
+            self.progress = ProgressPlots(gui)
+        self.patient_panel = panels.add_patient_panel(gui, frame.patient_options,
+                                                      frame.patient_option)
         self.metrics = panels.add_metrics_panel(gui)
         self.session_panel = panels.add_session_panel(
             gui, values, frame.choices, frame.source, frame.session_name)
@@ -116,6 +133,7 @@ class ClientView:
         self._shown_run: str | None = None
         self._shown_name = frame.session_name
         self._takeover_modal: viser.GuiModalHandle | None = None
+        self._history_revision = -1
         self._takeover_asked: Takeover | None = None
         self._edit_revision = frame.edit_revision
         self._connect()
@@ -151,6 +169,11 @@ class ClientView:
             button.on_click(on_user(d.download_run, lambda: r.runs.value,
                                     lambda name=name: name))
         r.report.on_click(on_user(d.download_report, lambda: r.runs.value))
+        r.save_note.on_click(on_user(d.save_note, lambda: r.runs.value, lambda: r.note.value))
+        pp = self.patient_panel
+        pp.choice.on_update(on_user(d.select_patient, lambda: pp.choice.value))
+        pp.new.on_click(on_user(self._new_patient))
+        self.history.report.on_click(on_user(d.download_progress_report))
         self.engineer_view.on_update(lambda event: self._toggle_engineer())
         c.camera.on_update(lambda camera: self.arrange(camera.image_width))
 
@@ -212,6 +235,68 @@ class ClientView:
         @keep.on_click
         def _(event: viser.GuiEvent) -> None:
             state.answer_takeover(self.id, hand_over=False, asked=takeover.by)
+
+    def _new_patient(self, client: viser.ClientHandle) -> None:
+        """The New patient dialog: the record's fields; Create adds and selects it, or
+        lists what is wrong (nothing is added then)."""
+        gui = client.gui
+        clinic = self.dashboard.state.desk.clinic
+        with gui.add_modal("New patient") as modal:
+            code = gui.add_text("Code", clinic.next_code(),
+                                hint="Pseudonymous; no names here (e.g. P-0001)")
+            name = gui.add_text("Display name (optional)", "")
+            born = gui.add_text("Birth year (optional)", "")
+            sex = gui.add_dropdown("Sex", SEXES, initial_value="female")
+            height = gui.add_text("Height (m)", "1.70")
+            mass = gui.add_text("Mass (kg)", "70")
+            side = gui.add_dropdown("Affected side", SIDES, initial_value="right")
+            diagnosis = gui.add_text("Diagnosis (optional)", "")
+            rom = {joint: (gui.add_text(f"{JOINT_TITLES[joint]} passive range from (°)", ""),
+                           gui.add_text(f"{JOINT_TITLES[joint]} passive range to (°)", ""))
+                   for joint in JOINT_NAMES}
+            margin = gui.add_text("Margin inside the range (°)", "5")
+            notes = gui.add_text("Notes (optional)", "", multiline=True)
+            problems = gui.add_markdown("")
+            create = gui.add_button("Create", color="green", icon=viser.Icon.USER_PLUS)
+            cancel = gui.add_button("Cancel")
+
+        def number(handle: Any, optional: bool = False) -> Any:
+            text_value = str(handle.value).strip()
+            if optional and not text_value:
+                return None
+            try:
+                return read_number(text_value)
+            except ValueError:
+                return text_value  # the record's validation names it
+
+        @create.on_click
+        def _(event: viser.GuiEvent) -> None:
+            data: dict[str, Any] = {
+                "code": code.value.strip(), "display_name": name.value,
+                "sex": sex.value, "affected_side": side.value, "diagnosis": diagnosis.value,
+                "notes": notes.value, "height_m": number(height),
+                "mass_kg": number(mass),
+                "rom_margin_deg": number(margin),
+            }
+            year = number(born, optional=True)
+            if year is not None:
+                data["birth_year"] = int(year) if isinstance(year, float) and \
+                    year.is_integer() else year
+            today = _dt.date.today().isoformat()
+            for joint, (lo, hi) in rom.items():
+                a, b = number(lo, True), number(hi, True)
+                if a is not None or b is not None:
+                    data[f"rom_{joint}"] = {"from_deg": a, "to_deg": b, "measured_on": today}
+            found = self.dashboard.add_patient(self.client, data)
+            if found:
+                problems.content = text.colored(
+                    "  \n".join(f"⚠ {text.escape(line)}" for line in found), text.RED)
+            else:
+                modal.close()
+
+        @cancel.on_click
+        def _(event: viser.GuiEvent) -> None:
+            modal.close()
 
     def _toggle_engineer(self) -> None:
         on = bool(self.engineer_view.value)
@@ -278,6 +363,7 @@ class ClientView:
             if frame.runs is not None:
                 self._show_runs(frame.runs)
             self._show_selected_run()
+            self._show_patient(frame, operator)
         self._show_takeover_question(frame.takeover, operator)
 
     def _push_form(self, frame: Frame) -> None:
@@ -303,8 +389,9 @@ class ClientView:
     def _show_form(self, frame: Frame, operator: bool) -> None:
         values = frame.values
         editable = operator and not frame.locked
-        for handle in self.inputs.values():
-            self._set(handle, "disabled", not editable)
+        for key, handle in self.inputs.items():  # a patient's record sets the body
+            self._set(handle, "disabled", not editable or (
+                frame.patient_selected and key in SUBJECT_KEYS))
         for joint in JOINT_NAMES:
             moves = bool(values[f"{joint}.moves"])
             for field in PROTOCOL_FIELDS[joint][1:]:
@@ -355,8 +442,27 @@ class ClientView:
         asked = frame.takeover is not None and frame.takeover.by == self.id
         self._set(s.take_control, "disabled", asked)
 
+    def _show_patient(self, frame: Frame, operator: bool) -> None:
+        pp = self.patient_panel
+        needle = str(pp.search.value).strip().casefold()
+        options = tuple(o for i, o in enumerate(frame.patient_options)
+                        if i < 2 or not needle or needle in o.casefold()
+                        or o == frame.patient_option)
+        self._set(pp.choice, "options", options)
+        if pp.choice.value != frame.patient_option and frame.patient_option in options:
+            pp.choice.value = frame.patient_option
+        editable = operator and not frame.locked
+        self._set(pp.choice, "disabled", not editable)
+        self._set(pp.new, "disabled", not editable)
+        self._set(pp.profile, "content", frame.patient_profile)
+        self._set(self.history.report, "disabled", not frame.patient_selected)
+        if frame.history_revision != self._history_revision:
+            self._history_revision = frame.history_revision
+            self.history.table.content = frame.history_table
+            self.progress.show(frame.progress_data)
+
     def _show_runs(self, runs: tuple[RunInfo, ...]) -> None:
-        self._runs = {run.label: run for run in runs}
+        self._runs = titled(list(runs))
         options = tuple(self._runs) or (panels.NO_RUNS,)
         handle = self.results.runs
         newest_changed = options[0] != handle.options[0]
@@ -374,6 +480,7 @@ class ClientView:
         self._shown_run = name
         run = self._runs.get(name)
         self._set(self.results.summary, "content", "" if run is None else text.run_summary(run))
+        self.results.note.value = "" if run is None else read_note(run.path)
 
 
 class _Engineer:
@@ -391,6 +498,7 @@ class _Engineer:
 
 
 _UNSET = object()
+SUBJECT_KEYS = frozenset(field.key for field in SUBJECT_FIELDS)
 
 
 def escape_name(client: int | None) -> str:

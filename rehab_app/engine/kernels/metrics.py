@@ -6,6 +6,9 @@ Tracking (``e = q_d − q``) counts the rows where the protocol moves (``mode ==
 while held paused, nor during a safe stop), and its steady state those from
 ``steady_after_s`` on; torque and energy count every row. The rows held paused
 (``mode == 2``) are counted, and so are the pauses: each run of such rows is one.
+For the clinic: the range of motion the arm reached (the least and greatest ``q``, every
+row), the patient's mean resistance (``|τ_hum|``, every row) and the protocol time
+reached (how many repetitions were done).
 :func:`rehab_app.recording.metrics_summary` turns the sums into the reported values.
 """
 
@@ -17,7 +20,18 @@ import numpy as np
 
 from rehab_app.engine.jit import kernel, struct
 from rehab_app.engine.kernels.maths import N_JOINTS
-from rehab_app.engine.layout import DQ, MODE, MODE_PAUSED, MODE_RUNNING, Q_D, Q, T, U
+from rehab_app.engine.layout import (
+    DQ,
+    MODE,
+    MODE_PAUSED,
+    MODE_RUNNING,
+    Q_D,
+    T_PROTOCOL,
+    TAU_HUM,
+    Q,
+    T,
+    U,
+)
 
 J = (N_JOINTS,)
 
@@ -36,7 +50,11 @@ METRICS = struct(
     ("torque_variation", "f8", J),
     ("energy", "f8", J),
     ("u_last", "f8", J),
+    ("q_min", "f8", J),
+    ("q_max", "f8", J),
+    ("abs_tau_hum", "f8", J),
     ("last_t", "f8"),
+    ("last_t_protocol", "f8"),
 )
 
 
@@ -46,6 +64,13 @@ def _max(a: float, b: float) -> float:
     if a != a or b != b:
         return math.nan
     return a if a >= b else b
+
+
+@kernel
+def _min(a: float, b: float) -> float:
+    if a != a or b != b:
+        return math.nan
+    return a if a <= b else b
 
 
 @kernel
@@ -77,8 +102,17 @@ def add_sample(m, row, dt: float, steady_after_s: float) -> None:
             m.torque_variation[j] += abs(u - m.u_last[j])
         m.energy[j] += abs(u * row[DQ + j]) * dt
         m.u_last[j] = u
+        q = row[Q + j]
+        if m.all_steps == 0:
+            m.q_min[j] = q
+            m.q_max[j] = q
+        else:
+            m.q_min[j] = _min(m.q_min[j], q)
+            m.q_max[j] = _max(m.q_max[j], q)
+        m.abs_tau_hum[j] += abs(row[TAU_HUM + j])
     m.all_steps += 1
     m.last_t = t
+    m.last_t_protocol = row[T_PROTOCOL]
 
 
 @kernel

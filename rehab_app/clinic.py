@@ -1,0 +1,511 @@
+"""The clinic's database: patients, and the index of their runs.
+
+One SQLite file, ``<data>/clinic.sqlite3`` (``--data``, default ``./clinic``, created on
+first use), opened with write-ahead logging and foreign keys on; every write is one
+transaction (``BEGIN IMMEDIATE``: two dashboards and a command-line run may write at
+once; each waits for the other, up to :data:`BUSY_TIMEOUT_S`). The schema has a version
+(``PRAGMA user_version``) and forward migrations (:data:`MIGRATIONS`), applied in order
+when a database older than this software is opened; a newer one is refused.
+
+**The database never holds the only copy.** Each patient record is also written, atomically,
+to ``<data>/patients/<code>.json``; a run's samples, session and metrics stay in its run
+folder, whose ``session.json`` names its patient. The ``runs`` tables are an index of
+those folders (:meth:`Clinic.index_run`), and :meth:`Clinic.reindex` rebuilds patients and
+history from the files (``rehab-app clinic reindex``).
+
+For a clinic that outgrows one workstation: the SQL here is plain (no SQLite-only syntax
+beyond the pragmas in :func:`_connect` and ``INSERT … ON CONFLICT``, which PostgreSQL
+has); pointing it at PostgreSQL needs a driver (psycopg), ``%s`` placeholders instead of
+``?``, ``SERIAL`` for the integer keys, and the run folders on storage every workstation
+mounts at the same path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import math
+import pathlib
+import sqlite3
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from rehab_app.errors import InvalidInputError, UnknownNameError
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.files import read_json_file, write_json
+from rehab_app.patients import CODE_PREFIX, Patient, patient_from_data, patient_to_json_data
+from rehab_app.protocols import session_from_data
+from rehab_app.recording import read_run
+from rehab_app.trajectory import repetitions_done
+
+DEFAULT_DATA_DIR = pathlib.Path("clinic")
+DATABASE_NAME = "clinic.sqlite3"
+BUSY_TIMEOUT_S = 30.0
+
+MIGRATIONS: tuple[str, ...] = (
+    # 1: patients, their measured ranges of motion, the index of runs.
+    """
+    CREATE TABLE patients (
+        code TEXT PRIMARY KEY,
+        record TEXT NOT NULL,            -- the Patient as JSON (patients.py)
+        display_name TEXT NOT NULL DEFAULT '',
+        created_at TEXT NOT NULL,
+        updated_at TEXT NOT NULL
+    );
+    CREATE TABLE rom_measurements (
+        id INTEGER PRIMARY KEY,
+        patient TEXT NOT NULL REFERENCES patients(code) ON DELETE CASCADE,
+        joint TEXT NOT NULL,
+        from_deg REAL NOT NULL,
+        to_deg REAL NOT NULL,
+        measured_on TEXT NOT NULL,
+        UNIQUE (patient, joint, measured_on, from_deg, to_deg)
+    );
+    CREATE TABLE runs (
+        folder TEXT PRIMARY KEY,         -- absolute path of the run folder
+        patient TEXT REFERENCES patients(code) ON DELETE SET NULL,
+        session_name TEXT NOT NULL,
+        protocol TEXT NOT NULL,
+        started_at TEXT NOT NULL,
+        duration_s REAL,
+        status TEXT NOT NULL,
+        reason TEXT NOT NULL DEFAULT '',
+        emergency_stops INTEGER NOT NULL DEFAULT 0,
+        paused_s REAL,
+        note TEXT NOT NULL DEFAULT ''
+    );
+    CREATE INDEX runs_by_patient ON runs (patient, started_at);
+    CREATE TABLE run_joints (
+        folder TEXT NOT NULL REFERENCES runs(folder) ON DELETE CASCADE,
+        joint TEXT NOT NULL,
+        repetitions INTEGER,
+        repetitions_planned INTEGER,
+        range_from_deg REAL,
+        range_to_deg REAL,
+        rmse_deg REAL,
+        peak_torque_nm REAL,
+        resistance_nm REAL,
+        PRIMARY KEY (folder, joint)
+    );
+    """,
+)
+SCHEMA_VERSION = len(MIGRATIONS)
+
+NOTE_FILE = "therapist-note.json"
+"""A therapist's note on a run, kept in its folder (the database indexes it)."""
+
+
+@dataclass(frozen=True)
+class JointResult:
+    joint: str
+    repetitions: int | None
+    repetitions_planned: int | None
+    range_deg: tuple[float | None, float | None]
+    rmse_deg: float | None
+    peak_torque_nm: float | None
+    resistance_nm: float | None
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One indexed run: what a history table shows."""
+
+    folder: pathlib.Path
+    patient: str | None
+    session_name: str
+    protocol: str
+    started_at: str
+    duration_s: float | None
+    status: str
+    reason: str
+    emergency_stops: int
+    paused_s: float | None
+    note: str
+    joints: tuple[JointResult, ...]
+
+    @property
+    def day(self) -> str:
+        return self.started_at[:10]
+
+    def joint(self, name: str) -> JointResult | None:
+        return next((j for j in self.joints if j.joint == name), None)
+
+
+class Clinic:
+    """The database in ``data_dir`` (see the module docstring)."""
+
+    def __init__(self, data_dir: pathlib.Path | str = DEFAULT_DATA_DIR) -> None:
+        self.data_dir = pathlib.Path(data_dir)
+        if self.data_dir.exists() and not self.data_dir.is_dir():
+            raise InvalidInputError.single("--data", str(self.data_dir),
+                                           "must be a folder (the clinic's data)")
+        try:
+            self.patients_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InvalidInputError.single("--data", str(self.data_dir),
+                                           f"cannot be created ({exc.strerror})") from None
+        with self._connection() as db:
+            self._migrate(db)
+
+    @property
+    def path(self) -> pathlib.Path:
+        return self.data_dir / DATABASE_NAME
+
+    @property
+    def patients_dir(self) -> pathlib.Path:
+        return self.data_dir / "patients"
+
+    # -- connections --------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _connection(self) -> Iterator[sqlite3.Connection]:
+        db = _connect(self.path)
+        try:
+            yield db
+        finally:
+            db.close()
+
+    @contextlib.contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One transaction: committed if the block ends, rolled back if it raises."""
+        with self._connection() as db:
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                db.rollback()
+                raise
+            db.commit()
+
+    def _migrate(self, db: sqlite3.Connection) -> None:
+        version = db.execute("PRAGMA user_version").fetchone()[0]
+        if version > SCHEMA_VERSION:
+            raise InvalidInputError.single(
+                "--data", str(self.path),
+                f"holds a clinic database of schema {version}, newer than this software "
+                f"reads ({SCHEMA_VERSION}): upgrade rehab_app")
+        if version == SCHEMA_VERSION:
+            return
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            version = db.execute("PRAGMA user_version").fetchone()[0]  # another may have
+            for number in range(version, SCHEMA_VERSION):
+                for statement in _statements(MIGRATIONS[number]):
+                    db.execute(statement)
+                db.execute(f"PRAGMA user_version = {number + 1}")
+        except BaseException:
+            db.rollback()
+            raise
+        db.commit()
+
+    def schema_version(self) -> int:
+        with self._connection() as db:
+            return db.execute("PRAGMA user_version").fetchone()[0]
+
+    # -- patients -----------------------------------------------------------------------------
+
+    def next_code(self) -> str:
+        """The next free code ``P-0001``, ``P-0002``…"""
+        with self._connection() as db:
+            return _next_code(db)
+
+    def add_patient(self, data: dict[str, Any]) -> Patient:
+        """Validate and add a patient; a missing ``code`` gets the next free one. Refused
+        (:class:`InvalidInputError`) if the code exists."""
+        with self._write() as db:
+            data = dict(data)
+            if not data.get("code"):
+                data["code"] = _next_code(db)
+            patient = patient_from_data(data)
+            if db.execute("SELECT 1 FROM patients WHERE code = ?", (patient.code,)).fetchone():
+                raise InvalidInputError.single("code", patient.code,
+                                               "is already a patient's code: choose another")
+            now = _now()
+            db.execute("INSERT INTO patients (code, record, display_name, created_at, "
+                       "updated_at) VALUES (?, ?, ?, ?, ?)",
+                       (patient.code, _record_json(patient), patient.display_name, now, now))
+            _add_rom(db, patient)
+            self._write_patient_file(patient)  # inside the transaction: both or neither
+        return patient
+
+    def update_patient(self, code: str, changes: dict[str, Any]) -> Patient:
+        """Change some fields of a patient's record (the code stays)."""
+        with self._write() as db:
+            current = _patient_row(db, code)
+            data = {**patient_to_json_data(current), **changes, "code": current.code}
+            patient = patient_from_data(data)
+            db.execute("UPDATE patients SET record = ?, display_name = ?, updated_at = ? "
+                       "WHERE code = ?",
+                       (_record_json(patient), patient.display_name, _now(), patient.code))
+            _add_rom(db, patient)
+            self._write_patient_file(patient)
+        return patient
+
+    def patient(self, code: str) -> Patient:
+        with self._connection() as db:
+            return _patient_row(db, code)
+
+    def patients(self, search: str = "") -> list[Patient]:
+        """Every patient, by code; ``search`` keeps those whose code, name or diagnosis
+        contains it (case-insensitive)."""
+        with self._connection() as db:
+            rows = db.execute("SELECT record FROM patients ORDER BY code").fetchall()
+        patients = [patient_from_data(json.loads(row[0])) for row in rows]
+        needle = search.strip().casefold()
+        if needle:
+            patients = [p for p in patients if needle in
+                        f"{p.code} {p.display_name} {p.diagnosis}".casefold()]
+        return patients
+
+    def rom_history(self, code: str) -> list[tuple[str, str, float, float]]:
+        """Every range of motion measured for ``code``: (date, joint, from, to), by date."""
+        with self._connection() as db:
+            _patient_row(db, code)
+            return [tuple(row) for row in db.execute(
+                "SELECT measured_on, joint, from_deg, to_deg FROM rom_measurements "
+                "WHERE patient = ? ORDER BY measured_on, joint", (code,))]
+
+    def _write_patient_file(self, patient: Patient) -> None:
+        write_json(self.patients_dir / f"{patient.code}.json",
+                   {"patient": patient_to_json_data(patient)})
+
+    # -- runs ---------------------------------------------------------------------------------
+
+    def index_run(self, folder: pathlib.Path | str) -> RunRecord | None:
+        """Index (or index again) one run folder; ``None`` if it is not a run whose
+        session can be read. A run for a patient the clinic does not know is indexed
+        without one."""
+        record = _run_from_folder(pathlib.Path(folder).resolve())
+        if record is None:
+            return None
+        with self._write() as db:
+            known = record.patient is not None and db.execute(
+                "SELECT 1 FROM patients WHERE code = ?", (record.patient,)).fetchone()
+            patient = record.patient if known else None
+            db.execute("DELETE FROM runs WHERE folder = ?", (str(record.folder),))
+            db.execute(
+                "INSERT INTO runs (folder, patient, session_name, protocol, started_at, "
+                "duration_s, status, reason, emergency_stops, paused_s, note) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (str(record.folder), patient, record.session_name, record.protocol,
+                 record.started_at, record.duration_s, record.status, record.reason,
+                 record.emergency_stops, record.paused_s, record.note))
+            db.executemany(
+                "INSERT INTO run_joints VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [(str(record.folder), j.joint, j.repetitions, j.repetitions_planned,
+                  j.range_deg[0], j.range_deg[1], j.rmse_deg, j.peak_torque_nm,
+                  j.resistance_nm) for j in record.joints])
+        return record
+
+    def history(self, code: str) -> list[RunRecord]:
+        """The indexed runs of ``code``, oldest first."""
+        with self._connection() as db:
+            _patient_row(db, code)
+            return _runs(db, "WHERE patient = ? ORDER BY started_at, folder", (code,))
+
+    def runs(self, limit: int | None = None) -> list[RunRecord]:
+        """Every indexed run, newest first."""
+        with self._connection() as db:
+            tail = "" if limit is None else f" LIMIT {int(limit)}"
+            return _runs(db, "ORDER BY started_at DESC, folder DESC" + tail, ())
+
+    def run(self, folder: pathlib.Path | str) -> RunRecord | None:
+        with self._connection() as db:
+            found = _runs(db, "WHERE folder = ?", (str(pathlib.Path(folder).resolve()),))
+        return found[0] if found else None
+
+    def set_note(self, folder: pathlib.Path | str, note: str) -> RunRecord:
+        """The therapist's note on a run: written to its folder, then indexed."""
+        folder = pathlib.Path(folder).resolve()
+        text = _note_text(note)
+        if not (folder / "session.json").is_file():
+            raise InvalidInputError.single("run", str(folder), "is not a run folder")
+        write_json(folder / NOTE_FILE, {"note": text, "written_at": _now()})
+        record = self.index_run(folder)
+        assert record is not None
+        return record
+
+    # -- rebuilding ---------------------------------------------------------------------------
+
+    def reindex(self, runs_dirs: Iterable[pathlib.Path | str]) -> tuple[int, int]:
+        """Rebuild the database from the files: patients from ``<data>/patients``, runs
+        from the folders in ``runs_dirs``. Returns (patients, runs) indexed."""
+        patients = []
+        for path in sorted(self.patients_dir.glob("*.json")):
+            try:
+                data = read_json_file(path)
+                patients.append(patient_from_data(data.get("patient") if isinstance(
+                    data, dict) else data, source=path.name))
+            except InvalidInputError:
+                continue  # a damaged record file is skipped, not guessed at
+        with self._write() as db:
+            for patient in patients:
+                now = _now()
+                db.execute(
+                    "INSERT INTO patients (code, record, display_name, created_at, "
+                    "updated_at) VALUES (?, ?, ?, ?, ?) ON CONFLICT (code) DO UPDATE SET "
+                    "record = excluded.record, display_name = excluded.display_name",
+                    (patient.code, _record_json(patient), patient.display_name, now, now))
+                _add_rom(db, patient)
+        count = 0
+        for runs_dir in runs_dirs:
+            runs_dir = pathlib.Path(runs_dir)
+            if not runs_dir.is_dir():
+                continue
+            for folder in sorted(runs_dir.iterdir()):
+                if folder.is_dir() and self.index_run(folder) is not None:
+                    count += 1
+        return len(patients), count
+
+
+# -- helpers ---------------------------------------------------------------------------------
+
+
+def _connect(path: pathlib.Path) -> sqlite3.Connection:
+    db = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None,
+                         check_same_thread=False)
+    db.execute("PRAGMA journal_mode = WAL")
+    db.execute("PRAGMA foreign_keys = ON")
+    db.execute("PRAGMA synchronous = NORMAL")
+    return db
+
+
+def _statements(script: str) -> list[str]:
+    lines = [line.split("--", 1)[0] for line in script.splitlines()]
+    return [s.strip() for s in "\n".join(lines).split(";") if s.strip()]
+
+
+def _now() -> str:
+    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def _record_json(patient: Patient) -> str:
+    return json.dumps(patient_to_json_data(patient), ensure_ascii=False, sort_keys=True)
+
+
+def _next_code(db: sqlite3.Connection) -> str:
+    numbers = [int(code[len(CODE_PREFIX):]) for (code,) in db.execute(
+        "SELECT code FROM patients WHERE code LIKE ?", (CODE_PREFIX + "%",))
+        if code[len(CODE_PREFIX):].isdigit()]
+    return f"{CODE_PREFIX}{max(numbers, default=0) + 1:04d}"
+
+
+def _patient_row(db: sqlite3.Connection, code: str) -> Patient:
+    row = db.execute("SELECT record FROM patients WHERE code = ?", (code,)).fetchone()
+    if row is None:
+        codes = [c for (c,) in db.execute("SELECT code FROM patients ORDER BY code")]
+        raise UnknownNameError("patient", code, codes)
+    return patient_from_data(json.loads(row[0]))
+
+
+def _add_rom(db: sqlite3.Connection, patient: Patient) -> None:
+    for joint in JOINT_NAMES:
+        rom = patient.rom(joint)
+        if rom is not None:
+            db.execute("INSERT OR IGNORE INTO rom_measurements (patient, joint, from_deg, "
+                       "to_deg, measured_on) VALUES (?, ?, ?, ?, ?)",
+                       (patient.code, joint, rom.from_deg, rom.to_deg, rom.measured_on))
+
+
+def _note_text(note: str) -> str:
+    if not isinstance(note, str):
+        raise InvalidInputError.single("note", note, "must be text")
+    text = note.strip()
+    if len(text) > 5000:
+        raise InvalidInputError.single("note", f"{len(text)} characters",
+                                       "must be at most 5000 characters")
+    return text
+
+
+def _runs(db: sqlite3.Connection, where: str, args: tuple) -> list[RunRecord]:
+    rows = db.execute(
+        "SELECT folder, patient, session_name, protocol, started_at, duration_s, status, "
+        f"reason, emergency_stops, paused_s, note FROM runs {where}", args).fetchall()
+    out = []
+    for row in rows:
+        joints = tuple(
+            JointResult(j[0], j[1], j[2], (j[3], j[4]), j[5], j[6], j[7])
+            for j in db.execute(
+                "SELECT joint, repetitions, repetitions_planned, range_from_deg, "
+                "range_to_deg, rmse_deg, peak_torque_nm, resistance_nm FROM run_joints "
+                "WHERE folder = ?", (row[0],)))
+        order = {name: i for i, name in enumerate(JOINT_NAMES)}
+        joints = tuple(sorted(joints, key=lambda j: order.get(j.joint, 99)))
+        out.append(RunRecord(pathlib.Path(row[0]), *row[1:], joints=joints))
+    return out
+
+
+def _number(values: Any, i: int) -> float | None:
+    if isinstance(values, list) and i < len(values):
+        value = values[i]
+        if isinstance(value, int | float) and not isinstance(value, bool) \
+                and math.isfinite(value):
+            return float(value)
+    return None
+
+
+def read_note(folder: pathlib.Path) -> str:
+    """The therapist's note kept in a run folder ("" if none, or unreadable)."""
+    with contextlib.suppress(InvalidInputError, KeyError, TypeError, OSError):
+        stored = read_json_file(pathlib.Path(folder) / NOTE_FILE)["note"]
+        if isinstance(stored, str):
+            return stored
+    return ""
+
+
+def _run_from_folder(folder: pathlib.Path) -> RunRecord | None:
+    """What the index holds of one run folder, read from its files."""
+    try:
+        data = read_json_file(folder / "session.json")
+        session = session_from_data(data["session"])
+    except (InvalidInputError, KeyError, TypeError):
+        return None
+    info = read_run(folder)
+    metrics = info.metrics
+    started = data.get("started_at") if isinstance(data.get("started_at"), str) else None
+    if started is None:
+        started = _dt.datetime.fromtimestamp((folder / "session.json").stat().st_mtime) \
+            .astimezone().isoformat(timespec="seconds")
+    reason = metrics.get("fault_reason") or metrics.get("stop_reason") or info.problem or ""
+    events = metrics.get("events") if isinstance(metrics.get("events"), list) else []
+    stops = sum(1 for e in events if isinstance(e, dict) and e.get("kind") == "emergency stop")
+    protocol_t = metrics.get("protocol_t_s")
+    done = (repetitions_done(session.protocol, float(protocol_t))
+            if isinstance(protocol_t, int | float) else [None] * len(JOINT_NAMES))
+    reached = metrics.get("range_reached_deg")
+    joints = []
+    for i, (joint, motion) in enumerate(zip(JOINT_NAMES, session.protocol.motions(),
+                                            strict=True)):
+        pair = reached[i] if isinstance(reached, list) and i < len(reached) else None
+        joints.append(JointResult(
+            joint=joint,
+            repetitions=done[i],
+            repetitions_planned=None if motion is None else motion.repetitions,
+            range_deg=(_number(pair, 0), _number(pair, 1)),
+            rmse_deg=_number(metrics.get("rmse_deg"), i),
+            peak_torque_nm=_number(metrics.get("peak_torque_nm"), i),
+            resistance_nm=_number(metrics.get("resistance_nm"), i),
+        ))
+    note = read_note(folder)
+    paused = metrics.get("paused_s")
+    duration = metrics.get("duration_s")
+    return RunRecord(
+        folder=folder,
+        patient=session.patient or None,
+        session_name=session.name,
+        protocol=session.protocol.summary(),
+        started_at=started,
+        duration_s=float(duration) if isinstance(duration, int | float) else None,
+        status=info.status,
+        reason=str(reason),
+        emergency_stops=stops,
+        paused_s=float(paused) if isinstance(paused, int | float) else None,
+        note=note,
+        joints=tuple(joints),
+    )
+
+
+__all__ = ["DEFAULT_DATA_DIR", "NOTE_FILE", "SCHEMA_VERSION", "Clinic", "JointResult",
+           "RunRecord", "read_note"]

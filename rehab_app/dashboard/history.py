@@ -1,0 +1,180 @@
+"""The selected patient's history on a screen: the profile, the table of sessions, and
+the progress plots across sessions.
+
+Progress is drawn against the date and time of each session: the range of motion the
+arm reached at each joint (its least and greatest angle), over the measured passive
+range as a band, and the patient's mean resistance (``|τ_hum|``). The data come from
+the clinic's index (:class:`rehab_app.clinic.RunRecord`), computed once when the
+history changes; every screen shows the same.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+
+import numpy as np
+import viser
+
+from rehab_app.clinic import RunRecord
+from rehab_app.dashboard.desk import DEMO
+from rehab_app.dashboard.plots import ANGLE_COLORS, JOINT_TITLES, LIMIT_FILL, TARGET_COLORS
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.patients import Patient
+
+_HEIGHT_PX = 220
+MARGIN_S = 43_200.0
+_LEGEND = viser.uplot.Legend(show=True, live=False)
+_TIME = viser.uplot.Scale(time=True, auto=True)
+
+
+def profile_text(choice: str, patient: Patient | None) -> str:
+    """Markdown under the picker: who the session is for."""
+    if patient is not None:
+        lines = [f"**{html.escape(patient.label)}**", html.escape(patient.summary())]
+        for joint in JOINT_NAMES:
+            allowed = patient.allowed_deg(joint)
+            if allowed is not None:
+                lines.append(f"{JOINT_TITLES[joint]}: protocols within "
+                             f"{allowed[0]:g}–{allowed[1]:g}° (measured range less "
+                             f"{patient.rom_margin_deg:g}°)")
+        if patient.notes:
+            lines.append(f"*{html.escape(patient.notes[:300])}*")
+        return "  \n".join(lines)
+    if choice == DEMO:
+        return ("**Demo run**: no patient; the session is recorded as a demo, in no "
+                "patient's history.")
+    return f"Choose a patient (or *{DEMO}*) before starting."
+
+
+def _when(record: RunRecord) -> str:
+    return record.started_at[:16].replace("T", " ")
+
+
+def _pair(values: list[str]) -> str:
+    return " / ".join(values)
+
+
+def _num(value: float | None, digits: int = 1) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def history_table(records: tuple[RunRecord, ...]) -> str:
+    """The history table (HTML), newest first; values per joint as shoulder / elbow."""
+    if not records:
+        return "<p>No sessions yet for this patient.</p>"
+    head = ("<tr><th>Date</th><th>Protocol</th><th>Status</th><th>Reps</th>"
+            "<th>Range reached (°)</th><th>RMSE (°)</th><th>Resistance (N·m)</th>"
+            "<th>E-stops</th></tr>")
+    rows = []
+    for r in reversed(records):
+        reps, ranges, rmse, resistance = [], [], [], []
+        for j in r.joints:
+            if j.repetitions_planned is None:
+                reps.append("–")
+            else:
+                reps.append(f"{j.repetitions if j.repetitions is not None else '?'}/"
+                            f"{j.repetitions_planned}")
+            lo, hi = j.range_deg
+            ranges.append("–" if lo is None or hi is None
+                          else f"{round(lo) + 0:d}–{round(hi) + 0:d}")
+            rmse.append(_num(j.rmse_deg, 2))
+            resistance.append(_num(j.resistance_nm, 2))
+        status = r.status + (f": {r.reason}" if r.reason and r.status != "completed" else "")
+        rows.append(
+            "<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in (
+                _when(r), r.protocol, status, _pair(reps), _pair(ranges), _pair(rmse),
+                _pair(resistance), str(r.emergency_stops))) + "</tr>")
+    style = ("<style>.rehab-history{border-collapse:collapse;font-size:0.78em}"
+             ".rehab-history td,.rehab-history th{border-bottom:1px solid #dee2e6;"
+             "padding:2px 4px;text-align:left;vertical-align:top}</style>")
+    caption = "<caption>Per joint: shoulder / elbow</caption>"
+    return (f"{style}<table class='rehab-history'>{caption}<thead>{head}</thead>"
+            f"<tbody>{''.join(rows)}</tbody></table>")
+
+
+def progress_data(records: tuple[RunRecord, ...], patient: Patient | None
+                  ) -> dict[str, tuple[np.ndarray, ...]] | None:
+    """The progress plots' data (x: Unix time of each session), or ``None`` if there
+    is no session to draw."""
+    records = tuple(r for r in records if r.joints)
+    if not records:
+        return None
+    x = np.array([_dt.datetime.fromisoformat(r.started_at).timestamp() for r in records])
+    order = np.argsort(x, kind="stable")
+    x = x[order]
+    ranged = [records[i] for i in order]
+    reach, resistance = [], []
+    for joint in JOINT_NAMES:
+        results = [r.joint(joint) for r in ranged]
+        lo = np.array([np.nan if j is None or j.range_deg[0] is None else j.range_deg[0]
+                       for j in results])
+        hi = np.array([np.nan if j is None or j.range_deg[1] is None else j.range_deg[1]
+                       for j in results])
+        rom = patient.rom(joint) if patient is not None else None
+        band = (np.full_like(x, np.nan), np.full_like(x, np.nan)) if rom is None else (
+            np.full_like(x, rom.from_deg), np.full_like(x, rom.to_deg))
+        reach += [lo, hi, *band]
+        resistance.append(np.array([np.nan if j is None or j.resistance_nm is None
+                                    else j.resistance_nm for j in results]))
+    # Half a day of empty margin at each end: a first session is not a point on an edge.
+    x = np.concatenate(([x[0] - MARGIN_S], x, [x[-1] + MARGIN_S]))
+    pad = (lambda a: np.concatenate(([np.nan], a, [np.nan])))
+    return {"reach": (x, *map(pad, reach)), "resistance": (x, *map(pad, resistance))}
+
+
+def _series(label: str, color: str, width: float = 2.0, points: bool = True,
+            dash: bool = False) -> viser.uplot.Series:
+    series = viser.uplot.Series(label=label, stroke=color, width=width)
+    if points:
+        series["points"] = {"show": True, "size": 7}
+    if dash:
+        series["dash"] = (6.0, 4.0)
+    return series
+
+
+class ProgressPlots:
+    """Range reached over the measured passive range (a band), and resistance, per joint
+    against the session's date."""
+
+    def __init__(self, gui: viser.GuiApi) -> None:
+        reach, bands, resistance = [], [], []
+        for i, joint in enumerate(JOINT_NAMES):
+            title = JOINT_TITLES[joint]
+            reach += [_series(f"{title} least", ANGLE_COLORS[joint]),
+                      _series(f"{title} greatest", ANGLE_COLORS[joint]),
+                      _series(f"{title} passive from", TARGET_COLORS[joint], 1.0, False, True),
+                      _series(f"{title} passive to", TARGET_COLORS[joint], 1.0, False, True)]
+            first = 1 + 4 * i
+            bands.append(viser.uplot.Band(series=(first + 3, first + 2),
+                                          fill=LIMIT_FILL[joint]))
+            resistance.append(_series(f"{title}", ANGLE_COLORS[joint]))
+        x = viser.uplot.Series(label="session")
+        n = len(JOINT_NAMES)
+        self.empty = gui.add_markdown("No sessions to plot yet.")
+        self.reach = gui.add_uplot(
+            _placeholder(1 + 4 * n), (x, *reach), bands=tuple(bands),
+            title="Range of motion reached (°); measured passive range: band",
+            scales={"x": _TIME}, legend=_LEGEND, height=_HEIGHT_PX, visible=False,
+            axes=(viser.uplot.Axis(), viser.uplot.Axis(label="angle (°)", space=24)))
+        self.resistance = gui.add_uplot(
+            _placeholder(1 + n), (x, *resistance),
+            title="Resistance: mean |patient torque| (N·m)",
+            scales={"x": _TIME}, legend=_LEGEND, height=_HEIGHT_PX, visible=False,
+            axes=(viser.uplot.Axis(), viser.uplot.Axis(label="N·m", space=24)))
+
+    def show(self, data: dict[str, tuple[np.ndarray, ...]] | None) -> None:
+        drawn = data is not None
+        self.empty.visible = not drawn
+        self.reach.visible = self.resistance.visible = drawn
+        if data is not None:
+            self.reach.data = data["reach"]
+            self.resistance.data = data["resistance"]
+
+
+def _placeholder(n: int) -> tuple[np.ndarray, ...]:
+    now = _dt.datetime.now().timestamp()
+    return (np.array([now - 86400.0, now]), *(np.full(2, np.nan) for _ in range(n - 1)))
+
+
+__all__ = ["ProgressPlots", "history_table", "profile_text", "progress_data"]

@@ -227,7 +227,7 @@ class Clinic:
                        "updated_at) VALUES (?, ?, ?, ?, ?)",
                        (patient.code, _record_json(patient), patient.display_name, now, now))
             _add_rom(db, patient)
-            self._write_patient_file(patient)  # inside the transaction: both or neither
+            self._write_patient_file(db, patient)  # inside the transaction: both or neither
         return patient
 
     def update_patient(self, code: str, changes: dict[str, Any]) -> Patient:
@@ -240,7 +240,7 @@ class Clinic:
                        "WHERE code = ?",
                        (_record_json(patient), patient.display_name, _now(), patient.code))
             _add_rom(db, patient)
-            self._write_patient_file(patient)
+            self._write_patient_file(db, patient)
         return patient
 
     def patient(self, code: str) -> Patient:
@@ -267,9 +267,16 @@ class Clinic:
                 "SELECT measured_on, joint, from_deg, to_deg FROM rom_measurements "
                 "WHERE patient = ? ORDER BY measured_on, joint", (code,))]
 
-    def _write_patient_file(self, patient: Patient) -> None:
+    def _write_patient_file(self, db: sqlite3.Connection, patient: Patient) -> None:
+        """The record and every range of motion measured, as the database has them in
+        this transaction (what :meth:`reindex` restores)."""
+        measured = [
+            {"joint": joint, "from_deg": lo, "to_deg": hi, "measured_on": day}
+            for day, joint, lo, hi in db.execute(
+                "SELECT measured_on, joint, from_deg, to_deg FROM rom_measurements "
+                "WHERE patient = ? ORDER BY measured_on, joint", (patient.code,))]
         write_json(self.patients_dir / f"{patient.code}.json",
-                   {"patient": patient_to_json_data(patient)})
+                   {"patient": patient_to_json_data(patient), "rom_measurements": measured})
 
     # -- runs ---------------------------------------------------------------------------------
 
@@ -336,12 +343,14 @@ class Clinic:
         for path in sorted(self.patients_dir.glob("*.json")):
             try:
                 data = read_json_file(path)
-                patients.append(patient_from_data(data.get("patient") if isinstance(
-                    data, dict) else data, source=path.name))
+                patient = patient_from_data(data.get("patient") if isinstance(
+                    data, dict) else data, source=path.name)
             except InvalidInputError:
                 continue  # a damaged record file is skipped, not guessed at
+            measured = data.get("rom_measurements") if isinstance(data, dict) else None
+            patients.append((patient, measured if isinstance(measured, list) else []))
         with self._write() as db:
-            for patient in patients:
+            for patient, measured in patients:
                 now = _now()
                 db.execute(
                     "INSERT INTO patients (code, record, display_name, created_at, "
@@ -349,6 +358,13 @@ class Clinic:
                     "record = excluded.record, display_name = excluded.display_name",
                     (patient.code, _record_json(patient), patient.display_name, now, now))
                 _add_rom(db, patient)
+                for m in measured:  # the earlier measurements, as the file keeps them
+                    with contextlib.suppress(KeyError, TypeError, ValueError):
+                        db.execute(
+                            "INSERT OR IGNORE INTO rom_measurements (patient, joint, "
+                            "from_deg, to_deg, measured_on) VALUES (?, ?, ?, ?, ?)",
+                            (patient.code, str(m["joint"]), float(m["from_deg"]),
+                             float(m["to_deg"]), str(m["measured_on"])))
         count = 0
         for runs_dir in runs_dirs:
             runs_dir = pathlib.Path(runs_dir)
@@ -472,7 +488,7 @@ def _run_from_folder(folder: pathlib.Path) -> RunRecord | None:
     events = metrics.get("events") if isinstance(metrics.get("events"), list) else []
     stops = sum(1 for e in events if isinstance(e, dict) and e.get("kind") == "emergency stop")
     protocol_t = metrics.get("protocol_t_s")
-    done = (repetitions_done(session.protocol, float(protocol_t))
+    done = (repetitions_done(session.protocol, float(protocol_t), session.plant.dt_s)
             if isinstance(protocol_t, int | float) else [None] * len(JOINT_NAMES))
     reached = metrics.get("range_reached_deg")
     joints = []

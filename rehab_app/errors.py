@@ -94,7 +94,9 @@ class UnknownNameError(InvalidInputError):
 
     def __init__(self, field: str, value: str, known: Iterable[str]) -> None:
         known_list = ", ".join(sorted(known))
-        super().__init__([Problem(field, value, f"must be one of: {known_list}")])
+        allowed = (f"must be one of: {known_list}" if known_list
+                   else "is not known (there are none yet)")
+        super().__init__([Problem(field, value, allowed)])
 
 
 class SessionStateError(RehabError, RuntimeError):

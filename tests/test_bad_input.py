@@ -141,7 +141,8 @@ ACROSS_LAYERS = [
 
 @pytest.mark.parametrize(("path", "value", "key", "field"), ACROSS_LAYERS,
                          ids=[c[0] for c in ACROSS_LAYERS])
-def test_every_layer_names_the_same_field_for_the_same_bad_value(tmp_path, path, value, key,
+def test_every_layer_names_the_same_field_for_the_same_bad_value(tmp_path, tmp_path_factory,
+                                                                 path, value, key,
                                                                  field):
     from rehab_app.dashboard.state import DashboardState
 
@@ -163,7 +164,8 @@ def test_every_layer_names_the_same_field_for_the_same_bad_value(tmp_path, path,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and f"{field} = " in proc.stderr
 
-    state = DashboardState(tmp_path / "sessions", tmp_path / "runs", patient=DEMO)
+    state = DashboardState(tmp_path / "sessions", tmp_path / "runs", patient=DEMO,
+                           data_dir=tmp_path_factory.mktemp("clinic"))  # opened, not written
     state.set_value(key, value[1] if isinstance(value, list) else value)
     validation = state.validate()
     assert not validation.valid

@@ -127,7 +127,7 @@ def test_a_failing_write_leaves_nothing(tmp_path, monkeypatch):
     assert _files(clinic) == files and clinic.rom_history("P-0001") == rom
     assert [p.display_name for p in clinic.patients()] == ["First"]
 
-    def broken(self, patient):
+    def broken(self, db, patient):
         raise OSError("disk full")
 
     monkeypatch.setattr(Clinic, "_write_patient_file", broken)

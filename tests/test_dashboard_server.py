@@ -36,6 +36,7 @@ from rehab_app.dashboard.server import check_bindable, url_of
 from rehab_app.dashboard.view import ClientView
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
+from rehab_app.files import sanitize_name
 from rehab_app.protocols import Session, load_session, session_from_data, session_to_json_data
 from rehab_app.recording import read_run
 from tests import dashboard_helpers
@@ -800,7 +801,9 @@ def test_a_fault_is_shown_with_its_reason(two_tabs):
 def test_finished_runs_are_listed_and_their_files_downloadable_from_any_tab(running):
     dashboard, operator, viewer, runner = running
     end(dashboard, operator)
-    name = runner.run_dir.name
+    session = runner.session
+    name = operator.view.results.runs.options[0]  # patient (a demo), date, session
+    assert name.startswith("demo · ") and name.endswith(f" · {session.display_name}")
     for view in (operator.view, viewer.view):
         assert view.results.runs.options[0] == name
         assert view.results.runs.value == name
@@ -808,8 +811,9 @@ def test_finished_runs_are_listed_and_their_files_downloadable_from_any_tab(runn
         assert not any(b.disabled for b in view.results.downloads.values())
     for filename in ("metrics.json", "samples.csv", "session.json"):
         assert dashboard.download_run(viewer.handle, name, filename)
-    assert [n for n, _ in viewer.downloads] == [f"{name}-metrics.json", f"{name}-samples.csv",
-                                                f"{name}-session.json"]
+    safe = sanitize_name(name)
+    assert [n for n, _ in viewer.downloads] == [f"{safe}-metrics.json", f"{safe}-samples.csv",
+                                                f"{safe}-session.json"]
     assert json.loads(viewer.downloads[0][1])["status"] == "stopped"
     assert not dashboard.download_run(viewer.handle, "../sessions", "metrics.json")
     assert not dashboard.download_run(viewer.handle, name, "../../etc/passwd")

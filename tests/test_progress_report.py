@@ -94,6 +94,9 @@ def test_one_history_row_per_session_with_the_clinic_numbers(clinic, page):
         assert lines(resistance) == [f"{j.resistance_nm:.2f}" for j in record.joints]
         assert stops == str(record.emergency_stops)
         assert paused == f"{record.paused_s:.1f} s"
+        assert outcome.startswith(record.status.capitalize())
+        assert html.escape(record.reason) in outcome
+        assert html.escape(record.note) in note if record.note else "No note" in note
     completed, held, stopped = rows
     assert lines(completed[4]) == ["1 / 1", "1 / 1"]
     assert completed[2] == "Completed"

@@ -7,6 +7,7 @@ description made from the values saved, never the one the session was loaded wit
 
 from __future__ import annotations
 
+import html
 import json
 import unicodedata
 
@@ -29,10 +30,13 @@ from rehab_app.protocols import (
 )
 from rehab_app.recording import read_run
 from rehab_app.report import write_report
+from tests import dashboard_helpers
 from tests.conftest import short_session
 from tests.dashboard_helpers import SESSIONS, sessions_folder
 
 TYPED = "Mme Dupont coude séance 1"
+
+two_tabs = dashboard_helpers.two_tabs  # the fixture (pytest finds it in this module)
 
 
 @pytest.fixture
@@ -170,6 +174,28 @@ def test_files_with_the_same_title_are_offered_under_their_file_names(state):
     state.refresh_session_files()
     choices = state.session_choices()
     assert TYPED in choices and "copy" in choices
+
+
+def test_the_dashboard_shows_the_title_and_says_the_file_name(two_tabs):
+    dashboard, operator, viewer = two_tabs
+    path = dashboard.save_as(operator.handle, TYPED)
+    assert path is not None and path.name == "Mme-Dupont-coude-seance-1.json"
+    assert "Mme-Dupont-coude-seance-1.json" in operator.notifications[0][1]
+    dashboard.tick()
+    for view in (operator.view, viewer.view):
+        panel = view.session_panel
+        assert panel.choice.value == TYPED
+        assert panel.save_name.value == TYPED
+        assert f"Loaded: **{TYPED}**" in panel.loaded.content
+
+
+def test_the_dashboard_refuses_a_title_with_a_control_character(two_tabs):
+    dashboard, operator, _ = two_tabs
+    files = sorted(dashboard.state.sessions_dir.iterdir())
+    assert dashboard.save_as(operator.handle, "tab\there") is None
+    modal = operator.wait_for_modal("Not saved: the session has problems")
+    assert "title" in html.unescape(modal.text)
+    assert sorted(dashboard.state.sessions_dir.iterdir()) == files
 
 
 # -- runs and reports ----------------------------------------------------------------------------

@@ -119,8 +119,11 @@ def progress_data(records: tuple[RunRecord, ...], patient: Patient | None
                                     else j.resistance_nm for j in results]))
     # Half a day of empty margin at each end: a first session is not a point on an edge.
     x = np.concatenate(([x[0] - MARGIN_S], x, [x[-1] + MARGIN_S]))
-    pad = (lambda a: np.concatenate(([np.nan], a, [np.nan])))
-    return {"reach": (x, *map(pad, reach)), "resistance": (x, *map(pad, resistance))}
+    return {"reach": (x, *map(_pad, reach)), "resistance": (x, *map(_pad, resistance))}
+
+
+def _pad(values: np.ndarray) -> np.ndarray:
+    return np.concatenate(([np.nan], values, [np.nan]))
 
 
 def _series(label: str, color: str, width: float = 2.0, points: bool = True,

@@ -48,6 +48,7 @@ from rehab_app.engine.layout import LAYOUT, MODE_SAFE_STOP
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, RecordingError, RehabError, SessionStateError
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.files import sanitize_name
 from rehab_app.protocols import Session
 from rehab_app.subject import Subject
 
@@ -441,7 +442,8 @@ class Dashboard:
             self._refused(client, "Cannot download", exc)
             return False
         if client is not None:
-            client.send_file_download(f"{run}-{filename}", content, save_immediately=True)
+            client.send_file_download(f"{sanitize_name(run, 'run')}-{filename}", content,
+                                      save_immediately=True)
         return True
 
     def download_report(self, client: Client | None, run: str) -> bool:

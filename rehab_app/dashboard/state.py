@@ -20,6 +20,7 @@ lock guards the state.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import pathlib
 import threading
@@ -607,11 +608,13 @@ class DashboardState:
                 f"{run.label}")
         return read_capped(path, MAX_DOWNLOAD_BYTES)
 
-    def _listed_run(self, title: str) -> RunInfo:
+    def _listed_run(self, name: str) -> RunInfo:
+        """A listed run by the title the list shows, or by its folder's name."""
         runs = titled(self.recent_runs(limit=None))
-        if title not in runs:
-            raise InvalidInputError.single("run", title, "must be one of the listed runs")
-        return runs[title]
+        found = runs.get(name) or next((r for r in runs.values() if r.label == name), None)
+        if found is None:
+            raise InvalidInputError.single("run", name, "must be one of the listed runs")
+        return found
 
     def run_report(self, run_name: str) -> tuple[str, bytes]:
         """Write the report of the listed run ``run_name`` into its folder and return a
@@ -630,7 +633,11 @@ class DashboardState:
                 f"run {run_name} is still running: its report can be made when it ends")
         if run.damaged:
             raise InvalidInputError.single("run", run_name, f"is damaged: {run.problem}")
-        path = write_report(run.path)
+        patient = None
+        if run.patient:  # the record's details in the report's header
+            with contextlib.suppress(InvalidInputError):
+                patient = self.desk.clinic.patient(run.patient)
+        path = write_report(run.path, patient)
         return f"{sanitize_name(run_name, 'run')}-report.html", \
             self_contained_html(path).encode("utf-8")
 

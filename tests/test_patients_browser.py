@@ -1,0 +1,216 @@
+"""Patients in a real browser: Debian's Chromium driven by Playwright.
+
+One in-process server (port 0, temporary sessions, runs and clinic folders, nobody
+chosen at first) serves the tests of this module, in order: Start waits for a patient;
+a patient is created with the New patient dialog (a decimal comma, a Unicode name) and
+is selected with its profile; a protocol beyond the patient's range of motion is marked
+at its field and blocks Start; fixed and shortened, two runs are made and the History
+tab shows them, in the table and the progress plot. The last screenshot,
+``test-artifacts/dashboard-history.png``, is the README's.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from rehab_app import device
+from rehab_app.dashboard import Dashboard
+from rehab_app.engine.runner import Status
+from tests.dashboard_helpers import (
+    ARTIFACTS,
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    require_chromium,
+    sessions_folder,
+    wait_until,
+)
+from tests.rigs import device_profile
+
+pytestmark = pytest.mark.browser
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+expect = playwright_api.expect
+expect.set_options(timeout=30_000)
+
+VIEWPORT = {"width": 1440, "height": 900}
+LAG_FAULT_S = 5.0
+"""A starved loop is tolerated here: a software-rendering Chromium takes most of a small
+machine (loop timing is measured without browsers elsewhere)."""
+ESTOP = "Emergency stop (Esc)"
+NAME = "Mme Dupont é"
+LABEL = f"P-0001 · {NAME}"
+RUN_TIMEOUT_S = 90.0
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    root = tmp_path_factory.mktemp("patients")
+    rig = device_profile(root, lag_fault_s=LAG_FAULT_S)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(device.ENV, str(rig))
+        dashboard = Dashboard(port=0, sessions_dir=sessions_folder(root),
+                              runs_dir=root / "runs", data_dir=root / "clinic")
+        yield dashboard
+        dashboard.close()
+
+
+@pytest.fixture(scope="module")
+def page(live):
+    require_chromium()
+    with playwright_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                                    args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport=VIEWPORT)
+        page.goto(live.link)
+        expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
+        webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
+        if webgl.count():
+            webgl.get_by_role("button").click()
+        yield page
+        page.close()
+        browser.close()
+
+
+def button(scope, name: str):
+    return scope.get_by_role("button", name=name, exact=True)
+
+
+def field(scope, label: str):
+    """An input by its label (role queries skip the hidden tab)."""
+    return scope.get_by_role("textbox", name=label, exact=True)
+
+
+def type_into(scope, label: str, text: str) -> None:
+    box = field(scope, label)
+    box.fill(text)
+    box.press("Tab")
+
+
+def screenshot(page, name: str) -> None:
+    """Save a screenshot once folder and tab animations have finished."""
+    page.wait_for_function("() => document.getAnimations().length === 0")
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / name))
+
+
+def open_dialog(page, label: str, first_input: str):
+    """Click ``label`` and return the dialog once its first input shows (a click during
+    the panel's opening animation can be lost: then it is clicked again)."""
+    expect(button(page, label)).to_be_enabled(timeout=60_000)
+    dialog = page.get_by_role("dialog")
+    for attempt in range(2):
+        button(page, label).click()
+        try:
+            expect(field(dialog, first_input)).to_be_visible(timeout=5_000)
+            return dialog
+        except AssertionError:
+            if attempt:
+                raise
+    raise AssertionError("unreachable")
+
+
+def run_once(page, live) -> None:
+    """Press Start and wait for the session's end (and for its row in the history)."""
+    rows = len(live.state.desk.history())
+    before = live.state.runner
+    button(page, "Start").click()
+    runner = wait_until(lambda: live.state.runner is not before and live.state.runner,
+                        RUN_TIMEOUT_S, what="the session to start")
+    assert runner.wait(timeout=RUN_TIMEOUT_S) is not None, "the session did not end"
+    assert runner.result.status == Status.COMPLETED, runner.result.reason
+    wait_until(lambda: len(live.state.desk.history()) == rows + 1, RUN_TIMEOUT_S,
+               what="the run in the patient's history")
+    expect(button(page, "Start")).to_be_enabled()
+
+
+# -- the tests, in order ----------------------------------------------------------------------
+
+
+def test_start_waits_for_a_patient(page, live):
+    expect(page.get_by_text("Choose a patient", exact=False).first).to_be_visible()
+    expect(button(page, "Start")).to_be_disabled()
+
+
+def test_a_new_patient_is_created_in_the_dialog_and_selected(page, live):
+    dialog = open_dialog(page, "New patient", "Code")
+    expect(field(dialog, "Code")).to_have_value("P-0001")
+    type_into(dialog, "Display name (optional)", NAME)
+    type_into(dialog, "Birth year (optional)", "1950")
+    type_into(dialog, "Height (m)", "1,72")  # a decimal comma
+    type_into(dialog, "Mass (kg)", "64")
+    type_into(dialog, "Shoulder passive range from (°)", "-10")
+    type_into(dialog, "Shoulder passive range to (°)", "100")
+    type_into(dialog, "Elbow passive range from (°)", "0")
+    type_into(dialog, "Elbow passive range to (°)", "120")
+    screenshot(page, "dashboard-new-patient.png")
+    button(dialog, "Create").click()
+    expect(dialog).to_be_hidden()
+    patient = wait_until(lambda: live.state.desk.patient, what="the patient to be selected")
+    assert patient.code == "P-0001" and patient.display_name == NAME
+    assert patient.height_m == 1.72 and patient.mass_kg == 64.0 and patient.birth_year == 1950
+    assert patient.rom("elbow").to_deg == 120.0
+    expect(page.get_by_text(LABEL, exact=True).first).to_be_visible()
+    expect(page.get_by_text("born 1950, female, 1.72 m, 64 kg, right side",
+                            exact=False)).to_be_visible()
+    expect(page.get_by_text("Elbow: protocols within 5–115°", exact=False)).to_be_visible()
+    expect(page.get_by_text("Patient added", exact=False).first).to_be_visible()
+    expect(field(page, "Height (m)")).to_have_value("1.72")  # the record's body...
+    expect(field(page, "Height (m)")).to_be_disabled()  # ...not the form's
+    expect(button(page, "Start")).to_be_enabled()
+
+
+def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, live):
+    page.get_by_role("tab", name="Elbow").click()
+    type_into(page, "To (deg)", "118")
+    message = page.get_by_text("Elbow 'To' is 118°", exact=False)
+    expect(message).to_be_visible()
+    expect(message).to_contain_text("0–120°")
+    expect(message).to_contain_text("[5, 115]°")
+    assert "protocol.elbow.range_deg[1]" in message.get_attribute("title")
+    expect(field(page, "To (deg)")).to_have_attribute("aria-invalid", "true")
+    expect(button(page, "Start")).to_be_disabled()
+    screenshot(page, "dashboard-beyond-rom.png")
+    type_into(page, "To (deg)", "85")
+    expect(message).to_be_hidden()
+    expect(field(page, "To (deg)")).not_to_have_attribute("aria-invalid", "true")
+    expect(button(page, "Start")).to_be_enabled()
+
+
+def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
+    for joint in ("Shoulder", "Elbow"):  # shorten: one 4 s repetition per joint
+        page.get_by_role("tab", name=joint).click()
+        type_into(page, "Period (s)", "4")
+        type_into(page, "Repetitions", "1")
+        type_into(page, "Ramp (s)", "1")
+    wait_until(lambda: (s := live.state.validate().session) is not None
+               and s.protocol.elbow.repetitions == 1 and s.protocol.shoulder.period_s == 4.0
+               and s.protocol.shoulder.ramp_s == 1.0, what="the shortened protocol")
+    expect(button(page, "Start")).to_be_enabled()
+    run_once(page, live)
+    type_into(page, "To (deg)", "95")  # the elbow, a little further the second time
+    wait_until(lambda: live.state.value("elbow.to_deg") == "95", what="the wider range")
+    import time; time.sleep(2)
+    print("DEBUG", live.state.validate().problems, live.state.patient_problems(), live.state.latch, live.state.locked, live._frame.start_allowed, live.state.desk.chosen)
+    expect(button(page, "Start")).to_be_enabled()
+    run_once(page, live)
+    records = live.state.desk.clinic.history("P-0001")
+    assert len(records) == 2 and all(r.status == "completed" for r in records)
+    assert all(r.patient == "P-0001" for r in records)
+
+    page.get_by_role("tab", name="History").click()
+    rows = page.locator("table.rehab-history tbody tr")
+    expect(rows).to_have_count(2)
+    newest = records[-1]
+    expect(rows.first).to_contain_text(newest.started_at[:16].replace("T", " "))
+    expect(rows.first).to_contain_text("completed")
+    expect(rows.first).to_contain_text("1/1 / 1/1")
+    lo, hi = newest.joint("elbow").range_deg
+    expect(rows.first).to_contain_text(f"{round(lo)}–{round(hi)}")
+    plot = page.locator(".u-title", has_text="Range of motion reached").locator("..")
+    expect(plot.locator("canvas").first).to_be_visible()
+    expect(page.get_by_text("No sessions to plot yet.")).to_be_hidden()
+    page.wait_for_function(
+        "() => Object.values(window.__viserTestpoints.uplots || {})"
+        ".some(p => p.chart.series.length > 8 && p.chart.data[0].length === 4)")
+    expect(button(page, "Progress report (HTML)")).to_be_enabled()
+    screenshot(page, "dashboard-history.png")

@@ -179,9 +179,21 @@ def test_a_second_ctrl_c_does_not_interrupt_the_final_write(tmp_path):
         assert len(load_samples(run)["t"]) == info.metrics["steps"]
 
 
-@pytest.mark.parametrize("delay_s", [0.05, 0.1, 0.2, 0.4, 0.8])
+def wait_until_importing(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Wait until the tool's own imports are under way (numpy is mapped into the process):
+    a Ctrl-C earlier lands in the interpreter's start-up, which no program can handle."""
+    maps = pathlib.Path(f"/proc/{proc.pid}/maps")
+    deadline = time.monotonic() + timeout_s
+    while "_multiarray_umath" not in maps.read_text(errors="replace"):
+        assert proc.poll() is None and time.monotonic() < deadline, "the tool never loaded"
+        time.sleep(0.002)
+
+
+@pytest.mark.skipif(not pathlib.Path("/proc/self/maps").exists(), reason="needs /proc")
+@pytest.mark.parametrize("delay_s", [0.0, 0.05, 0.1, 0.2, 0.4])
 def test_ctrl_c_while_the_tool_loads_is_one_line(tmp_path, delay_s):
     proc = start_run(tmp_path)
+    wait_until_importing(proc)
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)

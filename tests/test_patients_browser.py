@@ -177,20 +177,18 @@ def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, l
 
 
 def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
-    for joint in ("Shoulder", "Elbow"):  # shorten: one 4 s repetition per joint
+    for joint in ("Shoulder", "Elbow"):  # shorten: one 5 s repetition per joint
         page.get_by_role("tab", name=joint).click()
-        type_into(page, "Period (s)", "4")
+        type_into(page, "Period (s)", "5")
         type_into(page, "Repetitions", "1")
         type_into(page, "Ramp (s)", "1")
     wait_until(lambda: (s := live.state.validate().session) is not None
-               and s.protocol.elbow.repetitions == 1 and s.protocol.shoulder.period_s == 4.0
+               and s.protocol.elbow.repetitions == 1 and s.protocol.shoulder.period_s == 5.0
                and s.protocol.shoulder.ramp_s == 1.0, what="the shortened protocol")
     expect(button(page, "Start")).to_be_enabled()
     run_once(page, live)
-    type_into(page, "To (deg)", "95")  # the elbow, a little further the second time
-    wait_until(lambda: live.state.value("elbow.to_deg") == "95", what="the wider range")
-    import time; time.sleep(2)
-    print("DEBUG", live.state.validate().problems, live.state.patient_problems(), live.state.latch, live.state.locked, live._frame.start_allowed, live.state.desk.chosen)
+    type_into(page, "To (deg)", "100")  # the elbow, further the second time
+    wait_until(lambda: live.state.value("elbow.to_deg") == "100", what="the wider range")
     expect(button(page, "Start")).to_be_enabled()
     run_once(page, live)
     records = live.state.desk.clinic.history("P-0001")
@@ -213,4 +211,24 @@ def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
         "() => Object.values(window.__viserTestpoints.uplots || {})"
         ".some(p => p.chart.series.length > 8 && p.chart.data[0].length === 4)")
     expect(button(page, "Progress report (HTML)")).to_be_enabled()
+    profile = page.get_by_text(LABEL, exact=True).first  # who the history is of
+    profile.scroll_into_view_if_needed()
+    expect(profile).to_be_visible()
+    expect(page.get_by_text("Patient added", exact=False)).to_have_count(0, timeout=15_000)
     screenshot(page, "dashboard-history.png")
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: the progress plots draw nothing: rehab_app/dashboard/history.py progress_data "
+    "pads every series with NaN at the half-day margins (_pad), and uPlot then computes "
+    "the y scale of both plots as NaN (chart.scales.y = [NaN, NaN]; padding with the edge "
+    "values instead gives [-30, 140]), so neither the points nor the passive-range band "
+    "appear; the history table is right"))
+def test_the_progress_plots_draw_the_sessions(page, live):
+    page.get_by_role("tab", name="History").click()
+    finite = page.evaluate(
+        "() => Object.values(window.__viserTestpoints.uplots || {})"
+        ".filter(p => p.chart.data[0].length === 4)"
+        ".map(p => Number.isFinite(p.chart.scales.y.min)"
+        " && Number.isFinite(p.chart.scales.y.max))")
+    assert finite == [True, True], "the y scales of the range and resistance plots"

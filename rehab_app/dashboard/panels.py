@@ -184,8 +184,8 @@ def add_session_panel(gui: viser.GuiApi, values: dict[str, Any], choices: tuple[
         download = gui.add_button("Download JSON", icon=viser.Icon.DOWNLOAD,
                                   hint="The session as edited here, as a file")
         save_name = gui.add_text("Save as name", name,
-                                 hint="Letters, digits, '.', '_' and '-'; other characters "
-                                 "become '-'")
+                                 hint="Any name, kept as typed; the file name is made from "
+                                 "it (accents dropped, other characters become '-')")
         save = gui.add_button("Save as…", icon=viser.Icon.DEVICE_FLOPPY,
                               hint="Write the session into the sessions folder")
         inputs: Inputs = {}

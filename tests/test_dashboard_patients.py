@@ -22,6 +22,7 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
 import pytest
 
 from rehab_app.cli import main as cli_main
@@ -90,6 +91,17 @@ def run_to_the_end(dashboard: Dashboard, tab: Tab) -> Any:
     assert runner.wait(timeout=RUN_TIMEOUT_S) is not None, "the session did not end"
     dashboard.tick()
     return runner
+
+
+def tick_until(dashboard: Dashboard, predicate, timeout_s: float = 15.0,
+               what: str = "condition") -> Any:
+    """Tick the dashboard (as its UI thread would) until ``predicate`` holds."""
+
+    def ticked() -> Any:
+        dashboard.tick()
+        return predicate()
+
+    return wait_until(ticked, timeout_s, what=what)
 
 
 def field_error(handle: Any) -> tuple[str, str]:
@@ -206,44 +218,55 @@ def test_a_new_patient_is_selected_and_sets_the_arm_model(tmp_path):
         assert record["patient"]["display_name"] == "Ann"
 
 
-@pytest.mark.parametrize(("changes", "words"), [
-    ({"code": "P-0002", "height_m": 3.0}, ("Height", "3 m", "2.1 m")),
-    ({"code": "P-0002", "mass_kg": "heavy"}, ("Mass", "heavy")),
-    ({"code": "P-0002",
-      "rom_elbow": {"from_deg": 90.0, "to_deg": 10.0, "measured_on": "2024-03-01"}},
-     ("elbow", "90", "10")),
-    ({}, ("Code", "P-0001", "already")),
-], ids=["height-3", "mass-not-a-number", "rom-from-above-to", "duplicate-code"])
-def test_a_bad_new_patient_is_refused_naming_the_field_and_nothing_is_added(
-        tmp_path, changes, words):
+ROM = {"measured_on": "2024-03-01"}
+
+
+@pytest.mark.parametrize(("changes", "label", "words"), [
+    ({"height_m": 3.0}, "Height", ("3 m", "2.1 m")),
+    ({"mass_kg": "heavy"}, "Mass", ("heavy",)),
+    ({"birth_year": 1800}, "Birth year", ("1800", "1900")),
+    ({"rom_elbow": {**ROM, "from_deg": 90.0, "to_deg": 10.0}}, "Elbow passive range",
+     ("90", "10")),
+    ({"rom_elbow": {**ROM, "from_deg": None, "to_deg": 120.0}}, "Elbow passive range",
+     ("from", "empty")),
+    ({"rom_elbow": {**ROM, "from_deg": 0.0, "to_deg": 170.0}}, "Elbow passive range",
+     ("170", "145")),
+    ({"code": "P-0001"}, "Code", ("P-0001", "already")),
+], ids=["height-3", "mass-not-a-number", "born-1800", "rom-from-above-to", "rom-from-empty",
+        "rom-beyond-the-device", "duplicate-code"])
+def test_a_bad_new_patient_is_refused_in_plain_words_and_nothing_is_added(
+        tmp_path, changes, label, words):
+    """One problem, starting with the field as the New patient dialog labels it, with the
+    value typed and what is allowed; no record's names (``rom_elbow``, ``from_deg``)."""
     with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
         clinic = dashboard.state.desk.clinic
         assert dashboard.add_patient(operator.handle, PATIENT) == []
         before, files = clinic.patients(), patient_files(clinic)
-        problems = dashboard.add_patient(operator.handle, {**PATIENT, **changes})
+        problems = dashboard.add_patient(operator.handle,
+                                         {**PATIENT, "code": "P-0002", **changes})
         assert len(problems) == 1, problems
         (problem,) = problems
+        assert problem.startswith(label), problem
         assert all(word in problem for word in words), problem
+        assert not re.search(r"\b[a-z]+_[a-z_]+\b", problem), f"identifiers in {problem!r}"
+        assert "optional" not in problem, problem  # a label's qualifier is not a unit
         assert "Traceback" not in problem and "pydantic" not in problem
         assert clinic.patients() == before and patient_files(clinic) == files
         assert dashboard.state.desk.patient.code == "P-0001", "the selection stays"
         assert operator.titles == ["Patient added"], "no notification for a refusal"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: a New patient range of motion whose 'from' is above its 'to' is refused as "
-    "\"Rom elbow: from_deg 90 must be at least 1° below to_deg 10\" — the record's JSON "
-    "names (rom_elbow, from_deg, to_deg) instead of the dialog's labels ('Elbow passive "
-    "range from (°)' / '… to (°)'): rehab_app/patients.py:84 (RangeOfMotion._ordered) "
-    "words it for engineers and rehab_app/dashboard/messages.py plain_problem has no "
-    "wording for patient fields"))
-def test_a_reversed_range_of_motion_is_refused_in_the_dialogs_words(tmp_path):
-    with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
-        (problem,) = dashboard.add_patient(operator.handle, {
-            **PATIENT, "rom_elbow": {"from_deg": 90.0, "to_deg": 10.0,
-                                     "measured_on": "2024-03-01"}})
-        assert "Elbow passive range" in problem, problem
-        assert not re.search(r"\b\w+_\w+\b", problem), f"identifiers in {problem!r}"
+def test_a_dashboard_started_for_a_patient_shows_their_body(tmp_path):
+    Clinic(tmp_path / "clinic").add_patient(PATIENT)
+    with patients_dashboard(tmp_path, tabs=1, patient="P-0001") as (dashboard, operator):
+        state, view = dashboard.state, operator.view
+        assert state.desk.patient.code == "P-0001"
+        assert view.patient_panel.choice.value == LABEL
+        assert all(view.inputs[key].disabled for key in SUBJECT_INPUTS)
+        assert state.value("subject.height_m") == "1.62", "the record's body, not the form's"
+        assert view.inputs["subject.height_m"].value == "1.62"
+        assert view.inputs["subject.mass_kg"].value == "58"
+        assert view.inputs["subject.sex"].value == "female"
 
 
 # -- the protocol against the patient's range ---------------------------------------------------
@@ -290,11 +313,6 @@ def test_a_protocol_beyond_the_patients_range_is_shown_at_its_field_and_blocks_s
         operator.wait_for_prop(operator.view.safety.start, "disabled", False)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: with a patient selected and the protocol beyond their range (Start disabled), "
-    "the status still says 'Ready': rehab_app/dashboard/server.py:516 (_make_frame) "
-    "passes validation.valid to text.status_text, ignoring the patient's problems "
-    "(for_patient), which only disable Start"))
 def test_the_status_says_not_ready_when_the_protocol_leaves_the_patients_range(tmp_path):
     with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
         assert dashboard.add_patient(operator.handle, PATIENT) == []
@@ -357,12 +375,14 @@ def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
         data = dashboard._frame.progress_data
         x, *reach = data["reach"]
         started = _dt.datetime.fromisoformat(record.started_at).timestamp()
-        assert len(x) == 3 and x[1] == pytest.approx(started)  # a margin each side
+        (at,) = [i for i, t in enumerate(x) if t == pytest.approx(started)]  # one session
+        assert all(not np.isfinite(series[i]) for series in reach for i in range(len(x))
+                   if i != at), "nothing drawn anywhere else"
         # per joint: least, greatest, passive from, passive to (shoulder, then elbow)
-        assert [series[1] for series in reach] == pytest.approx(
+        assert [series[at] for series in reach] == pytest.approx(
             [*shoulder.range_deg, -10.0, 100.0, lo, hi, 0.0, 120.0])
         _, *resistance = data["resistance"]
-        assert [series[1] for series in resistance] == pytest.approx(
+        assert [series[at] for series in resistance] == pytest.approx(
             [shoulder.resistance_nm, elbow.resistance_nm])
         assert list(operator.view.progress.reach.data[0]) == pytest.approx(list(x))
 
@@ -530,61 +550,77 @@ def test_two_dashboards_and_a_command_line_run_for_one_patient_at_once(tmp_path)
     assert sorted(patient_files(clinic)) == sorted(f"{c}.json" for c in codes)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: a dashboard never reads the clinic's patients again: one added on another "
-    "workstation (or with `rehab-app clinic add`) is missing from its picker until this "
-    "dashboard itself adds a patient — rehab_app/dashboard/desk.py:81 Desk.refresh is "
-    "only called from Desk.__init__ and Desk.add, never on the UI tick"))
-def test_a_patient_added_elsewhere_is_offered_after_a_tick(tmp_path):
+REFRESH_WITHIN_S = 15.0
+"""How soon a change made elsewhere must show (a few UI ticks on a small machine)."""
+
+
+def test_a_patient_added_elsewhere_is_offered_within_seconds(tmp_path):
     with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
         other = Clinic(tmp_path / "clinic").add_patient(PATIENT)  # another workstation
-        for _ in range(3):
-            dashboard.tick()
-        assert other.label in operator.view.patient_panel.choice.options
+        tick_until(dashboard, lambda: other.label in operator.view.patient_panel.choice.options,
+                   REFRESH_WITHIN_S, what="the new patient in the picker")
+        assert dashboard.select_patient(operator.handle, other.label)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: a run recorded elsewhere for the selected patient (another dashboard, "
-    "`rehab-app run --patient`) is missing from this dashboard's history table and "
-    "progress plots until it selects the patient again or ends a run of its own — "
-    "rehab_app/dashboard/desk.py:91 Desk._load_history is only called on select, add, "
-    "index and set_note, never on the UI tick"))
-def test_a_run_recorded_elsewhere_shows_in_the_history_after_a_tick(tmp_path):
+def test_a_run_recorded_elsewhere_shows_in_the_history_within_seconds(tmp_path):
     data = tmp_path / "clinic"
     Clinic(data).add_patient(PATIENT)
     with patients_dashboard(tmp_path, tabs=1, patient="P-0001") as (dashboard, operator):
-        assert "No sessions yet" in operator.view.history.table.content
+        view = operator.view
+        assert "No sessions yet" in view.history.table.content
+        assert not view.progress.reach.visible
         elsewhere = Clinic(data)
         result = SessionRunner(prepare(quick_session(), elsewhere.patient("P-0001")),
                                runs_dir=tmp_path / "runs-elsewhere", keep_samples=False).run()
         assert elsewhere.index_run(result.run_dir) is not None
-        for _ in range(3):
-            dashboard.tick()
-        assert "No sessions yet" not in operator.view.history.table.content
-        assert len(table_rows(operator.view.history.table.content)) == 1
+        tick_until(dashboard, lambda: "No sessions yet" not in view.history.table.content,
+                   REFRESH_WITHIN_S, what="the run in the history")
+        assert len(table_rows(view.history.table.content)) == 1
+        assert view.progress.reach.visible
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: the selected patient's record is cached: after their measured range of motion "
-    "is narrowed elsewhere (Clinic.update_patient, `rehab-app clinic` on another "
-    "workstation) the dashboard still checks protocols against the old range and starts "
-    "a session beyond the new one — rehab_app/dashboard/desk.py:106 Desk.prepare and "
-    "Desk.problems use self.patient as read at selection, never re-read"))
 def test_a_range_narrowed_elsewhere_is_enforced_at_once(tmp_path):
+    """Start checks the record as it is now; the screens show it within seconds."""
     data = tmp_path / "clinic"
     Clinic(data).add_patient(PATIENT)
     with patients_dashboard(tmp_path, tabs=1, patient="P-0001") as (dashboard, operator):
-        assert not operator.view.safety.start.disabled
+        view = operator.view
+        assert not view.safety.start.disabled
         Clinic(data).update_patient("P-0001", {"rom_elbow": {
             "from_deg": 0.0, "to_deg": 50.0, "measured_on": _dt.date.today().isoformat()}})
-        dashboard.tick()
         try:
-            assert operator.view.errors["elbow.to_deg"].visible
-            assert operator.view.safety.start.disabled
-            with pytest.raises(InvalidInputError):
-                dashboard.state.start()
+            with pytest.raises(InvalidInputError) as refused:
+                dashboard.state.start()  # at once, before any tick
+            assert [p.field for p in refused.value.problems] == ["protocol.elbow.range_deg[1]"]
+            assert "0–50°" in str(refused.value)
         finally:
             dashboard.state.stop_all("test over", 15.0)
+        assert dashboard.state.runner is None
+        tick_until(dashboard, lambda: view.errors["elbow.to_deg"].visible, REFRESH_WITHIN_S,
+                   what="the narrowed range at its field")
+        assert "[5, 45]°" in field_error(view.errors["elbow.to_deg"])[0]
+        assert view.safety.start.disabled
+        assert "0–50°" in view.patient_panel.profile.content
+
+
+def test_a_body_changed_elsewhere_shows_in_the_subject_inputs(tmp_path):
+    """The subject inputs show the selected patient's record: changed on another
+    workstation, they follow (the run uses the record's body either way)."""
+    data = tmp_path / "clinic"
+    Clinic(data).add_patient(PATIENT)
+    with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
+        assert dashboard.select_patient(operator.handle, LABEL)
+        dashboard.tick()
+        view = operator.view
+        assert view.inputs["subject.height_m"].value == "1.62"
+        Clinic(data).update_patient("P-0001", {"height_m": 1.66, "mass_kg": 61.0})
+        tick_until(dashboard, lambda: "1.66 m" in view.patient_panel.profile.content,
+                   REFRESH_WITHIN_S, what="the new height in the profile")
+        assert dashboard.state.desk.prepare(dashboard.state.valid_session()).subject \
+            .height_m == 1.66
+        dashboard.tick()
+        assert view.inputs["subject.height_m"].value == "1.66"
+        assert view.inputs["subject.mass_kg"].value == "61"
 
 
 # -- the progress report ----------------------------------------------------------------------
@@ -626,12 +662,6 @@ def test_the_progress_report_is_downloaded_as_an_html_page(tmp_path):
         assert sent[0]["filename"] == name and sent[0]["size_bytes"] == len(content)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: the downloaded progress report links its figures as files beside it "
-    "(<img src='P-0001-progress-range.png'>), which a browser's download does not have: "
-    "rehab_app/dashboard/server.py:430 download_progress_report sends "
-    "path.read_bytes() instead of report.self_contained_html(path) as download_report "
-    "does"))
 def test_the_downloaded_progress_report_is_self_contained(tmp_path):
     pytest.importorskip("rehab_app.progress_report",
                         reason="rehab_app/progress_report.py is not written yet")

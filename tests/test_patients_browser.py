@@ -40,6 +40,11 @@ ESTOP = "Emergency stop (Esc)"
 NAME = "Mme Dupont é"
 LABEL = f"P-0001 · {NAME}"
 RUN_TIMEOUT_S = 90.0
+PROGRESS_PLOTS = (
+    "() => Object.values(window.__viserTestpoints.uplots || {}).filter(p => "
+    "/^(Range of motion reached|Resistance)/.test("
+    "p.chart.root.querySelector('.u-title')?.textContent || ''))")
+"""The uPlot charts of the History tab (a function for ``page.evaluate``)."""
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +114,32 @@ def open_dialog(page, label: str, first_input: str):
     raise AssertionError("unreachable")
 
 
+def edit(page, live, tab: str, label: str, key: str, text: str) -> None:
+    """Type ``text`` into the input ``label`` of the protocol's ``tab`` until the
+    dashboard has it as ``key`` (typed during the tab's switch, it can go to the tab
+    leaving)."""
+    for attempt in range(3):
+        page.get_by_role("tab", name=tab).click()
+        expect(page.get_by_role("tab", name=tab)).to_have_attribute("aria-selected", "true")
+        page.wait_for_function("() => document.getAnimations().length === 0")
+        type_into(page, label, text)
+        try:
+            wait_until(lambda: live.state.value(key) == text, 5.0, what=f"{key} = {text}")
+            return
+        except AssertionError:
+            if attempt == 2:
+                raise
+
+
+def server_has(live, values: dict[str, str]) -> bool:
+    """The operator screen's inputs labelled so hold these values on the server (what
+    a button's callback reads: the browser sends what is typed a moment later)."""
+    gui = live.view_of(live.state.operator).client.gui
+    handles = list(gui._gui_input_handle_from_uuid.values())
+    return all(any(h.label == label and h.value == text for h in handles)
+               for label, text in values.items())
+
+
 def run_once(page, live) -> None:
     """Press Start and wait for the session's end (and for its row in the history)."""
     rows = len(live.state.desk.history())
@@ -134,14 +165,16 @@ def test_start_waits_for_a_patient(page, live):
 def test_a_new_patient_is_created_in_the_dialog_and_selected(page, live):
     dialog = open_dialog(page, "New patient", "Code")
     expect(field(dialog, "Code")).to_have_value("P-0001")
-    type_into(dialog, "Display name (optional)", NAME)
-    type_into(dialog, "Birth year (optional)", "1950")
-    type_into(dialog, "Height (m)", "1,72")  # a decimal comma
-    type_into(dialog, "Mass (kg)", "64")
-    type_into(dialog, "Shoulder passive range from (°)", "-10")
-    type_into(dialog, "Shoulder passive range to (°)", "100")
-    type_into(dialog, "Elbow passive range from (°)", "0")
-    type_into(dialog, "Elbow passive range to (°)", "120")
+    typed = {
+        "Display name (optional)": NAME, "Birth year (optional)": "1950",
+        "Height (m)": "1,72",  # a decimal comma
+        "Mass (kg)": "64",
+        "Shoulder passive range from (°)": "-10", "Shoulder passive range to (°)": "100",
+        "Elbow passive range from (°)": "0", "Elbow passive range to (°)": "120",
+    }
+    for label, text in typed.items():
+        type_into(dialog, label, text)
+    wait_until(lambda: server_has(live, typed), what="the typed values on the server")
     screenshot(page, "dashboard-new-patient.png")
     button(dialog, "Create").click()
     expect(dialog).to_be_hidden()
@@ -160,8 +193,7 @@ def test_a_new_patient_is_created_in_the_dialog_and_selected(page, live):
 
 
 def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, live):
-    page.get_by_role("tab", name="Elbow").click()
-    type_into(page, "To (deg)", "118")
+    edit(page, live, "Elbow", "To (deg)", "elbow.to_deg", "118")
     message = page.get_by_text("Elbow 'To' is 118°", exact=False)
     expect(message).to_be_visible()
     expect(message).to_contain_text("0–120°")
@@ -170,7 +202,7 @@ def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, l
     expect(field(page, "To (deg)")).to_have_attribute("aria-invalid", "true")
     expect(button(page, "Start")).to_be_disabled()
     screenshot(page, "dashboard-beyond-rom.png")
-    type_into(page, "To (deg)", "85")
+    edit(page, live, "Elbow", "To (deg)", "elbow.to_deg", "85")
     expect(message).to_be_hidden()
     expect(field(page, "To (deg)")).not_to_have_attribute("aria-invalid", "true")
     expect(button(page, "Start")).to_be_enabled()
@@ -178,17 +210,16 @@ def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, l
 
 def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
     for joint in ("Shoulder", "Elbow"):  # shorten: one 5 s repetition per joint
-        page.get_by_role("tab", name=joint).click()
-        type_into(page, "Period (s)", "5")
-        type_into(page, "Repetitions", "1")
-        type_into(page, "Ramp (s)", "1")
+        for label, name, text in (("Period (s)", "period_s", "5"),
+                                  ("Repetitions", "repetitions", "1"),
+                                  ("Ramp (s)", "ramp_s", "1")):
+            edit(page, live, joint, label, f"{joint.lower()}.{name}", text)
     wait_until(lambda: (s := live.state.validate().session) is not None
                and s.protocol.elbow.repetitions == 1 and s.protocol.shoulder.period_s == 5.0
                and s.protocol.shoulder.ramp_s == 1.0, what="the shortened protocol")
     expect(button(page, "Start")).to_be_enabled()
     run_once(page, live)
-    type_into(page, "To (deg)", "100")  # the elbow, further the second time
-    wait_until(lambda: live.state.value("elbow.to_deg") == "100", what="the wider range")
+    edit(page, live, "Elbow", "To (deg)", "elbow.to_deg", "100")  # further this time
     expect(button(page, "Start")).to_be_enabled()
     run_once(page, live)
     records = live.state.desk.clinic.history("P-0001")
@@ -207,9 +238,9 @@ def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
     plot = page.locator(".u-title", has_text="Range of motion reached").locator("..")
     expect(plot.locator("canvas").first).to_be_visible()
     expect(page.get_by_text("No sessions to plot yet.")).to_be_hidden()
-    page.wait_for_function(
-        "() => Object.values(window.__viserTestpoints.uplots || {})"
-        ".some(p => p.chart.series.length > 8 && p.chart.data[0].length === 4)")
+    page.wait_for_function(  # both sessions sent to the plot
+        PROGRESS_PLOTS + ".some(p => p.chart.series.length === 9 && p.chart.data[1]"
+        ".filter(Number.isFinite).length === 2)")
     expect(button(page, "Progress report (HTML)")).to_be_enabled()
     profile = page.get_by_text(LABEL, exact=True).first  # who the history is of
     profile.scroll_into_view_if_needed()
@@ -218,17 +249,10 @@ def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
     screenshot(page, "dashboard-history.png")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: the progress plots draw nothing: rehab_app/dashboard/history.py progress_data "
-    "pads every series with NaN at the half-day margins (_pad), and uPlot then computes "
-    "the y scale of both plots as NaN (chart.scales.y = [NaN, NaN]; padding with the edge "
-    "values instead gives [-30, 140]), so neither the points nor the passive-range band "
-    "appear; the history table is right"))
 def test_the_progress_plots_draw_the_sessions(page, live):
     page.get_by_role("tab", name="History").click()
     finite = page.evaluate(
-        "() => Object.values(window.__viserTestpoints.uplots || {})"
-        ".filter(p => p.chart.data[0].length === 4)"
-        ".map(p => Number.isFinite(p.chart.scales.y.min)"
-        " && Number.isFinite(p.chart.scales.y.max))")
+        PROGRESS_PLOTS + ".map(p => Number.isFinite(p.chart.scales.y.min)"
+        " && Number.isFinite(p.chart.scales.y.max) && p.chart.scales.y.min"
+        " < p.chart.scales.y.max)")
     assert finite == [True, True], "the y scales of the range and resistance plots"

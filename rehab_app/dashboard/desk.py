@@ -17,12 +17,51 @@ import pathlib
 from typing import Any
 
 from rehab_app.clinic import Clinic, RunRecord
+from rehab_app.dashboard.fields import Field, Kind
+from rehab_app.dashboard.messages import plain_problem
 from rehab_app.errors import InvalidInputError, Problem, UnknownNameError
+from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.patients import Patient, prepare, rom_problems
 from rehab_app.protocols import Session
 
 NO_PATIENT = "— choose a patient —"
+REFRESH_S = 2.0
+"""How often the records and history are read again (changes made elsewhere)."""
 DEMO = "Demo (no patient)"
+
+
+PATIENT_LABELS = {
+    "code": "Code", "display_name": "Display name (optional)",
+    "birth_year": "Birth year (optional)", "sex": "Sex", "height_m": "Height (m)",
+    "mass_kg": "Mass (kg)", "affected_side": "Affected side",
+    "diagnosis": "Diagnosis (optional)", "notes": "Notes (optional)",
+    "rom_margin_deg": "Margin inside the range (°)",
+    **{f"rom_{joint}": f"{joint.capitalize()} passive range" for joint in JOINT_NAMES},
+    **{f"rom_{joint}.{end}_deg": f"{joint.capitalize()} passive range {end} (°)"
+       for joint in JOINT_NAMES for end in ("from", "to")},
+}
+"""The New patient dialog's labels, by the record's field."""
+_NUMBERS = ("height_m", "mass_kg", "birth_year", "rom_margin_deg")
+
+_DIALOG_FIELDS = {path: Field(f"patient.{path}", label, path, Kind.NUMBER)
+                  for path, label in PATIENT_LABELS.items()}
+
+
+def patient_problem_text(problem: Problem) -> str:
+    """A problem of a patient record in the dialog's words: its label, what was typed,
+    what is allowed."""
+    field = _DIALOG_FIELDS.get(problem.field)
+    if field is not None and (problem.field in _NUMBERS or problem.field.endswith("_deg")):
+        return plain_problem(problem, field)
+    root = problem.field.split(".")[0]
+    allowed = str(problem.allowed)
+    for name, word in (("from_deg", "'from'"), ("to_deg", "'to'"),
+                       *((f"rom_{j}", f"the {j} range") for j in JOINT_NAMES)):
+        allowed = allowed.replace(name, word)
+    value = problem.value
+    typed = (f" is {value!r}" if isinstance(value, int | float | str)
+             and not isinstance(value, bool) else "")
+    return f"{PATIENT_LABELS.get(root, root)}{typed}: {allowed}"
 
 
 class Desk:
@@ -79,18 +118,27 @@ class Desk:
         return patient
 
     def refresh(self) -> None:
-        """Read the patients (and the selected one's record and history) again."""
-        self._patients = self.clinic.patients()
+        """Read the patients, the selected one's record and history again: another
+        dashboard or the command line may have changed them (the UI tick calls this
+        every :data:`REFRESH_S`)."""
+        patients = self.clinic.patients()
+        changed = patients != self._patients
+        self._patients = patients
         if self.patient is not None:
             try:
-                self.patient = self.clinic.patient(self.patient.code)
+                patient = self.clinic.patient(self.patient.code)
             except UnknownNameError:  # removed from the database meanwhile
-                self.choice, self.patient = NO_PATIENT, None
-        self._load_history()
+                patient = None
+                self.choice = NO_PATIENT
+            changed = changed or patient != self.patient
+            self.patient = patient
+        self._load_history(changed)
 
-    def _load_history(self) -> None:
-        self._history = [] if self.patient is None else self.clinic.history(self.patient.code)
-        self.revision += 1
+    def _load_history(self, changed: bool = True) -> None:
+        history = [] if self.patient is None else self.clinic.history(self.patient.code)
+        if changed or history != self._history:
+            self._history = history
+            self.revision += 1
 
     # -- sessions -----------------------------------------------------------------------------
 
@@ -110,6 +158,12 @@ class Desk:
         if not self.chosen:
             raise InvalidInputError.single(
                 "patient", "none", f"choose a patient first (or {DEMO!r} to run without one)")
+        if self.patient is not None:  # the record as it is now, not as it was selected
+            code = self.patient.code
+            self.refresh()
+            if self.patient is None:
+                raise InvalidInputError.single("patient", code,
+                                               "is no longer in the clinic's records")
         return prepare(session, self.patient)
 
     def index(self, run_dir: pathlib.Path) -> RunRecord | None:
@@ -124,4 +178,4 @@ class Desk:
         return record
 
 
-__all__ = ["DEMO", "NO_PATIENT", "Desk"]
+__all__ = ["DEMO", "NO_PATIENT", "PATIENT_LABELS", "REFRESH_S", "Desk", "patient_problem_text"]

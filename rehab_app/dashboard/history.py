@@ -112,18 +112,33 @@ def progress_data(records: tuple[RunRecord, ...], patient: Patient | None
         hi = np.array([np.nan if j is None or j.range_deg[1] is None else j.range_deg[1]
                        for j in results])
         rom = patient.rom(joint) if patient is not None else None
-        band = (np.full_like(x, np.nan), np.full_like(x, np.nan)) if rom is None else (
-            np.full_like(x, rom.from_deg), np.full_like(x, rom.to_deg))
-        reach += [lo, hi, *band]
-        resistance.append(np.array([np.nan if j is None or j.resistance_nm is None
-                                    else j.resistance_nm for j in results]))
-    # Half a day of empty margin at each end: a first session is not a point on an edge.
+        band = [np.nan, np.nan] if rom is None else [rom.from_deg, rom.to_deg]
+        # The band spans the whole plot, half a day beyond the first and last session.
+        reach += [_pad(lo), _pad(hi), *(np.full(len(x) + 2, edge) for edge in band)]
+        resistance.append(_pad(np.array([np.nan if j is None or j.resistance_nm is None
+                                         else j.resistance_nm for j in results])))
     x = np.concatenate(([x[0] - MARGIN_S], x, [x[-1] + MARGIN_S]))
-    return {"reach": (x, *map(_pad, reach)), "resistance": (x, *map(_pad, resistance))}
+    return {"reach": (x, *reach), "resistance": (x, *resistance)}
 
 
 def _pad(values: np.ndarray) -> np.ndarray:
     return np.concatenate(([np.nan], values, [np.nan]))
+
+
+def scales_for(data: tuple[np.ndarray, ...], floor: float | None = None
+               ) -> dict[str, viser.uplot.Scale]:
+    """Fixed x and y ranges for ``data`` (its x already runs half a day beyond the first
+    and last session), y over the finite values with a margin: uPlot's own ranging turns
+    the NaN of the margins, of a joint that did not move or of a range not measured into
+    a blank plot."""
+    x, *series = data
+    values = np.concatenate([np.asarray(v, dtype=float) for v in series])
+    values = values[np.isfinite(values)]
+    lo, hi = (float(values.min()), float(values.max())) if len(values) else (0.0, 1.0)
+    pad = max(0.1 * (hi - lo), 1e-3 if floor is not None else 1.0)
+    low = lo - pad if floor is None else max(floor, lo - pad)
+    return {"x": viser.uplot.Scale(time=True, auto=False, range=(float(x[0]), float(x[-1]))),
+            "y": viser.uplot.Scale(auto=False, range=(low, hi + pad))}
 
 
 def _series(label: str, color: str, width: float = 2.0, points: bool = True,
@@ -171,7 +186,9 @@ class ProgressPlots:
         self.empty.visible = not drawn
         self.reach.visible = self.resistance.visible = drawn
         if data is not None:
+            self.reach.scales = scales_for(data["reach"])
             self.reach.data = data["reach"]
+            self.resistance.scales = scales_for(data["resistance"], floor=0.0)
             self.resistance.data = data["resistance"]
 
 
@@ -180,4 +197,4 @@ def _placeholder(n: int) -> tuple[np.ndarray, ...]:
     return (np.array([now - 86400.0, now]), *(np.full(2, np.nan) for _ in range(n - 1)))
 
 
-__all__ = ["ProgressPlots", "history_table", "profile_text", "progress_data"]
+__all__ = ["ProgressPlots", "history_table", "profile_text", "progress_data", "scales_for"]

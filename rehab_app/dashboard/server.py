@@ -39,7 +39,7 @@ from viser import _messages as viser_messages
 
 from rehab_app.dashboard import history, page, text
 from rehab_app.dashboard.access import Access, Gate, guarded, is_loopback, new_token
-from rehab_app.dashboard.messages import plain_problem
+from rehab_app.dashboard.desk import patient_problem_text
 from rehab_app.dashboard.plots import WINDOW_S, plot_frame
 from rehab_app.dashboard.scene import ArmView, light_scene
 from rehab_app.dashboard.state import ESTOP_REASON, STOP_REASON, DashboardState
@@ -395,7 +395,7 @@ class Dashboard:
         try:
             patient = self.state.add_patient(data, by=_id(client))
         except InvalidInputError as exc:
-            return [plain_problem(problem, None) for problem in exc.problems]
+            return [patient_problem_text(problem) for problem in exc.problems]
         except SessionStateError as exc:
             return [str(exc)]
         _notify(client, "Patient added", f"{patient.label} is selected", "green")
@@ -416,6 +416,7 @@ class Dashboard:
     def download_progress_report(self, client: Client | None) -> bool:
         """The selected patient's progress report, as one HTML page."""
         from rehab_app.progress_report import write_progress_report
+        from rehab_app.report import self_contained_html
 
         patient = self.state.desk.patient
         if patient is None:
@@ -428,7 +429,8 @@ class Dashboard:
             self._refused(client, "No report", exc)
             return False
         if client is not None:
-            client.send_file_download(path.name, path.read_bytes(), save_immediately=True)
+            client.send_file_download(path.name, self_contained_html(path).encode("utf-8"),
+                                      save_immediately=True)
         return True
 
     def refresh_runs(self, client: Client | None = None) -> None:
@@ -515,7 +517,8 @@ class Dashboard:
             edit_revision=state.edit_revision,
             edited_by=state.edited_by,
             shown_revision=state.shown_revision,
-            status=(text.status_text(snapshot, validation.valid, state.pause_requested, latch)
+            status=(text.status_text(snapshot, validation.valid and not for_patient,
+                                     state.pause_requested, latch)
                     if desk.chosen or snapshot is not None or latch is not None
                     else "**Choose a patient** (or the demo) to start"),
             watchdog=text.watchdog_text(without, state.operator_timeout_s()),

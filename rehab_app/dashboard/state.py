@@ -31,7 +31,7 @@ import numpy as np
 
 from rehab_app.clinic import Clinic
 from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
-from rehab_app.dashboard.desk import Desk
+from rehab_app.dashboard.desk import REFRESH_S, Desk
 from rehab_app.dashboard.fields import FIELDS
 from rehab_app.dashboard.form import Form, Validation
 from rehab_app.device import limits_of
@@ -117,6 +117,7 @@ class DashboardState:
         self.desk = Desk(Clinic(data_dir if data_dir is not None
                                 else self.runs_dir.parent / "clinic"))
         self._indexed: LiveSession | None = None
+        self._desk_read = clock()
         if patient is not None:
             self.desk.select(patient)
         self._runner: LiveSession | None = None
@@ -485,6 +486,9 @@ class DashboardState:
                            f"{client_name(new)} took control (the operator did not answer)",
                            by=new)
             self._index_finished()
+            if now - self._desk_read >= REFRESH_S:
+                self._desk_read = now
+                self.desk.refresh()
             if not self.locked:
                 return None
             timeout = self.operator_timeout_s()

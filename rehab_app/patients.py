@@ -22,7 +22,14 @@ import re
 import unicodedata
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from rehab_app.errors import InvalidInputError, Problem
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
@@ -144,16 +151,18 @@ class Patient(_Frozen):
             raise ValueError(f"must be at most {_dt.date.today().year}")
         return value
 
-    @model_validator(mode="after")
-    def _rom_within_the_device(self) -> Patient:
-        for joint, limits in zip(JOINT_NAMES, DEFAULT_EXOSKELETON.joints, strict=True):
-            rom = self.rom(joint)
-            if rom is not None and (rom.from_deg < limits.lower_deg - 1e-9
-                                    or rom.to_deg > limits.upper_deg + 1e-9):
-                raise ValueError(
-                    f"rom_{joint} {rom.from_deg:g}–{rom.to_deg:g}° must be within the "
-                    f"{joint} joint limits [{limits.lower_deg:g}, {limits.upper_deg:g}]°")
-        return self
+    @field_validator("rom_shoulder", "rom_elbow")
+    @classmethod
+    def _rom_within_the_device(cls, rom: RangeOfMotion | None,
+                               info: ValidationInfo) -> RangeOfMotion | None:
+        joint = info.field_name.removeprefix("rom_")
+        limits = DEFAULT_EXOSKELETON.joints[JOINT_NAMES.index(joint)]
+        if rom is not None and (rom.from_deg < limits.lower_deg - 1e-9
+                                or rom.to_deg > limits.upper_deg + 1e-9):
+            raise ValueError(
+                f"{rom.from_deg:g}–{rom.to_deg:g}° must be within the {joint} joint limits "
+                f"[{limits.lower_deg:g}, {limits.upper_deg:g}]°")
+        return rom
 
     # -- reading ------------------------------------------------------------------------------
 

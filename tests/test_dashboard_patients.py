@@ -376,8 +376,9 @@ def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
         x, *reach = data["reach"]
         started = _dt.datetime.fromisoformat(record.started_at).timestamp()
         (at,) = [i for i, t in enumerate(x) if t == pytest.approx(started)]  # one session
-        assert all(not np.isfinite(series[i]) for series in reach for i in range(len(x))
-                   if i != at), "nothing drawn anywhere else"
+        points = [series for k, series in enumerate(reach) if k % 4 < 2]  # least, greatest
+        assert all(not np.isfinite(series[i]) for series in points for i in range(len(x))
+                   if i != at), "no point drawn anywhere else"
         # per joint: least, greatest, passive from, passive to (shoulder, then elbow)
         assert [series[at] for series in reach] == pytest.approx(
             [*shoulder.range_deg, -10.0, 100.0, lo, hi, 0.0, 120.0])

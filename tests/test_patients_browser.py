@@ -136,7 +136,7 @@ def server_has(live, values: dict[str, str]) -> bool:
     a button's callback reads: the browser sends what is typed a moment later)."""
     gui = live.view_of(live.state.operator).client.gui
     handles = list(gui._gui_input_handle_from_uuid.values())
-    return all(any(h.label == label and h.value == text for h in handles)
+    return all(any(getattr(h, "label", None) == label and h.value == text for h in handles)
                for label, text in values.items())
 
 
@@ -173,8 +173,12 @@ def test_a_new_patient_is_created_in_the_dialog_and_selected(page, live):
         "Elbow passive range from (°)": "0", "Elbow passive range to (°)": "120",
     }
     for label, text in typed.items():
+        # one at a time: viser's page sends the inputs' updates through one sender
+        # throttled to 50 ms that keeps only the latest, so a value typed less than
+        # 50 ms before the next one (in another input) never reaches the server
         type_into(dialog, label, text)
-    wait_until(lambda: server_has(live, typed), what="the typed values on the server")
+        wait_until(lambda label=label, text=text: server_has(live, {label: text}), 10.0,
+                   what=f"{label} = {text!r} on the server")
     screenshot(page, "dashboard-new-patient.png")
     button(dialog, "Create").click()
     expect(dialog).to_be_hidden()

@@ -43,7 +43,8 @@ PATIENT_LABELS = {
 """The New patient dialog's labels, by the record's field."""
 _NUMBERS = ("height_m", "mass_kg", "birth_year", "rom_margin_deg")
 
-_DIALOG_FIELDS = {path: Field(f"patient.{path}", label, path, Kind.NUMBER)
+_DIALOG_FIELDS = {path: Field(f"patient.{path}", label.replace(" (optional)", ""), path,
+                              Kind.NUMBER)
                   for path, label in PATIENT_LABELS.items()}
 
 
@@ -117,22 +118,24 @@ class Desk:
         self.select(patient.code)
         return patient
 
-    def refresh(self) -> None:
+    def refresh(self) -> bool:
         """Read the patients, the selected one's record and history again: another
         dashboard or the command line may have changed them (the UI tick calls this
-        every :data:`REFRESH_S`)."""
+        every :data:`REFRESH_S`). Returns whether the selected patient's record changed."""
         patients = self.clinic.patients()
         changed = patients != self._patients
         self._patients = patients
+        record_changed = False
         if self.patient is not None:
             try:
                 patient = self.clinic.patient(self.patient.code)
             except UnknownNameError:  # removed from the database meanwhile
                 patient = None
                 self.choice = NO_PATIENT
-            changed = changed or patient != self.patient
+            record_changed = patient != self.patient
             self.patient = patient
-        self._load_history(changed)
+        self._load_history(changed or record_changed)
+        return record_changed
 
     def _load_history(self, changed: bool = True) -> None:
         history = [] if self.patient is None else self.clinic.history(self.patient.code)

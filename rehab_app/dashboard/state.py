@@ -118,8 +118,6 @@ class DashboardState:
                                 else self.runs_dir.parent / "clinic"))
         self._indexed: LiveSession | None = None
         self._desk_read = clock()
-        if patient is not None:
-            self.desk.select(patient)
         self._runner: LiveSession | None = None
         self._live = LiveSessions()
         self._started_by: int | None = None
@@ -140,6 +138,8 @@ class DashboardState:
         """The last live session is what the screens show (it started after the last
         load); loading another session clears it from view."""
         self.refresh_session_files()
+        if patient is not None:
+            self.select_patient(patient)
 
     # -- the form -----------------------------------------------------------------------------
 
@@ -488,7 +488,8 @@ class DashboardState:
             self._index_finished()
             if now - self._desk_read >= REFRESH_S:
                 self._desk_read = now
-                self.desk.refresh()
+                if self.desk.refresh() and self.desk.patient is not None and not self.locked:
+                    self._form.show_subject(self.desk.patient.subject())  # edited elsewhere
             if not self.locked:
                 return None
             timeout = self.operator_timeout_s()

@@ -21,13 +21,21 @@ from rehab_app.dashboard.desk import DEMO
 from rehab_app.engine.runner import Status
 from rehab_app.protocols import JointMotion, Protocol
 from rehab_app.safety import SafetyConfig
+from tests import browser as browser_helpers
+from tests.browser import (
+    ESTOP,
+    LAG_FAULT_S,
+    button,
+    expect,
+    field,
+    launch,
+    playwright_api,
+    screenshot,
+    type_into,
+)
 from tests.dashboard_helpers import (
-    ARTIFACTS,
-    CHROMIUM,
-    CHROMIUM_ARGS,
     QUICK,
     quick_session,
-    require_chromium,
     sessions_folder,
     wait_until,
 )
@@ -35,15 +43,7 @@ from tests.rigs import device_profile
 
 pytestmark = pytest.mark.browser
 
-playwright_api = pytest.importorskip("playwright.sync_api")
-expect = playwright_api.expect
-expect.set_options(timeout=30_000)
-
 VIEWPORT = {"width": 1280, "height": 720}
-LAG_FAULT_S = 5.0
-"""The test rig here tolerates a starved loop: two software-rendering Chromium tabs take
-both cores of a small machine (loop timing is measured without browsers elsewhere)."""
-ESTOP = "Emergency stop (Esc)"
 FOREARM = "/arm/visual/upper_arm/forearm"
 
 
@@ -61,22 +61,14 @@ def live(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser():
-    require_chromium()
     with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
-                                    args=CHROMIUM_ARGS)
+        browser = launch(p)
         yield browser
         browser.close()
 
 
 def open_page(browser, dashboard: Dashboard, viewport=None):
-    page = browser.new_page(viewport=viewport or VIEWPORT)
-    page.goto(dashboard.link)
-    expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
-    webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
-    if webgl.count():
-        webgl.get_by_role("button").click()
-    return page
+    return browser_helpers.open_page(browser, dashboard.link, viewport or VIEWPORT)
 
 
 @pytest.fixture(scope="module")
@@ -84,28 +76,6 @@ def page(browser, live):
     page = open_page(browser, live)
     yield page
     page.close()
-
-
-def button(page, name: str):
-    return page.get_by_role("button", name=name, exact=True)
-
-
-def field(page, label: str):
-    """An input by its label (role queries skip the hidden tab)."""
-    return page.get_by_role("textbox", name=label, exact=True)
-
-
-def type_into(page, label: str, text: str) -> None:
-    box = field(page, label)
-    box.fill(text)
-    box.press("Tab")
-
-
-def screenshot(page, name: str) -> None:
-    """Save a screenshot once folder and tab animations have finished."""
-    page.wait_for_function("() => document.getAnimations().length === 0")
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / name))
 
 
 def inside(box, viewport) -> bool:

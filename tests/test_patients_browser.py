@@ -16,11 +16,18 @@ import pytest
 from rehab_app import device
 from rehab_app.dashboard import Dashboard
 from rehab_app.engine.runner import Status
+from tests.browser import (
+    LAG_FAULT_S,
+    button,
+    expect,
+    field,
+    launch,
+    open_page,
+    playwright_api,
+    screenshot,
+    type_into,
+)
 from tests.dashboard_helpers import (
-    ARTIFACTS,
-    CHROMIUM,
-    CHROMIUM_ARGS,
-    require_chromium,
     sessions_folder,
     wait_until,
 )
@@ -28,15 +35,7 @@ from tests.rigs import device_profile
 
 pytestmark = pytest.mark.browser
 
-playwright_api = pytest.importorskip("playwright.sync_api")
-expect = playwright_api.expect
-expect.set_options(timeout=30_000)
-
 VIEWPORT = {"width": 1440, "height": 900}
-LAG_FAULT_S = 5.0
-"""A starved loop is tolerated here: a software-rendering Chromium takes most of a small
-machine (loop timing is measured without browsers elsewhere)."""
-ESTOP = "Emergency stop (Esc)"
 NAME = "Mme Dupont é"
 LABEL = f"P-0001 · {NAME}"
 RUN_TIMEOUT_S = 90.0
@@ -61,41 +60,12 @@ def live(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def page(live):
-    require_chromium()
     with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
-                                    args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport=VIEWPORT)
-        page.goto(live.link)
-        expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
-        webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
-        if webgl.count():
-            webgl.get_by_role("button").click()
+        browser = launch(p)
+        page = open_page(browser, live.link, VIEWPORT)
         yield page
         page.close()
         browser.close()
-
-
-def button(scope, name: str):
-    return scope.get_by_role("button", name=name, exact=True)
-
-
-def field(scope, label: str):
-    """An input by its label (role queries skip the hidden tab)."""
-    return scope.get_by_role("textbox", name=label, exact=True)
-
-
-def type_into(scope, label: str, text: str) -> None:
-    box = field(scope, label)
-    box.fill(text)
-    box.press("Tab")
-
-
-def screenshot(page, name: str) -> None:
-    """Save a screenshot once folder and tab animations have finished."""
-    page.wait_for_function("() => document.getAnimations().length === 0")
-    ARTIFACTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(ARTIFACTS / name))
 
 
 def open_dialog(page, label: str, first_input: str):
@@ -117,11 +87,14 @@ def open_dialog(page, label: str, first_input: str):
 def edit(page, live, tab: str, label: str, key: str, text: str) -> None:
     """Type ``text`` into the input ``label`` of the protocol's ``tab`` until the
     dashboard has it as ``key`` (typed during the tab's switch, it can go to the tab
-    leaving)."""
+    leaving; an update can also be dropped by the page, see
+    :func:`test_a_new_patient_is_created_in_the_dialog_and_selected`)."""
     for attempt in range(3):
         page.get_by_role("tab", name=tab).click()
         expect(page.get_by_role("tab", name=tab)).to_have_attribute("aria-selected", "true")
         page.wait_for_function("() => document.getAnimations().length === 0")
+        if attempt:  # typed again: the input must change for the page to send it
+            field(page, label).fill("")
         type_into(page, label, text)
         try:
             wait_until(lambda: live.state.value(key) == text, 5.0, what=f"{key} = {text}")

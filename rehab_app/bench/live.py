@@ -81,11 +81,13 @@ class DashboardServer:
 
     def __init__(self, session: Session, folder: pathlib.Path) -> None:
         from rehab_app.dashboard import Dashboard
+        from rehab_app.dashboard.desk import DEMO
         from rehab_app.dashboard.server import TICK_HZ
 
         (folder / "sessions").mkdir(parents=True, exist_ok=True)
         self.dashboard = Dashboard(host="127.0.0.1", port=0, sessions_dir=folder / "sessions",
-                                   runs_dir=folder / "runs", session=session)
+                                   runs_dir=folder / "runs", session=session,
+                                   data_dir=folder / "clinic", patient=DEMO)
         self.kind = f"rehab_app dashboard (UI tick {TICK_HZ:g} Hz, session recorded)"
         self.url = self.dashboard.link.replace("http://", "ws://")
 

@@ -1,0 +1,60 @@
+"""What the browser tests share: Chromium launched by Playwright, a dashboard page
+opened and ready, and finding and filling its controls by their labels.
+
+Importing this skips the importing test module when Playwright is not installed.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.dashboard_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+expect = playwright_api.expect
+expect.set_options(timeout=30_000)
+
+ESTOP = "Emergency stop (Esc)"
+LAG_FAULT_S = 5.0
+"""The test rigs tolerate a starved loop: software-rendering Chromium tabs take both cores
+of a small machine (loop timing is measured without browsers elsewhere)."""
+
+
+def launch(p):
+    """Debian's Chromium, headless (skips without it)."""
+    require_chromium()
+    return p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                             args=CHROMIUM_ARGS)
+
+
+def open_page(browser, link: str, viewport: dict[str, int]):
+    """A new page on the dashboard at ``link``, once its emergency stop is there."""
+    page = browser.new_page(viewport=viewport)
+    page.goto(link)
+    expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
+    webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
+    if webgl.count():
+        webgl.get_by_role("button").click()
+    return page
+
+
+def button(scope, name: str):
+    return scope.get_by_role("button", name=name, exact=True)
+
+
+def field(scope, label: str):
+    """An input by its label (role queries skip the hidden tab)."""
+    return scope.get_by_role("textbox", name=label, exact=True)
+
+
+def type_into(scope, label: str, text: str) -> None:
+    box = field(scope, label)
+    box.fill(text)
+    box.press("Tab")
+
+
+def screenshot(page, name: str) -> None:
+    """Save a screenshot once folder and tab animations have finished."""
+    page.wait_for_function("() => document.getAnimations().length === 0")
+    ARTIFACTS.mkdir(exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / name))

@@ -106,6 +106,10 @@ def _date_axis(ax) -> None:
     ax.xaxis.set_major_locator(locator)
     ax.xaxis.set_major_formatter(ConciseDateFormatter(locator))
     ax.grid(True, alpha=0.3)
+    first, last = ax.dataLim.intervalx  # in days; one session alone is not 4 years wide
+    if math.isfinite(first) and math.isfinite(last) and first <= last:
+        pad = max(0.5, 0.05 * (last - first))
+        ax.set_xlim(first - pad, last + pad)
 
 
 def _range_figure(patient: Patient, history: Sequence[RunRecord],

@@ -110,15 +110,29 @@ def atomic_write_bytes(path: pathlib.Path, data: bytes) -> None:
         raise
 
 
-_SCALAR = r"(?:-?[0-9.eE+]+|null|true|false)"
-_FLAT_LIST = re.compile(rf"\[\s*({_SCALAR}(?:,\s*{_SCALAR})*)\s*\]")
-
-
 def dumps_json(data: Any) -> str:
-    """Indented JSON with short lists of numbers kept on one line (NaN/inf refused)."""
-    text = json.dumps(data, indent=2, allow_nan=False, ensure_ascii=False)
-    return _FLAT_LIST.sub(lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]",
-                          text) + "\n"
+    """Indented JSON with lists of numbers (or of true/false/null) kept on one line;
+    NaN and inf are refused. Built from the data, never by editing the text, so strings
+    are written exactly as they are."""
+    return _dump(data, 0) + "\n"
+
+
+def _dump(value: Any, level: int) -> str:
+    pad, inner = "  " * level, "  " * (level + 1)
+    if isinstance(value, dict) and value:
+        items = (f"{inner}{json.dumps(str(k), ensure_ascii=False)}: {_dump(v, level + 1)}"
+                 for k, v in value.items())
+        return "{\n" + ",\n".join(items) + f"\n{pad}}}"
+    if isinstance(value, list | tuple) and value:
+        if all(v is None or isinstance(v, bool | int | float) for v in value):
+            return "[" + ", ".join(_scalar(v) for v in value) + "]"
+        return "[\n" + ",\n".join(f"{inner}{_dump(v, level + 1)}" for v in value) + \
+            f"\n{pad}]"
+    return _scalar(value)
+
+
+def _scalar(value: Any) -> str:
+    return json.dumps(value, allow_nan=False, ensure_ascii=False)
 
 
 def write_json(path: pathlib.Path, data: Any) -> None:

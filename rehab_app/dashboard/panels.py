@@ -25,7 +25,7 @@ from rehab_app.dashboard.fields import (
     Kind,
 )
 from rehab_app.dashboard.form import TEXT_KINDS
-from rehab_app.dashboard.state import RUN_FILES
+from rehab_app.dashboard.results import RUN_FILES
 from rehab_app.exoskeleton import JOINT_NAMES
 
 Inputs = dict[str, Any]

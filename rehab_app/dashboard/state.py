@@ -20,7 +20,6 @@ lock guards the state.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import pathlib
 import threading
@@ -34,6 +33,7 @@ from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
 from rehab_app.dashboard.desk import REFRESH_S, Desk
 from rehab_app.dashboard.fields import FIELDS
 from rehab_app.dashboard.form import Form, Validation
+from rehab_app.dashboard.results import RUN_FILES, RunShelf, titled
 from rehab_app.device import limits_of
 from rehab_app.engine.process import LiveSession, LiveSessions
 from rehab_app.engine.runner import Status
@@ -44,7 +44,6 @@ from rehab_app.files import (
     display_name,
     dumps_json,
     parse_json,
-    read_capped,
     sanitize_name,
 )
 from rehab_app.protocols import (
@@ -57,17 +56,11 @@ from rehab_app.protocols import (
     session_from_data,
     session_to_json_data,
 )
-from rehab_app.recording import RunInfo, list_runs
+from rehab_app.recording import RunInfo
 from rehab_app.safety import torque_limits
 
 BUILTIN_SESSION = "paper-reproduction (built-in)"
 """Dropdown entry of the embedded default session."""
-
-RUN_FILES = ("samples.csv", "metrics.json", "session.json")
-"""Files of a run folder that can be downloaded."""
-
-MAX_DOWNLOAD_BYTES = 200_000_000
-"""Largest file sent to a browser (a 10-minute session's samples are about 150 MB)."""
 
 STOP_REASON = "stopped from the dashboard"
 ESTOP_REASON = "emergency stop pressed on the dashboard"
@@ -114,6 +107,7 @@ class DashboardState:
         self._lock = threading.RLock()
         self._form = Form(session if session is not None else paper_reproduction())
         self.control = Control()
+        self.shelf = RunShelf(self.runs_dir)
         self.desk = Desk(Clinic(data_dir if data_dir is not None
                                 else self.runs_dir.parent / "clinic"))
         self._indexed: LiveSession | None = None
@@ -591,73 +585,22 @@ class DashboardState:
 
     def recent_runs(self, limit: int | None = 20) -> list[RunInfo]:
         """Run folders in ``runs_dir``, newest first."""
-        return list_runs(self.runs_dir, limit=limit)
+        return self.shelf.recent(limit)
 
     def run_file(self, run_name: str, filename: str) -> bytes:
-        """Content of ``filename`` (one of :data:`RUN_FILES`) of the listed run ``run_name``.
-
-        Names are looked up, never joined into a path, so nothing outside ``runs_dir``
-        can be read.
-        """
-        if filename not in RUN_FILES:
-            raise UnknownNameError("file", filename, RUN_FILES)
-        run = self._listed_run(run_name)
-        path = run.path / filename
-        if not (path.exists() or path.is_symlink()):
-            raise InvalidInputError.single("file", filename, f"is missing from run {run_name}")
-        size = path.stat().st_size if path.is_file() else 0  # anything else: read_capped says
-        if size > MAX_DOWNLOAD_BYTES:
-            raise InvalidInputError.single(
-                "file", filename, f"is {size / 1e6:.0f} MB, too large to send to a browser "
-                f"(at most {MAX_DOWNLOAD_BYTES / 1e6:.0f} MB): it is in the run folder "
-                f"{run.label}")
-        return read_capped(path, MAX_DOWNLOAD_BYTES)
+        """Content of ``filename`` (one of :data:`RUN_FILES`) of the listed run."""
+        return self.shelf.file(run_name, filename)
 
     def _listed_run(self, name: str) -> RunInfo:
-        """A listed run by the title the list shows, or by its folder's name."""
-        runs = titled(self.recent_runs(limit=None))
-        found = runs.get(name) or next((r for r in runs.values() if r.label == name), None)
-        if found is None:
-            raise InvalidInputError.single("run", name, "must be one of the listed runs")
-        return found
+        return self.shelf.listed(name)
 
     def run_report(self, run_name: str) -> tuple[str, bytes]:
-        """Write the report of the listed run ``run_name`` into its folder and return a
-        self-contained copy (figures inlined) as ``(file name, HTML bytes)``.
-
-        The running session's run (its report is made when it ends) and a damaged run
-        (see :func:`rehab_app.recording.read_run`) are refused, saying why.
-        """
-        from rehab_app.report import self_contained_html, write_report
-
-        run = self._listed_run(run_name)
+        """The report of a listed run, as one self-contained page (``(file name, HTML
+        bytes)``); the running session's run is refused until it ends."""
         runner = self._runner
-        if runner is not None and not runner.status.finished and runner.run_dir is not None \
-                and runner.run_dir.name == run.path.name:
-            raise SessionStateError(
-                f"run {run_name} is still running: its report can be made when it ends")
-        if run.damaged:
-            raise InvalidInputError.single("run", run_name, f"is damaged: {run.problem}")
-        patient = None
-        if run.patient:  # the record's details in the report's header
-            with contextlib.suppress(InvalidInputError):
-                patient = self.desk.clinic.patient(run.patient)
-        path = write_report(run.path, patient)
-        return f"{sanitize_name(run_name, 'run')}-report.html", \
-            self_contained_html(path).encode("utf-8")
-
-
-
-def titled(runs: list[RunInfo]) -> dict[str, RunInfo]:
-    """Runs by the title a list shows (patient, date, session), made unique."""
-    out: dict[str, RunInfo] = {}
-    for run in runs:
-        title, n = run.title, 1
-        while title in out:
-            n += 1
-            title = f"{run.title} ({n})"
-        out[title] = run
-    return out
+        running = (runner.run_dir if runner is not None and not runner.status.finished
+                   else None)
+        return self.shelf.report(run_name, running, self.desk.clinic)
 
 
 def _source(by: int | None) -> str:
@@ -673,4 +616,5 @@ __all__ = [
     "DashboardState",
     "SessionChoice",
     "Validation",
+    "titled",
 ]

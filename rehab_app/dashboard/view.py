@@ -29,7 +29,7 @@ from rehab_app.dashboard.fields import JOINT_TITLES, PROTOCOL_FIELDS, SUBJECT_FI
 from rehab_app.dashboard.form import Validation, read_number
 from rehab_app.dashboard.history import ProgressPlots
 from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots, PlotFrame
-from rehab_app.dashboard.state import titled
+from rehab_app.dashboard.results import titled
 from rehab_app.engine.runner import Snapshot
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.patients import SEXES, SIDES

@@ -47,6 +47,8 @@ CODE_RE = re.compile(r"^[A-Z][A-Z0-9-]{0,15}$")
 CODE_RULE = "must be 1-16 capital letters, digits or '-', starting with a letter (e.g. P-0001)"
 CODE_PREFIX = "P-"
 DEFAULT_ROM_MARGIN_DEG = 5.0
+TEXT_LIMITS = {"display_name": 120, "diagnosis": 200, "notes": 5000}
+"""Free-text fields of the record and their longest length, in characters."""
 Side = Literal["left", "right", "both"]
 SIDES: tuple[str, ...] = ("right", "left", "both")
 SEXES: tuple[str, ...] = ("female", "male")
@@ -129,20 +131,10 @@ class Patient(_Frozen):
             raise ValueError(CODE_RULE)
         return value
 
-    @field_validator("display_name")
+    @field_validator(*TEXT_LIMITS)
     @classmethod
-    def _name(cls, value: str) -> str:
-        return _text(value, 120, "display_name")
-
-    @field_validator("diagnosis")
-    @classmethod
-    def _diagnosis(cls, value: str) -> str:
-        return _text(value, 200, "diagnosis")
-
-    @field_validator("notes")
-    @classmethod
-    def _notes(cls, value: str) -> str:
-        return _text(value, 5000, "notes")
+    def _free_text(cls, value: str, info: ValidationInfo) -> str:
+        return _text(value, TEXT_LIMITS[info.field_name], info.field_name)
 
     @field_validator("birth_year")
     @classmethod

@@ -318,11 +318,6 @@ class Clinic:
             tail = "" if limit is None else f" LIMIT {int(limit)}"
             return _runs(db, "ORDER BY started_at DESC, folder DESC" + tail, ())
 
-    def run(self, folder: pathlib.Path | str) -> RunRecord | None:
-        with self._connection() as db:
-            found = _runs(db, "WHERE folder = ?", (str(pathlib.Path(folder).resolve()),))
-        return found[0] if found else None
-
     def set_note(self, folder: pathlib.Path | str, note: str) -> RunRecord:
         """The therapist's note on a run: written to its folder, then indexed."""
         folder = pathlib.Path(folder).resolve()

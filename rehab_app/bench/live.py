@@ -95,11 +95,19 @@ class DashboardServer:
         return len(self.dashboard.server.get_clients())
 
     def start_session(self):
+        # The benchmark watches as a screen that stays connected (no websocket is opened:
+        # the client count is unchanged); with no screen at all, the dashboard's watchdog
+        # would stop the session after 5 s.
+        self.dashboard.state.connect(BENCH_SCREEN)
         return self.dashboard.state.start()
 
     def close(self) -> None:
         with contextlib.redirect_stdout(io.StringIO()):
             self.dashboard.close(reason="benchmark: measurement window over")
+
+
+BENCH_SCREEN = 1_000_000
+"""The client id the benchmark watches the dashboard as (viser's ids start at 0)."""
 
 
 def open_server(session: Session, folder: pathlib.Path) -> LiveServer:

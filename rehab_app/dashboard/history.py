@@ -18,7 +18,13 @@ import viser
 
 from rehab_app.clinic import RunRecord
 from rehab_app.dashboard.desk import DEMO
-from rehab_app.dashboard.plots import ANGLE_COLORS, JOINT_TITLES, LIMIT_FILL, TARGET_COLORS
+from rehab_app.dashboard.plots import (
+    ANGLE_COLORS,
+    JOINT_TITLES,
+    LIMIT_FILL,
+    TARGET_COLORS,
+    series,
+)
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.patients import Patient
 
@@ -26,6 +32,7 @@ _HEIGHT_PX = 220
 MARGIN_S = 43_200.0
 _LEGEND = viser.uplot.Legend(show=True, live=False)
 _TIME = viser.uplot.Scale(time=True, auto=True)
+_POINTS = {"width": 2.0, "points": {"show": True, "size": 7}}
 
 
 def profile_text(choice: str, patient: Patient | None) -> str:
@@ -141,16 +148,6 @@ def scales_for(data: tuple[np.ndarray, ...], floor: float | None = None
             "y": viser.uplot.Scale(auto=False, range=(low, hi + pad))}
 
 
-def _series(label: str, color: str, width: float = 2.0, points: bool = True,
-            dash: bool = False) -> viser.uplot.Series:
-    series = viser.uplot.Series(label=label, stroke=color, width=width)
-    if points:
-        series["points"] = {"show": True, "size": 7}
-    if dash:
-        series["dash"] = (6.0, 4.0)
-    return series
-
-
 class ProgressPlots:
     """Range reached over the measured passive range (a band), and resistance, per joint
     against the session's date."""
@@ -159,14 +156,14 @@ class ProgressPlots:
         reach, bands, resistance = [], [], []
         for i, joint in enumerate(JOINT_NAMES):
             title = JOINT_TITLES[joint]
-            reach += [_series(f"{title} least", ANGLE_COLORS[joint]),
-                      _series(f"{title} greatest", ANGLE_COLORS[joint]),
-                      _series(f"{title} passive from", TARGET_COLORS[joint], 1.0, False, True),
-                      _series(f"{title} passive to", TARGET_COLORS[joint], 1.0, False, True)]
+            reach += [series(f"{title} least", ANGLE_COLORS[joint], **_POINTS),
+                      series(f"{title} greatest", ANGLE_COLORS[joint], **_POINTS),
+                      series(f"{title} passive from", TARGET_COLORS[joint], dash=True, width=1.0),
+                      series(f"{title} passive to", TARGET_COLORS[joint], dash=True, width=1.0)]
             first = 1 + 4 * i
             bands.append(viser.uplot.Band(series=(first + 3, first + 2),
                                           fill=LIMIT_FILL[joint]))
-            resistance.append(_series(f"{title}", ANGLE_COLORS[joint]))
+            resistance.append(series(title, ANGLE_COLORS[joint], **_POINTS))
         x = viser.uplot.Series(label="session")
         n = len(JOINT_NAMES)
         self.empty = gui.add_markdown("No sessions to plot yet.")

@@ -138,12 +138,13 @@ def _empty(n: int) -> tuple[np.ndarray, ...]:
     return (t, *(np.full(2, np.nan) for _ in range(n - 1)))
 
 
-def _series(label: str, color: str, dash: bool = False, width: float = 1.5,
-            **options) -> viser.uplot.Series:
-    series = viser.uplot.Series(label=label, stroke=color, width=width, **options)
+def series(label: str, color: str, dash: bool = False, width: float = 1.5,
+           **options) -> viser.uplot.Series:
+    """A line of ``color``, dashed if ``dash``; ``options`` are uPlot's (points, fill…)."""
+    line = viser.uplot.Series(label=label, stroke=color, width=width, **options)
     if dash:
-        series["dash"] = (7.0, 5.0)
-    return series
+        line["dash"] = (7.0, 5.0)
+    return line
 
 
 def _axes(y_label: str) -> tuple[viser.uplot.Axis, viser.uplot.Axis]:
@@ -195,17 +196,17 @@ class ClinicalPlots(_Plots):
         angle_series, error_series, torque_series, limit_series = [], [], [], []
         for joint in JOINT_NAMES:
             title = JOINT_TITLES[joint]
-            angle_series += [_series(f"{title} angle", ANGLE_COLORS[joint], width=2.5),
-                             _series(f"{title} target", TARGET_COLORS[joint], dash=True)]
-            error_series.append(_series(f"{title} error", ANGLE_COLORS[joint], width=2.0))
-            torque_series.append(_series(f"{title} torque", ANGLE_COLORS[joint], width=2.0))
+            angle_series += [series(f"{title} angle", ANGLE_COLORS[joint], width=2.5),
+                             series(f"{title} target", TARGET_COLORS[joint], dash=True)]
+            error_series.append(series(f"{title} error", ANGLE_COLORS[joint], width=2.0))
+            torque_series.append(series(f"{title} torque", ANGLE_COLORS[joint], width=2.0))
             limit_series += [
-                _series(f"{title} limit", TARGET_COLORS[joint], width=1.0, scale="limits",
+                series(f"{title} limit", TARGET_COLORS[joint], width=1.0, scale="limits",
                         fill=LIMIT_FILL[joint], fillTo=_BEYOND),
-                _series(f"−{title.lower()} limit", TARGET_COLORS[joint], width=1.0,
+                series(f"−{title.lower()} limit", TARGET_COLORS[joint], width=1.0,
                         scale="limits", fill=LIMIT_FILL[joint], fillTo=-_BEYOND, show=True),
             ]
-        pause = _series("Paused", PAUSE_COLOR, width=6.0, scale="flag", fill=PAUSE_COLOR)
+        pause = series("Paused", PAUSE_COLOR, width=6.0, scale="flag", fill=PAUSE_COLOR)
         self.angles = gui.add_uplot(
             _empty(6), (_T, *angle_series, pause), title="Joint angle and target (°)",
             axes=_axes("angle (°)"),
@@ -233,13 +234,13 @@ class EngineerPlots(_Plots):
 
     def __init__(self, gui: viser.GuiApi) -> None:
         super().__init__()
-        s_series = [_series(f"s {joint}", ANGLE_COLORS[joint]) for joint in JOINT_NAMES]
+        s_series = [series(f"s {joint}", ANGLE_COLORS[joint]) for joint in JOINT_NAMES]
         self.sliding = gui.add_uplot(
             _empty(3), (_T, *s_series), title="Sliding variable s (rad/s)",
             axes=_axes("s (rad/s)"), scales={"x": _X_SCALE}, **_COMMON,
         )
         self.gain = gui.add_uplot(
-            _empty(2), (_T, _series("θ̂ᵀφ", GAIN_COLOR)),
+            _empty(2), (_T, series("θ̂ᵀφ", GAIN_COLOR)),
             title="Adaptive switching gain θ̂ᵀφ (N·m)", axes=_axes("θ̂ᵀφ (N·m)"),
             scales={"x": _X_SCALE}, **_COMMON,
         )
@@ -258,4 +259,4 @@ class EngineerPlots(_Plots):
 
 
 __all__ = ["MAX_POINTS", "WINDOW_S", "ClinicalPlots", "EngineerPlots", "PlotFrame",
-           "decimate", "plot_frame", "set_data"]
+           "decimate", "plot_frame", "series", "set_data"]

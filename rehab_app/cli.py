@@ -349,6 +349,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return bench_controllers(subjects=args.subjects, seed=args.seed,
                                  duration_s=args.duration, sessions_dir=args.sessions,
                                  workers=args.workers, out=args.out)
+    if args.bench == "precision":
+        from rehab_app.bench.precision import bench_precision
+
+        return bench_precision(population=args.population, seed=args.seed,
+                               population_duration_s=args.population_duration,
+                               workers=args.workers, out=args.out)
     from rehab_app.bench.speed import bench_speed
 
     return bench_speed(duration_s=args.duration, repeats=args.repeats,
@@ -481,7 +487,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="controller comparison and engine speed benchmarks",
                            description="Benchmarks: 'controllers' compares every controller "
-                           "over protocols and a subject population; 'speed' measures the "
+                           "over protocols and a subject population; 'precision' measures "
+                           "tracking with ideal and real sensors; 'speed' measures the "
                            "engine against reference implementations.")
     bench_sub = bench.add_subparsers(dest="bench", metavar="WHICH", required=True)
     controllers = bench_sub.add_parser("controllers", help="controller × protocol × subject sweep")
@@ -493,6 +500,18 @@ def build_parser() -> argparse.ArgumentParser:
     controllers.add_argument("--workers", type=_integer(1, 256),
                              help="processes (default: all cores)")
     controllers.add_argument("--out", type=_folder, default=pathlib.Path("bench-out"))
+    precision = bench_sub.add_parser(
+        "precision", help="tracking precision: controllers × sensors × subjects, and a "
+        "population with the realistic encoder")
+    precision.add_argument("--population", type=_integer(0, 10_000), default=50,
+                           help="subjects of the population part, × 4 conditions "
+                           "(default 50; 0 skips it)")
+    precision.add_argument("--population-duration", type=_positive_seconds, default=600.0,
+                           help="seconds per population run (default 600)")
+    precision.add_argument("--seed", type=_seed, default=0)
+    precision.add_argument("--workers", type=_integer(1, 256),
+                           help="processes (default: all cores)")
+    precision.add_argument("--out", type=_folder, default=pathlib.Path("bench-out"))
     speed = bench_sub.add_parser("speed", help="engine cost per step and live-loop lag")
     speed.add_argument("--duration", type=_positive_seconds, default=60.0,
                        help="simulated seconds of the headless session (default 60)")

@@ -6,31 +6,71 @@ model — is :mod:`rehab_app.engine.plant` and its kernels.
 
 from __future__ import annotations
 
+import math
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from rehab_app.engine.kernels.human import MAX_EXTERNAL
 from rehab_app.human import ExternalTorque
 
+VelocityEstimator = Literal["kalman", "levant", "low-pass"]
+
 
 class Encoder(BaseModel):
-    """Joint sensor imperfections (all zero: ideal sensors).
+    """Joint sensor imperfections (all zero: ideal sensors) and the velocity estimator.
 
     The measured angle is quantized to ``resolution_deg`` and gets white noise of
-    ``noise_std_deg``; the measured speed is its finite difference through a first-order
-    low-pass at ``velocity_cutoff_hz``, as on a drive.
+    ``noise_std_deg``. The measured speed is estimated from that angle by
+    ``velocity_estimator`` (:mod:`rehab_app.engine.kernels.plant`):
+
+    ``"kalman"`` (the default)
+        A steady-state Kalman filter on a constant-acceleration model of each joint;
+        its measurement variance is the encoder's own (``resolution²/12 + noise²``),
+        its process noise a white jerk of spectral density ``kalman_jerk_density``.
+    ``"levant"``
+        Levant's robust exact differentiator of order 2, for a signal whose third
+        derivative is bounded by ``levant_lipschitz_rad_s3``.
+    ``"low-pass"``
+        The angle's finite difference through a first-order low-pass at
+        ``velocity_cutoff_hz``, as on a drive.
+
+    With ideal sensors the true speed is used and the estimator plays no part.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     resolution_deg: float = Field(0.0, ge=0.0, le=1.0, description="Quantization step")
     noise_std_deg: float = Field(0.0, ge=0.0, le=1.0, description="White noise on the angle")
+    velocity_estimator: VelocityEstimator = Field(
+        "kalman", description="How the speed is estimated from the measured angle"
+    )
     velocity_cutoff_hz: float = Field(
         50.0, ge=5.0, le=500.0, description="Low-pass on the differentiated angle"
+    )
+    kalman_jerk_density: float = Field(
+        10.0, ge=1e-3, le=1e6,
+        description="Kalman filter: spectral density of the joints' jerk, rad²/s⁵",
+    )
+    levant_lipschitz_rad_s3: float = Field(
+        1000.0, ge=1e-2, le=1e6,
+        description="Levant's differentiator: bound of the joints' third derivative",
+    )
+
+    model_input: bool = Field(
+        True, description="Kalman filter, Levant's differentiator: predict with the applied "
+        "torque on the device's model of the arm"
     )
 
     @property
     def ideal(self) -> bool:
         return self.resolution_deg == 0.0 and self.noise_std_deg == 0.0
+
+    @property
+    def variance_rad2(self) -> float:
+        """Variance of one reading's error: uniform quantization plus the noise."""
+        step, noise = math.radians(self.resolution_deg), math.radians(self.noise_std_deg)
+        return step * step / 12.0 + noise * noise
 
 
 class PlantOptions(BaseModel):

@@ -500,16 +500,20 @@ def paper_reproduction() -> Session:
     amplitudes and the period are read off figures 2–4 only approximately: shoulder
     0°→60°, elbow 5°→85°, 10 s per cycle.
 
-    The controller is the robust ``aitsmc``: the paper's own adaptation law
-    (``aitsmc-paper``) starts to chatter at about 18 s in a 1 kHz loop and the supervisor
-    stops it (CONTROL-NOTES §3); run it with ``--controller aitsmc-paper`` to see that.
+    The controller is the robust ``aitsmc`` (:mod:`rehab_app.controllers.aitsmc`): the
+    paper's own adaptation law (``aitsmc-paper``) starts to chatter at about 18 s in a
+    1 kHz loop and the supervisor stops it; run it with ``--controller aitsmc-paper`` to
+    see that.
     """
     return Session(
         name="paper-reproduction",
         description=(
             "The paper's experiment (section 4): shoulder and elbow flexion/extension, "
-            "1.69 m / 73 kg subject, AITSMC with the paper's gains (p = 9, q = 7) and the "
-            "robust adaptation law; use --controller aitsmc-paper for the paper's own law."
+            "1.69 m / 73 kg subject, AITSMC with p = 9, q = 7 (erratum E1) and the robust "
+            "law for a 1 kHz loop with real sensors: a faster sliding surface (alpha = 10, "
+            "beta = 25 where the paper has 3 and 1), the layer sized from the sampling "
+            "limit and no adaptation inside it; use --controller aitsmc-paper for the "
+            "paper's own law and gains."
         ),
         protocol=Protocol(
             shoulder=JointMotion(range_deg=(0.0, 60.0), period_s=10.0, repetitions=3, ramp_s=2.0),

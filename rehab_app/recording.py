@@ -63,6 +63,7 @@ def metrics_summary(m: np.void, dt_s: float, steady_after_s: float) -> dict[str,
         "peak_torque_nm": _list(m["peak_torque"]),
         "rms_torque_nm": _list(np.sqrt(m["sq_torque"] / all_steps)),
         "chattering_nm_per_s": _list(m["torque_variation"] / (all_steps * dt_s)),
+        "chattering_rms_nm": _list(np.sqrt(m["sq_alternating"] / all_steps)),
         "energy_j": _list(m["energy"]),
         "paused_s": round(int(m["paused_steps"]) * dt_s, 6),
         "pauses": int(m["pauses"]),
@@ -180,7 +181,7 @@ class RunRecorder:
 
 RUN_STATUSES = ("completed", "stopped", "fault", "incomplete")
 PER_JOINT_METRICS = ("rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm",
-                     "rms_torque_nm", "chattering_nm_per_s", "energy_j")
+                     "rms_torque_nm", "chattering_nm_per_s", "chattering_rms_nm", "energy_j")
 
 
 @dataclasses.dataclass(frozen=True)

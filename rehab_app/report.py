@@ -336,7 +336,8 @@ _METRIC_ROWS = (
     ("max_abs_error_deg", "Max |error|", "°", 3),
     ("peak_torque_nm", "Peak |torque|", "N·m", 2),
     ("rms_torque_nm", "RMS torque", "N·m", 2),
-    ("chattering_nm_per_s", "Chattering (total variation of u per second)", "N·m/s", 1),
+    ("chattering_rms_nm", "Chattering (RMS of the alternating part of u)", "N·m", 3),
+    ("chattering_nm_per_s", "Total variation of u per second", "N·m/s", 1),
     ("energy_j", "Energy ∫|u·q̇|dt", "J", 2),
 )
 _SESSION_METRIC_ROWS = (

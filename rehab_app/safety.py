@@ -10,10 +10,14 @@ loop between the controller and the plant:
 - **speed** and **acceleration** of the measured joints (acceleration as a sanity check
   of the sensors);
 - **tracking error** above ``tracking_error_deg`` for longer than ``tracking_error_window_s``;
-- **torque chattering**: the command reversing direction by more than
-  ``torque_rate_limit_nm_s``·dt on most steps of a ``chattering_window_s`` window (a
-  sampled loop going unstable: the tracking error can stay small while the drives buzz;
-  a fast but monotonic ramp is not chattering);
+- **torque chattering**: the command's alternating part ``(u_k − 2u_{k−1} + u_{k−2})/4``
+  beyond ``chattering_nm`` on a joint on more than half of the steps of a
+  ``chattering_window_s`` window (weighted exponentially). It measures what hurts — the
+  drives buzzing, a sampled loop going unstable while the tracking error stays small —
+  in the torque's own units (a buzz at half the loop rate at its amplitude): sensor
+  noise of a few tenths of a newton-metre passes however often it changes sign, a ramp
+  or a smooth motion has no alternating part, and one fast response (to a push) lasts
+  a few steps, not half the window;
 - **numbers**: NaN/inf in the state, the command or the adaptive estimates, and adaptive
   estimates whose norm exceeds ``estimate_norm_max`` (a diverging adaptation law);
 - **loop timing** (live sessions, :mod:`rehab_app.engine.runner`): simulated time behind
@@ -99,8 +103,11 @@ class SafetyConfig(_Frozen):
     tracking_error_deg: float | None = _limit(AT_MOST, gt=0.0, le=90.0)
     tracking_error_window_s: float | None = _limit(AT_MOST, gt=0.0, le=10.0)
     estimate_norm_max: float | None = _limit(AT_MOST, gt=0.0, le=1e9)
-    torque_rate_limit_nm_s: float | None = _limit(AT_MOST, gt=0.0, le=1e7)
-    chattering_window_s: float | None = _limit(EQUAL, gt=0.0, le=10.0)
+    chattering_nm: tuple[Gain, Gain] | None = _limit(
+        AT_MOST, description="Per joint, the torque's alternating part that is chattering "
+        "when exceeded on most steps")
+    chattering_window_s: float | None = _limit(
+        EQUAL, ge=0.005, le=10.0, description="Averaging time of the chattering RMS")
     lag_warning_s: float | None = _limit(AT_MOST, gt=0.0, le=10.0)
     lag_fault_s: float | None = _limit(AT_MOST, gt=0.0, le=60.0)
     max_reference_speed_deg_s: float | None = _limit(
@@ -205,8 +212,8 @@ def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
         return (f"tracking error {deg(value):.1f}° on {joint} for {count * dt_s:.2f} s "
                 f"(limit {config.tracking_error_deg:g}° for {config.tracking_error_window_s:g} s)")
     if code == codes.CHATTERING:
-        return (f"torque chattering on {joint}: the command reversed by more than "
-                f"{limit:.2g} N·m per step {count} times within {config.chattering_window_s:g} s")
+        return (f"torque chattering on {joint}: the command alternated by more than "
+                f"{limit:g} N·m on {value:.0%} of the last {config.chattering_window_s:g} s")
     if code == codes.SATURATION:
         return f"torque saturated on {joint} (|u| ≥ {limit:.1f} N·m) for {count * dt_s:.2f} s"
     if code == codes.NOT_AT_REST:

@@ -41,7 +41,8 @@ def test_the_peer_loop_computes_what_the_engine_computes():
     np.testing.assert_allclose(np.degrees(peer.samples[:, 0:2]), np.degrees(ours.joint("q")),
                                rtol=0, atol=0.005)
     np.testing.assert_allclose(peer.samples[:, 8:10], ours.joint("u"), rtol=0, atol=0.01)
-    np.testing.assert_allclose(peer.rmse_deg(), ours.metrics["rmse_deg"], rtol=1e-3)
+    # The RMSE is about 0.001° now, so the friction difference shows in it: 5 %, or 1e-4°.
+    np.testing.assert_allclose(peer.rmse_deg(), ours.metrics["rmse_deg"], rtol=0.05, atol=1e-4)
 
 
 def test_runs_are_self_contained_small_and_seeded_per_subject():
@@ -213,3 +214,31 @@ def test_lag_drift_ignores_isolated_spikes_but_sees_a_growing_lag():
     assert lag_drift_ms_per_min(t, spiky) == 0.0
     growing = 1e-4 * t  # 0.1 ms more every second
     assert lag_drift_ms_per_min(t, growing) == pytest.approx(6.0, rel=0.05)
+
+
+def test_precision_benchmark_writes_the_table_the_estimators_and_the_population(tmp_path,
+                                                                                 capsys):
+    """A small `bench precision`: two controllers × 3 sensors × 3 subjects, the estimators,
+    one subject × 4 conditions; the default controller's targets are met and the paper's
+    law is stopped for chattering, as the README's table says."""
+    import json
+
+    from rehab_app.bench.precision import bench_precision
+
+    code = bench_precision(population=1, population_duration_s=10.0, out=tmp_path,
+                           controllers=("aitsmc", "aitsmc-paper"))
+    data = json.loads((tmp_path / "precision.json").read_text())
+    assert code == 0, data["targets"]
+    assert len(data["rows"]) == 18 and len(data["estimators"]) == 10
+    assert {t["result"] for t in data["targets"]} <= {"PASS", "n/a"}
+    ours = [r for r in data["rows"] if r["controller"] == "aitsmc"]
+    assert all(r["status"] == "completed" for r in ours)
+    paper = [r for r in data["rows"] if r["controller"] == "aitsmc-paper"]
+    assert all("torque chattering" in (r["fault_reason"] or "") for r in paper)
+    population = data["population"]["rows"]
+    assert len(population) == 4 and all(r["theta_growth_per_s"] is not None
+                                        for r in population)
+    page = (tmp_path / "precision.md").read_text()
+    assert "| aitsmc | 0.001° + 0.0005° noise | 1.69 m / 73 kg |" in page
+    assert (tmp_path / "precision.csv").read_text().count("\n") == 18 + 10 + 4 + 1
+    assert "# Precision benchmark" in capsys.readouterr().out

@@ -17,7 +17,9 @@ from rehab_app.population import subjects
 from rehab_app.protocols import load_session
 from tests.conftest import SESSIONS
 
-STEADY_RMSE_DEG = 0.5
+STEADY_RMSE_DEG = 0.05
+"""The robust AITSMC's steady-state RMSE bound on any subject and condition (measured:
+below 0.004° on the paper's protocol for 40 of them, README's precision table)."""
 
 
 def test_robust_aitsmc_tracks_the_paper_reproduction(paper_session):
@@ -25,8 +27,8 @@ def test_robust_aitsmc_tracks_the_paper_reproduction(paper_session):
     result = run_session(paper_session, runs_dir=None, keep_samples=False)
     m = result.metrics
     assert result.status == Status.COMPLETED, result.reason
-    assert max(m["rmse_steady_deg"]) <= STEADY_RMSE_DEG, m["rmse_steady_deg"]
-    assert max(m["max_abs_error_deg"]) < 2.0
+    assert max(m["rmse_steady_deg"]) <= 0.005, m["rmse_steady_deg"]  # measured 0.0005°
+    assert max(m["max_abs_error_deg"]) < 0.5
     assert m["peak_torque_nm"][0] < 20 and m["peak_torque_nm"][1] < 10
 
 
@@ -84,25 +86,32 @@ def test_baselines_track_the_paper_reproduction_with_a_wrong_model(paper_session
 
 
 def test_robust_aitsmc_copes_with_a_high_resolution_noisy_encoder(paper_session):
-    """0.001° steps (a 17-bit encoder behind a gearbox) and 0.0005° noise: still tracks, but
-    the torque is much rougher than with ideal sensors (the switching term is a high-gain
-    velocity feedback inside the boundary layer, eq. 35)."""
+    """0.001° steps (a 17-bit encoder behind a gearbox) and 0.0005° noise: still tracks, and
+    the torque is rougher than with ideal sensors (the switching term is a high-gain
+    velocity feedback inside the boundary layer, eq. 35) but far below the chattering
+    limit (see also tests/test_sensors.py)."""
     options = PlantOptions(encoder=Encoder(resolution_deg=0.001, noise_std_deg=0.0005))
     noisy = run_session(paper_session.with_changes(plant=options, duration_s=21.0),
                         runs_dir=None, keep_samples=False)
     ideal = run_session(paper_session.with_changes(duration_s=21.0), runs_dir=None,
                         keep_samples=False)
     assert noisy.status == Status.COMPLETED, noisy.reason
-    assert max(noisy.metrics["rmse_steady_deg"]) <= STEADY_RMSE_DEG
-    assert min(noisy.metrics["chattering_nm_per_s"]) > 10 * max(
-        ideal.metrics["chattering_nm_per_s"])
+    assert max(noisy.metrics["rmse_steady_deg"]) <= 0.01
+    assert min(noisy.metrics["chattering_rms_nm"]) > 10 * max(
+        ideal.metrics["chattering_rms_nm"])
+    assert max(noisy.metrics["chattering_rms_nm"]) < 0.3
 
 
-def test_a_coarse_encoder_makes_the_drives_buzz_and_the_supervisor_stops_it(paper_session):
-    options = PlantOptions(encoder=Encoder(resolution_deg=0.005))
-    result = run_session(paper_session.with_changes(plant=options, duration_s=21.0),
+def test_a_coarse_encoder_through_the_drives_low_pass_chatters_and_is_stopped(paper_session):
+    """A 0.01° encoder differentiated through the drive's 50 Hz low-pass (the first
+    version's only estimator): the speed is rough enough for the sampled loop to buzz,
+    and the supervisor stops it for chattering. The default Kalman filter completes the
+    same session (tests/test_sensors.py)."""
+    encoder = Encoder(resolution_deg=0.01, velocity_estimator="low-pass")
+    result = run_session(paper_session.with_changes(plant=PlantOptions(encoder=encoder),
+                                                    duration_s=21.0),
                          runs_dir=None, keep_samples=False)
-    assert result.status == Status.FAULT and "chattering" in result.reason
+    assert result.status == Status.FAULT and "torque chattering" in result.reason
 
 
 @pytest.mark.parametrize("name", ["spastic-elbow", "rigid-shoulder", "resisting-elbow",

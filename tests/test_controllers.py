@@ -23,7 +23,7 @@ from rehab_app.engine.jit import records
 from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels import dynamics
 from rehab_app.engine.kernels.maths import sig
-from rehab_app.engine.model import SAMPLING_MARGIN, two_link
+from rehab_app.engine.model import arm_record, two_link
 from rehab_app.protocols import session_from_data
 from rehab_app.subject import Subject
 
@@ -31,7 +31,7 @@ DT = 0.001
 
 
 def AITSMC(gains: AitsmcGains, dt: float = DT) -> ControlLaw:
-    config = (AitsmcPaperConfig(gains=PaperAitsmcGains(**gains.model_dump()))
+    config = (AitsmcPaperConfig(gains=PaperAitsmcGains(**gains.model_dump(exclude_unset=True)))
               if gains.adaptation != "robust" else AitsmcConfig(gains=gains))
     return ControlLaw(config, dt_s=dt)
 
@@ -168,23 +168,94 @@ def test_robust_law_does_not_adapt_inside_the_dead_zone():
     ctl = AITSMC(AitsmcGains(), DT)
     zeros = np.zeros(2)
     ctl.reset(zeros, zeros, zeros, zeros)
-    ctl.compute(zeros, np.array([-0.05, 0.0]), zeros, zeros, zeros)  # ‖s‖ = 0.05 < δ = 0.1
+    ctl.compute(zeros, np.array([-0.005, 0.0]), zeros, zeros, zeros)  # ‖s‖ = 0.005 < δ = 0.01
     assert not ctl.state["theta_hat"].any() and not ctl.state["M_hat"].any()
     ctl.compute(zeros, np.array([-0.3, 0.0]), zeros, zeros, zeros)  # ‖s‖ ≈ 0.3 > δ
     norm_s = np.linalg.norm(ctl.state["s"])
-    s_delta = ctl.state["s"] * (1 - 0.1 / norm_s)
+    s_delta = ctl.state["s"] * (1 - 0.01 / norm_s)
     assert ctl.state["H_hat"] == pytest.approx(10 * DT * s_delta)
 
 
-def test_robust_law_sizes_the_boundary_layer_from_the_sampling_limit():
+def test_robust_law_adapts_theta_only_outside_the_layer_in_use():
+    """θ̂ grows on ‖s‖ − max(δ, ε_k) (the switching term saturated), and not at all inside
+    the widened layer, where M̂, Ĉ, Ĥ still learn from s_Δ."""
     ctl = AITSMC(AitsmcGains(), DT)
-    m_min = ctl.constants["m_min"]
-    assert m_min == pytest.approx(0.2)  # the elbow's reflected inertia
-    gain = 1000.0
-    eps = ck.boundary_layer(ctl.constants, gain)
-    assert eps == pytest.approx(gain * DT / (SAMPLING_MARGIN * m_min))
-    assert gain / eps * DT / m_min == pytest.approx(SAMPLING_MARGIN)  # loop gain kept at κ
-    assert ck.boundary_layer(ctl.constants, 1.0) == 0.1  # small gains keep the configured ε
+    zeros = np.zeros(2)
+    ctl.reset(zeros, zeros, zeros, zeros)
+    theta = np.full(6, 5.0)
+    ctl.state["theta_hat"][:] = theta
+    ctl.compute(zeros, np.array([-0.05, 0.0]), zeros, zeros, zeros)
+    phi, norm_s = ctl.state["phi"], np.linalg.norm(ctl.state["s"])
+    eps_k = ck.boundary_layer(ctl.constants, float(theta @ phi))
+    assert 0.01 < norm_s < eps_k  # past the dead zone, inside the widened layer
+    np.testing.assert_array_equal(ctl.state["theta_hat"], theta)
+    assert ctl.state["H_hat"].any()
+
+    ctl.reset(zeros, zeros, zeros, zeros)
+    ctl.state["theta_hat"][:] = theta
+    ctl.compute(zeros, np.array([-2.0, 0.0]), zeros, zeros, zeros)
+    phi, norm_s = ctl.state["phi"], np.linalg.norm(ctl.state["s"])
+    eps_k = ck.boundary_layer(ctl.constants, float(theta @ phi))
+    assert norm_s > eps_k
+    np.testing.assert_allclose(ctl.state["theta_hat"], theta + 10 * DT * (norm_s - eps_k) * phi,
+                               rtol=1e-12)
+
+
+def test_robust_law_sizes_the_boundary_layer_from_the_sampling_limit():
+    for kappa in (0.5, 1.8):
+        ctl = AITSMC(AitsmcGains(sampling_margin=kappa), DT)
+        m_min = ctl.constants["m_min"]
+        assert m_min == pytest.approx(0.2)  # the elbow's reflected inertia
+        gain = 1000.0
+        eps = ck.boundary_layer(ctl.constants, gain)
+        assert eps == pytest.approx(gain * DT / (kappa * m_min))
+        assert gain / eps * DT / m_min == pytest.approx(kappa)  # loop gain kept at κ
+        assert ck.boundary_layer(ctl.constants, 1e-3) == 0.01  # small gains: the configured ε
+    with pytest.raises(ValidationError, match="sampling_margin"):
+        AitsmcGains(sampling_margin=2.5)  # the sampled loop's limit is about 2
+
+
+def test_robust_law_refuses_a_device_without_motor_inertia(paper_session):
+    """m_min bounds λ_min(M) from below; without it the layer cannot be sized (a clear
+    error, not a ZeroDivisionError on the first step)."""
+    from rehab_app.arm import Arm
+
+    arm = Arm()
+    arm.model.armature[:] = 0.0
+    with pytest.raises(ValueError, match="reflected motor inertia, which is 0"):
+        arm_record(paper_session, arm)
+    paper = paper_session.with_changes(controller=default_config("aitsmc-paper"))
+    assert arm_record(paper, arm)["controller"]["m_min"][0] == 0.0
+
+
+def test_erratum_e6_lemma_2_needs_r2_plus_alpha_r_plus_beta():
+    """On s ≡ 0, ṡ = ë + α·sig(ė)^{q/p} + β·sig(e)^{q/(2p−q)} = 0 (eq. 10): with exponents
+    near 1 the error obeys ë + αė + βe = 0, so Lemma 2 needs r² + αr + β Hurwitz, not the
+    printed r² + βr + α. Along a solution of the former ``s`` stays at 0; along one of
+    the latter it does not."""
+    alpha, beta = 3.0, 1.0
+    gains = AitsmcGains(p=999, q=997, alpha=alpha, beta=beta)  # exponents 0.998, 0.996
+    t = np.arange(0.0, 3.0, DT)
+
+    def drift(a1: float, a0: float) -> float:
+        """max |s| along e(t) solving ë + a1·ė + a0·e = 0 from e = 0.1, ė = 0."""
+        roots = np.roots([1.0, a1, a0])
+        c = np.linalg.solve([[1, 1], roots], [0.1, 0.0])
+        e = np.real(c[0] * np.exp(roots[0] * t) + c[1] * np.exp(roots[1] * t))
+        de = np.real(c[0] * roots[0] * np.exp(roots[0] * t)
+                     + c[1] * roots[1] * np.exp(roots[1] * t))
+        ctl = AITSMC(gains, DT)
+        zeros = np.zeros(2)
+        ctl.reset(zeros, zeros, zeros, zeros)
+        ctl.state["eta"][:] = 0.0
+        s = []
+        for k in range(len(t)):  # q = −e, q̇ = −ė against a zero reference
+            ctl.compute(np.array([-e[k], 0.0]), np.array([-de[k], 0.0]), zeros, zeros, zeros)
+            s.append(ctl.state["s"][0])
+        return float(np.max(np.abs(s)))
+
+    assert drift(alpha, beta) < 2e-3  # r² + αr + β: s stays at 0 (Euler and exponent error)
+    assert drift(beta, alpha) > 5e-2  # r² + βr + α, as printed: it does not
 
 
 def test_robust_law_projects_estimates_onto_their_bounds():

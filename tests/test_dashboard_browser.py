@@ -180,7 +180,7 @@ def test_gains_live_in_the_engineer_view_and_reach_the_session(page, live):
     expect(page.get_by_text("Sliding variable s (rad/s)")).to_be_visible()
     screenshot(page, "dashboard-engineer.png")
     button(page, "Reset to defaults").click()
-    expect(field(page, "ε boundary layer (rad/s)")).to_have_value("0.1")
+    expect(field(page, "ε boundary layer (rad/s)")).to_have_value("0.01")
     page.get_by_text("Gains", exact=True).click()
     page.get_by_role("checkbox", name="Engineer view").uncheck()
     expect(page.get_by_text("Sliding variable s (rad/s)")).to_be_hidden()

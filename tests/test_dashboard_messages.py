@@ -436,7 +436,7 @@ FAULTS = [
     (codes.SATURATION, 0, 40.0, 40.0, 500,
      "The robot needed more force than allowed at the shoulder, so it was stopped safely."),
     (codes.CHATTERING, 1, 0.0, 1.0, 40,
-     "The controller was unsteady at the elbow (its torque kept reversing), so the arm was "
+     "The controller was unsteady at the elbow (its torque buzzed), so the arm was "
      "stopped safely."),
     (codes.NOT_AT_REST, 1, 0.5, 0.035, 0,
      "The arm could not be brought to rest: check the patient and the device."),

@@ -1,15 +1,17 @@
-"""The compiled engine reproduces the samples of the v0.1 interpreted engine.
+"""The engine reproduces its golden samples: v0.1's for the paper's law and the
+baselines, 0.3's for the robust AITSMC (whose law changed then).
 
 ``tests/golden`` holds every 100th sample (and the last 200) of the shipped sessions, the
 paper protocol with every controller, commands at fixed steps, a push that faults, a
-noisy encoder and a large subject, as v0.1 computed them (see its README). Each case is
-run again with the same commands at the same steps; the joint angles agree to 1e-9 rad.
+noisy encoder and a large subject (see its README; each case names the ``engine`` that
+recorded it). Each case is run again with the same commands at the same steps; the joint
+angles agree to 1e-9 rad.
 
 One case differs, and must: the paper's own adaptation law (``aitsmc-paper``) becomes
 unstable in the 1 kHz loop at about 18 s and chatters; a sampled loop that diverges
 amplifies rounding differences (operation order, FMA, libm) from 1e-16 to degrees
-within a tenth of a second. Up to 18 s it agrees to 1e-9 rad, and both engines stop it
-for the same reason within a few milliseconds.
+within a tenth of a second. Up to 18 s it agrees with v0.1 to 1e-9 rad, and both engines
+stop it for chattering within a few milliseconds (worded by each one's check).
 
 And a safe stop may end up to :data:`STOP_END_LATER_STEPS` later than v0.1's: "at rest"
 now also needs the speed from the angle's difference (which no velocity filter can
@@ -28,6 +30,7 @@ import json
 import numpy as np
 import pytest
 
+from rehab_app.bench.controllers import fault_kind
 from rehab_app.engine.runner import SessionRunner
 from rehab_app.protocols import session_from_data
 from tests.conftest import REPO
@@ -58,20 +61,24 @@ def _run(case: dict):
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_the_compiled_engine_reproduces_the_v01_samples(name):
+def test_the_engine_reproduces_the_golden_samples(name):
     case = CASES[name]
+    v01 = case["engine"] == "0.1"
     result = _run(case)
     golden = np.load(GOLDEN / f"{name}.npz")
     columns = [str(c) for c in golden["columns"]]
     assert result.status.value == case["status"]
-    assert result.reason == case["reason"]
+    if name in CHAOTIC:  # the same fault, worded by today's chattering check
+        assert fault_kind(result.reason) == fault_kind(case["reason"])
+    else:
+        assert result.reason == case["reason"]
     ours = np.column_stack([result.samples[c] for c in columns])
     rows = golden["rows"]
     until = CHAOTIC.get(name)
     if until is None:
         extra = result.metrics["steps"] - case["steps"]
         ended_by_a_safe_stop = case["status"] != "completed"
-        assert extra == 0 or (ended_by_a_safe_stop and 0 < extra <= STOP_END_LATER_STEPS)
+        assert extra == 0 or (v01 and ended_by_a_safe_stop and 0 < extra <= STOP_END_LATER_STEPS)
         keep = np.ones(len(rows), dtype=bool)  # up to v0.1's last step, every sample agrees
     else:
         assert abs(result.metrics["stopped_at_s"] - case["metrics"]["stopped_at_s"]) < 0.1
@@ -84,7 +91,7 @@ def test_the_compiled_engine_reproduces_the_v01_samples(name):
     np.testing.assert_allclose(ours[:, angles], theirs[:, angles], rtol=0, atol=ANGLE_TOL_RAD)
     np.testing.assert_allclose(ours[:, torques], theirs[:, torques], rtol=0, atol=TORQUE_TOL_NM)
     mode = ours[:, columns.index("mode")]
-    np.testing.assert_array_equal(np.where(mode == 2.0, 0.0, mode),
+    np.testing.assert_array_equal(np.where(mode == 2.0, 0.0, mode) if v01 else mode,
                                   theirs[:, columns.index("mode")])
     assert (result.samples["mode"] == 2.0).any() == (name in PAUSED)
     if until is None and result.metrics["steps"] == case["steps"]:
@@ -92,7 +99,7 @@ def test_the_compiled_engine_reproduces_the_v01_samples(name):
             np.testing.assert_allclose(result.metrics[key], case["metrics"][key],
                                        rtol=1e-5, atol=2e-6)
         rmse = result.metrics["rmse_deg"]
-        if name in PAUSED:  # v0.1's rows of tracking: all but the safe stop's
+        if v01 and name in PAUSED:  # v0.1's rows of tracking: all but the safe stop's
             e = result.joint("q_d") - result.joint("q")
             v01_rows = result.samples["mode"] != 1.0
             rmse = np.degrees(np.sqrt(np.mean(e[v01_rows] ** 2, axis=0)))

@@ -206,20 +206,21 @@ def test_tracking_metrics_cover_the_moving_rows_and_the_time_held_paused_is_repo
     mode = result.samples["mode"]
     moving = mode == 0
     e = np.degrees(result.joint("q_d") - result.joint("q"))
-    m = result.metrics
+    m = result.metrics  # kept to 6 decimals: atol 1e-6
     np.testing.assert_allclose(m["rmse_deg"], np.sqrt(np.mean(e[moving] ** 2, axis=0)),
-                               rtol=1e-5)
+                               rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(m["max_abs_error_deg"], np.abs(e[moving]).max(axis=0),
-                               rtol=1e-5)
+                               rtol=1e-5, atol=1e-6)
     steady = moving & (result.t >= m["steady_after_s"])
     np.testing.assert_allclose(m["rmse_steady_deg"], np.sqrt(np.mean(e[steady] ** 2, axis=0)),
-                               rtol=1e-5)
+                               rtol=1e-5, atol=1e-6)
     # Held long enough for it to matter: counting the held rows would change the RMSE.
     everything = np.sqrt(np.mean(e[mode != 1] ** 2, axis=0))
-    assert np.abs(everything - m["rmse_deg"]).max() > 1e-3
+    assert (np.abs(everything - m["rmse_deg"]) / m["rmse_deg"]).max() > 0.05
     # Torque metrics still count every row.
     u = result.joint("u")
-    np.testing.assert_allclose(m["rms_torque_nm"], np.sqrt(np.mean(u**2, axis=0)), rtol=1e-5)
+    np.testing.assert_allclose(m["rms_torque_nm"], np.sqrt(np.mean(u**2, axis=0)), rtol=1e-5,
+                               atol=1e-6)
     assert m["paused_s"] == pytest.approx(np.count_nonzero(mode == 2) * 0.001, abs=1e-9)
     assert m["paused_s"] > 3.0 and m["pauses"] == 2
     on_disk = read_run(result.run_dir).metrics
@@ -229,13 +230,14 @@ def test_tracking_metrics_cover_the_moving_rows_and_the_time_held_paused_is_repo
 def test_gains_update_between_steps_reaches_the_controller(short):
     runner = SessionRunner(short, runs_dir=None)
     runner.call_at(100, lambda: runner.update_gains(AitsmcGains(alpha=4.0), source="test"))
+    assert AitsmcGains().alpha == 10.0
     before, after = {}, {}
     runner.call_at(99, lambda: before.update(alpha=runner.plant.model["controller"]["alpha"][0]
                                              .copy()))
     runner.call_at(101, lambda: after.update(alpha=runner.plant.model["controller"]["alpha"][0]
                                              .copy()))
     result = runner.run()
-    np.testing.assert_array_equal(before["alpha"], [3.0, 3.0])
+    np.testing.assert_array_equal(before["alpha"], [10.0, 10.0])
     np.testing.assert_array_equal(after["alpha"], [4.0, 4.0])
     gains = [e for e in result.events if e.kind == "gains"]
     assert len(gains) == 1 and gains[0].t_s == pytest.approx(0.1) and '"alpha":4.0' in \

@@ -255,7 +255,8 @@ def test_the_speed_check_sees_through_a_slow_velocity_filter():
     """A 5 Hz velocity filter (the lowest allowed) lags the true speed by tens of ms; the
     speed from the angle's difference trips the limit anyway, within 20 ms of crossing it."""
     session = short_session(duration_s=4.0).with_changes(
-        plant=PlantOptions(encoder={"resolution_deg": 0.001, "velocity_cutoff_hz": 5.0}),
+        plant=PlantOptions(encoder={"resolution_deg": 0.001, "velocity_estimator": "low-pass",
+                                    "velocity_cutoff_hz": 5.0}),
         safety=SafetyConfig(velocity_limit_deg_s=15.0))
     result = SessionRunner(session, runs_dir=None).run()
     assert result.status == Status.FAULT and "speed" in result.reason
@@ -307,3 +308,64 @@ def test_a_patient_beyond_what_the_simulation_can_integrate_is_refused():
             short_session(condition=bad)
         assert refused.value.problems[0].field.startswith("condition.")
         assert "less than or equal to" in refused.value.problems[0].allowed
+
+
+# -- chattering, in N·m ----------------------------------------------------------------------
+
+
+def _chattering_steps(session, torques: np.ndarray) -> tuple[int | None, np.void]:
+    """Feed the supervisor the command sequence ``torques`` (shape ``(k, 2)``) with the arm
+    at rest mid-range; the step of the first fault (or None) and the fault record."""
+    from rehab_app.arm import Arm
+    from rehab_app.engine.jit import records
+    from rehab_app.engine.kernels import safety as ks
+    from rehab_app.engine.model import arm_record
+
+    sup = arm_record(session, Arm())[0]["supervisor"]
+    state = records(np.zeros(1, ks.SUPERVISOR_STATE))[0]
+    fault = records(np.zeros(1, ks.FAULT))[0]
+    q, zeros, u_safe = np.array(sup["soft_centre"]), np.zeros(2), np.zeros(2)
+    for k, u in enumerate(torques):
+        if ks.supervise(sup, state, fault, k * 0.001, 0.001, q, zeros, zeros, zeros,
+                        np.ascontiguousarray(u), 0.0, u_safe):
+            return k, fault
+    return None, fault
+
+
+def test_a_sustained_buzz_above_the_limit_is_chattering_within_the_window():
+    """±1.6 N·m alternating every step on the elbow (limit 1.5 N·m): a fault after about
+    35 steps (the exponentially weighted share passes one half), naming joint and limit."""
+    from rehab_app.device import limits_of
+    from rehab_app.engine.kernels import safety as ks
+    from rehab_app.safety import fault_message
+
+    session = short_session()
+    u = np.zeros((500, 2))
+    u[:, 1] = 5.0 + 1.6 * (-1.0) ** np.arange(500)
+    step, fault = _chattering_steps(session, u)
+    assert step is not None and 25 <= step <= 50, step
+    assert fault["code"] == ks.CHATTERING and fault["joint"] == 1
+    assert fault_message(fault, limits_of(session), 0.001) == (
+        "torque chattering on elbow: the command alternated by more than 1.5 N·m on 51% "
+        "of the last 0.05 s")
+
+
+@pytest.mark.parametrize("kind", ["below the limit", "a push", "a steep ramp", "noise"])
+def test_what_is_not_chattering_is_not_stopped(kind):
+    """What the first version's reversal count could not tell apart: a buzz below the
+    limit (sensor noise, 1 N·m on the elbow), one fast response (a push: −28 N·m within a
+    step, held), a fast monotonic ramp (0.15 N·m per step for 0.2 s), Gaussian noise of
+    0.4 N·m on both joints."""
+    k = np.arange(1000)
+    u = np.full((1000, 2), 5.0)
+    if kind == "below the limit":
+        u[:, 1] += 1.0 * (-1.0) ** k
+    elif kind == "a push":
+        u[500:, 1] = -23.0
+    elif kind == "a steep ramp":
+        u[300:500, 0] += np.arange(200) * 0.15
+        u[500:, 0] = u[499, 0]
+    else:
+        u += 0.4 * np.random.default_rng(0).standard_normal(u.shape)
+    step, _ = _chattering_steps(short_session(), u)
+    assert step is None

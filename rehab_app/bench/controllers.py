@@ -66,7 +66,8 @@ METRICS: tuple[Metric, ...] = (
     Metric("max_abs_error_deg", "max error", "°"),
     Metric("peak_torque_nm", "peak torque", "N·m"),
     Metric("rms_torque_nm", "RMS torque", "N·m"),
-    Metric("chattering_nm_per_s", "chattering (TV of u)", "N·m/s"),
+    Metric("chattering_rms_nm", "chattering (RMS of u's alternating part)", "N·m"),
+    Metric("chattering_nm_per_s", "total variation of u", "N·m/s"),
     Metric("energy_j", "energy ∫|u·q̇|dt", "J"),
 )
 METRIC = {m.key: m for m in METRICS}
@@ -193,7 +194,7 @@ def _outcomes(s: dict[str, Any]) -> str:
 
 SUMMARY_HEADER = (
     "runs", "completed", "not completed", "RMSE °", "steady RMSE °", "max error ° (worst)",
-    "peak τ N·m", "RMS τ N·m", "chattering N·m/s", "energy J",
+    "peak τ N·m", "RMS τ N·m", "chattering N·m", "energy J",
 )
 
 
@@ -202,7 +203,7 @@ def _summary_cells(s: dict[str, Any]) -> list[str]:
         str(s["runs"]), str(s["completed"]), _outcomes(s),
         _pair(s, "median", "rmse_deg"), _pair(s, "median", "rmse_steady_deg"),
         _pair(s, "max", "max_abs_error_deg"), _pair(s, "median", "peak_torque_nm"),
-        _pair(s, "median", "rms_torque_nm"), _pair(s, "median", "chattering_nm_per_s"),
+        _pair(s, "median", "rms_torque_nm"), _pair(s, "median", "chattering_rms_nm"),
         fmt(s["median_energy_total_j"]),
     ]
 
@@ -225,7 +226,8 @@ def markdown_report(
         f"Machine: {machine_line(info['machine'])}.",
         "",
         f"Per-joint values are {joints}. Medians over completed runs (RMSE, peak and RMS "
-        "torque, chattering = total variation of u per second, energy = ∫|u·q̇|dt summed "
+        "torque, chattering = RMS of the alternating part (u_k − 2u_k−1 + u_k−2)/4 of u, "
+        "energy = ∫|u·q̇|dt summed "
         "over both joints); max error is the worst over completed runs; "
         "\"not completed\" counts runs that ended in a fault or a stop, and engine errors.",
         "",
@@ -316,7 +318,7 @@ def box_plots(rows: Sequence[dict[str, Any]], out_dir: pathlib.Path) -> list[pat
     specs = [
         ("controllers-tracking.png", ["rmse_deg", "rmse_steady_deg", "max_abs_error_deg"], True),
         ("controllers-effort.png",
-         ["peak_torque_nm", "rms_torque_nm", "chattering_nm_per_s", "energy_j"], False),
+         ["peak_torque_nm", "rms_torque_nm", "chattering_rms_nm", "energy_j"], False),
     ]
     for name, keys, log in specs:
         fig = Figure(figsize=(4.2 * len(keys), 7.0), layout="constrained")
@@ -326,7 +328,7 @@ def box_plots(rows: Sequence[dict[str, Any]], out_dir: pathlib.Path) -> list[pat
             for row, joint in enumerate(JOINT_NAMES):
                 _box_axes(axes[row][col], rows, controllers, metric.column(joint),
                           f"{joint}: {metric.label} ({metric.symbol})",
-                          log or key == "chattering_nm_per_s")
+                          log or key == "chattering_rms_nm")
         fig.suptitle("Controllers over protocols × subjects (completed runs; "
                      "label: completed/runs)", fontsize=10)
         paths.append(save_figure(fig, pathlib.Path(out_dir) / name))

@@ -68,7 +68,7 @@ def run_peer(session: Session, arm: Arm | None = None) -> PeerRun:
     gm, gc, gh, gt = float(g.gamma_M) * dt, float(g.gamma_C) * dt, float(g.gamma_H) * dt, \
         float(g.gamma_theta) * dt
     theta_max, est_max = g.theta_max, g.estimate_max
-    layer_gain = dt / (0.5 * min(arm.model.armature))
+    layer_gain = dt / (g.sampling_margin * min(arm.model.armature))
     M = [[0.0, 0.0], [0.0, 0.0]]
     C = [[0.0, 0.0], [0.0, 0.0]]
     H = [0.0, 0.0]
@@ -134,8 +134,10 @@ def run_peer(session: Session, arm: Arm | None = None) -> PeerRun:
                 C[i][0] += gc * si * r0
                 C[i][1] += gc * si * r1
                 H[i] += gh * si
-            for i in range(6):
-                theta[i] = min(theta[i] + gt * ns * scale * phi[i], theta_max)
+            excess = ns - max(delta, layer)  # θ̂ only outside the layer in use
+            if excess > 0:
+                for i in range(6):
+                    theta[i] = min(theta[i] + gt * excess * phi[i], theta_max)
             for X in (M, C):
                 norm = math.sqrt(sum(x * x for row in X for x in row))
                 if norm > est_max:

@@ -95,7 +95,7 @@ CONTROLLER_NAMES: tuple[str, ...] = tuple(CONFIGS)
 
 
 def default_config(name: str) -> _Config:
-    """The default configuration (paper's gains for the AITSMC) of controller ``name``."""
+    """The default configuration of controller ``name`` (see each gains model)."""
     if name not in CONFIGS:
         from rehab_app.errors import UnknownNameError
 

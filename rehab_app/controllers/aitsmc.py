@@ -14,20 +14,31 @@ Three adaptation laws are available (``adaptation``):
 ``"paper-literal"``
     Eq. (36) exactly as printed (``dM̂/dt = Γ_M s q̇_rᵀ``), to show the difference.
 ``"robust"`` (the only law of the ``aitsmc`` controller)
-    Our design, for a sampled loop. With a boundary layer ``s`` never reaches zero, so the
-    paper's laws integrate forever (gain drift), and inside the layer the switching term
-    is a velocity feedback of gain ``k = θ̂ᵀφ/ε`` that a loop sampled at ``dt`` can only
-    sustain while ``k·dt/λ_min(M) < 2``. The robust law therefore
+    Our design, for a sampled loop with real sensors. With a boundary layer ``s`` never
+    reaches zero, so the paper's laws integrate forever (gain drift), and inside the
+    layer the switching term is a velocity feedback of gain ``k = θ̂ᵀφ/ε`` that a loop
+    sampled at ``dt`` can only sustain while ``k·dt/λ_min(M) < 2``. The robust law
 
-    1. drives every adaptation law with the dead-zoned ``s_Δ = s·max(0, 1 − δ/‖s‖)``
-       (Slotine & Li, *Applied Nonlinear Control*, §8.8), so adaptation stops once
-       ``‖s‖ ≤ δ``;
-    2. sizes the boundary layer from the sampling limit: ``ε_k = max(ε, θ̂ᵀφ·dt/(κ·m_min))``
-       where ``m_min`` is the smallest reflected motor inertia (a datasheet value that
-       lower-bounds ``λ_min(M)``, since ``M = M_arm + diag(armature)``) and ``κ = 0.5``
-       keeps the loop gain four times below the limit;
-    3. projects the estimates onto a bounded set: ``θ̂ ∈ [0, θ_max]``, and ``M̂``, ``Ĉ``,
-       ``Ĥ`` scaled back onto a Frobenius-norm ball (standard parameter projection).
+    1. sizes the boundary layer from the sampling limit:
+       ``ε_k = max(ε, θ̂ᵀφ·dt/(κ·m_min))``, where ``m_min`` is the smallest reflected
+       motor inertia (a datasheet value that lower-bounds ``λ_min(M)``, since
+       ``M = M_arm + diag(armature)``). Inside the layer the switching term is the
+       linear feedback ``κ·m_min/dt·s``: κ (``sampling_margin``) sets the precision.
+       The default κ = 1.8 keeps the loop gain 10 % below the limit for any arm;
+    2. adapts ``θ̂`` only while ``‖s‖`` is outside that layer — there the switching
+       term is saturated at ``θ̂ᵀφ``, the bound it has to raise — on
+       ``‖s‖ − max(δ, ε_k)``, and clips ``θ̂`` to ``[0, θ_max]``. Inside the layer
+       ``θ̂`` is constant, so it cannot creep on noise or on the residual error
+       (Slotine & Li, *Applied Nonlinear Control*, §8.8: no adaptation inside the
+       boundary layer);
+    3. drives ``M̂, Ĉ, Ĥ`` with the dead-zoned ``s_Δ = s·max(0, 1 − δ/‖s‖)`` — ``δ``
+       (``dead_zone``) a few times the noise of ``s``, so that they keep learning the
+       feedforward from real errors but not from sensor noise — and projects them onto
+       Frobenius-norm balls of radius ``estimate_max`` (standard parameter projection:
+       bounded whatever the noise).
+
+    ``ε`` is then only the smallest layer (default 0.01: the layer is sized from the
+    sampling limit as soon as ``θ̂ᵀφ`` exceeds ``ε·κ·m_min/dt`` ≈ 3.6 N·m).
 
 Erratum E1: the paper prints ``p = 7, q = 9``; the defaults here are ``p = 9, q = 7``.
 """
@@ -45,7 +56,9 @@ Adaptation = Literal["robust", "paper", "paper-literal"]
 
 
 class AitsmcGains(SurfaceGains):
-    """Gains of the AITSMC, with the values of the paper's section 4 as defaults."""
+    """Gains of the AITSMC: the paper's section 4 values (p, q, α, β, Γ) and the robust
+    law's own (ε, κ, δ and the projection bounds), measured in the README's precision
+    table."""
 
     gamma_M: JointGain = 10.0
     gamma_C: JointGain = 10.0
@@ -54,8 +67,21 @@ class AitsmcGains(SurfaceGains):
         10.0, description="Diagonal of the 6×6 Γ_θ (erratum E2), one value or six"
     )
     adaptation: Adaptation = "robust"
-    dead_zone: PositiveGain = Field(
-        0.1, le=100.0, description="Robust law: width δ of the adaptation dead zone on ‖s‖"
+    alpha: JointGain = 10.0
+    beta: JointGain = 25.0
+    epsilon: float = Field(
+        0.01, gt=0.0, le=100.0,
+        description="Boundary-layer width ε (robust law: the smallest layer; it widens "
+        "with the switching gain)",
+    )
+    sampling_margin: float = Field(
+        1.5, gt=0.0, le=2.0,
+        description="Robust law: κ, the sampled loop gain θ̂ᵀφ·dt/(ε·m_min) is kept at most κ "
+        "(the loop is unstable near 2)",
+    )
+    dead_zone: float = Field(
+        0.01, gt=0.0, le=100.0,
+        description="Robust law: width δ of the adaptation dead zone on ‖s‖, rad/s",
     )
     theta_max: PositiveGain = Field(
         50.0, description="Robust law: upper bound of each θ̂ entry (projection)"
@@ -76,3 +102,6 @@ class PaperAitsmcGains(AitsmcGains):
     """The AITSMC with the paper's own adaptation law, whatever else is configured."""
 
     adaptation: Literal["paper", "paper-literal"] = "paper"
+    alpha: JointGain = 3.0
+    beta: JointGain = 1.0
+    epsilon: float = Field(0.1, gt=0.0, le=100.0, description="Boundary-layer width ε")

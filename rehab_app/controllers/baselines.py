@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from rehab_app.controllers.base import Gains, JointGain, PositiveGain
+from rehab_app.controllers.base import Gains, JointGain
 
 
 class PdGravityGains(Gains):
@@ -25,10 +25,10 @@ class ComputedTorqueGains(Gains):
     natural_frequency_rad_s: JointGain = Field(
         10.0, description="ω_n of the linearised error dynamics: K_p = ω_n², K_d = 2ζω_n"
     )
-    damping_ratio: PositiveGain = Field(1.0, le=10.0)
+    damping_ratio: float = Field(1.0, gt=0.0, le=10.0)
 
 
 class SmcGains(Gains):
     lambda_per_s: JointGain = Field(5.0, description="Slope λ of the surface σ = ė + λe")
     switching_nm: JointGain = Field((5.0, 3.0), description="Switching gain K")
-    boundary_layer_rad_s: PositiveGain = Field(0.05, le=100.0, description="φ of sat(σ/φ)")
+    boundary_layer_rad_s: float = Field(0.05, gt=0.0, le=100.0, description="φ of sat(σ/φ)")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pydantic import Field, field_validator, model_validator
 
-from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain, PositiveGain
+from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain
 
 
 class SurfaceGains(Gains):
@@ -21,7 +21,7 @@ class SurfaceGains(Gains):
     q: int = Field(7, ge=1, le=999, description="Odd integer, 0 < q < p (erratum E1: q = 7)")
     alpha: JointGain = 3.0
     beta: JointGain = 1.0
-    epsilon: PositiveGain = Field(0.1, le=100.0, description="Boundary-layer width ε")
+    epsilon: float = Field(0.1, gt=0.0, le=100.0, description="Boundary-layer width ε")
 
     @field_validator("p", "q")
     @classmethod

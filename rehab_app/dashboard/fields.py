@@ -162,9 +162,13 @@ def _aitsmc_gains(c: str) -> tuple[Field, ...]:
               hint="Diagonal of the 6×6 Γ_θ: one value for all, or six separated by ';'"),
         _gain(c, "adaptation", "Adaptation law", Kind.CHOICE,
               choices=("robust", "paper", "paper-literal"),
-              hint="robust: dead zone, sampling-limited ε and projection; paper: eq. (36)"),
-        _gain(c, "dead_zone", "Dead zone δ (rad/s)", Kind.NUMBER, 0.01,
-              "Robust law: no adaptation while ‖s‖ < δ"),
+              hint="robust: sampling-limited ε, no θ̂ adaptation inside it, dead zone and "
+              "projection; paper: eq. (36)"),
+        _gain(c, "sampling_margin", "κ sampled loop gain (≤ 2)", Kind.NUMBER, 0.1,
+              "Robust law: the layer keeps θ̂ᵀφ·dt/(ε·m_min) at most κ; higher is more "
+              "precise, 2 is the sampled loop's limit"),
+        _gain(c, "dead_zone", "Dead zone δ (rad/s)", Kind.NUMBER, 0.001,
+              "Robust law: M̂, Ĉ, Ĥ do not adapt while ‖s‖ < δ"),
         _gain(c, "theta_max", "θ̂ bound", Kind.NUMBER, 1.0,
               "Robust law: upper bound of each θ̂ entry"),
         _gain(c, "estimate_max", "‖M̂‖, ‖Ĉ‖, ‖Ĥ‖ bound", Kind.NUMBER, 1.0,

@@ -70,7 +70,7 @@ SETTING_NAMES: dict[str, str] = {
     "safety.tracking_error_deg": "Tracking error limit",
     "safety.tracking_error_window_s": "Time allowed off track",
     "safety.estimate_norm_max": "Bound of the adaptive estimates",
-    "safety.torque_rate_limit_nm_s": "Torque reversal limit",
+    "safety.chattering_nm": "Chattering limit",
     "safety.chattering_window_s": "Chattering window",
     "safety.lag_warning_s": "Loop lag warning",
     "safety.lag_fault_s": "Loop lag limit",
@@ -647,7 +647,7 @@ _ENDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
         (r"^torque saturated",
          "The robot needed more force than allowed{at_joint}, so it was stopped safely."),
         (r"^torque chattering",
-         "The controller was unsteady{at_joint} (its torque kept reversing), so the arm was "
+         "The controller was unsteady{at_joint} (its torque buzzed), so the arm was "
          "stopped safely."),
         (r"adaptive estimates|commanded torque",
          "The controller became unstable, so the arm was stopped safely."),

@@ -16,7 +16,7 @@ from rehab_app.controllers.nominal import nominal_model
 from rehab_app.engine.jit import records
 from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels.dynamics import TWO_LINK
-from rehab_app.engine.model import controller_gains, two_link
+from rehab_app.engine.model import controller_gains, smallest_motor_inertia, two_link
 
 
 class ControlLaw:
@@ -39,7 +39,7 @@ class ControlLaw:
         self._nominal = records(np.zeros(1, TWO_LINK))
         self.gains = config.gains
         controller_gains(self._model[0], config.name, config.gains, dt_s)
-        self._model["m_min"] = float(min(arm.model.armature))
+        self._model["m_min"] = smallest_motor_inertia(config.gains, arm)
         two_link(nominal_model(arm, config.mismatch, seed), self._nominal[0])
         self._u = np.zeros(2)
         zeros = np.zeros(2)

@@ -9,6 +9,7 @@ step (``Γ·dt``, the soft range's centre) are computed once here.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -26,6 +27,7 @@ from rehab_app.controllers.nominal import nominal_model
 from rehab_app.device import limits_of
 from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels import human as hk
+from rehab_app.engine.kernels import plant as pk
 from rehab_app.engine.kernels.step import ARM
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.human import (
@@ -41,9 +43,7 @@ from rehab_app.protocols import Session, soft_limits_rad
 from rehab_app.safety import torque_limits
 from rehab_app.trajectory import reference_record
 
-SAMPLING_MARGIN = 0.5
-"""κ of the robust AITSMC's sampling-limited boundary layer (loop gain kept below κ;
-the limit is about 2)."""
+_ESTIMATOR = {"low-pass": pk.LOW_PASS, "kalman": pk.KALMAN, "levant": pk.LEVANT}
 
 SAFE_STOP_MISMATCH = 0.2
 """Mass error of the safe stop's gravity model: it must hold any patient."""
@@ -56,6 +56,33 @@ _KIND = {"aitsmc": ck.AITSMC, "aitsmc-paper": ck.AITSMC, "itsm": ck.ITSM,
 def per_joint(value: float | tuple[float, ...], n: int = len(JOINT_NAMES)) -> np.ndarray:
     """``value`` broadcast to shape ``(n,)``."""
     return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def kalman_gain(dt: float, jerk_density: float, variance: float) -> np.ndarray:
+    """Steady-state Kalman gain ``K`` (shape ``(3,)``) of the constant-acceleration model
+    of a joint sampled at ``dt``: state ``[q, q̇, q̈]``, white jerk of spectral density
+    ``jerk_density`` (its exact discretization), angle readings of ``variance``.
+
+    The gain is the fixed point of the Riccati recursion of the filter's covariance
+    (iterated from a large prior until it no longer changes)."""
+    F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    Q = jerk_density * np.array([
+        [dt**5 / 20.0, dt**4 / 8.0, dt**3 / 6.0],
+        [dt**4 / 8.0, dt**3 / 3.0, dt**2 / 2.0],
+        [dt**3 / 6.0, dt**2 / 2.0, dt],
+    ])
+    P = np.diag([1.0, 1e2, 1e4])
+    gain = np.zeros(3)
+    for _ in range(1_000_000):
+        predicted = F @ P @ F.T + Q
+        new_gain = predicted[:, 0] / (predicted[0, 0] + variance)
+        P = predicted - np.outer(new_gain, predicted[0, :])
+        P = 0.5 * (P + P.T)
+        if np.allclose(new_gain, gain, rtol=1e-12, atol=0.0):
+            return new_gain
+        gain = new_gain
+    raise ArithmeticError("the Kalman filter's covariance did not converge")
 
 
 def two_link(model: pin.Model, rec: np.void) -> None:
@@ -109,7 +136,7 @@ def controller_gains(rec: np.void, name: str, gains, dt_s: float) -> None:
         rec["dead_zone"] = gains.dead_zone
         rec["theta_max"] = gains.theta_max
         rec["estimate_max"] = gains.estimate_max
-        rec["sampling_margin"] = SAMPLING_MARGIN
+        rec["sampling_margin"] = gains.sampling_margin
     elif isinstance(gains, ItsmGains):
         rec["theta"] = np.asarray(gains.theta, dtype=float)
     elif isinstance(gains, PdGravityGains):
@@ -175,10 +202,10 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
         limits.velocity_rad_s)
     rec["acceleration_limit"] = math.radians(config.acceleration_limit_deg_s2)
     rec["error_limit"] = math.radians(config.tracking_error_deg)
-    rec["torque_step_limit"] = config.torque_rate_limit_nm_s * dt
     rec["saturation_steps"] = round(config.saturation_fault_s / dt)
     rec["error_steps"] = round(config.tracking_error_window_s / dt)
-    rec["chattering_window"] = max(2, round(config.chattering_window_s / dt))
+    rec["chattering_avg"] = min(1.0, dt / config.chattering_window_s)
+    rec["chattering_limit"] = np.asarray(config.chattering_nm, dtype=float)
     rec["estimate_norm_max"] = config.estimate_norm_max
 
 
@@ -192,6 +219,18 @@ def _safe_stop(rec: np.void, session: Session, arm: Arm) -> None:
     rec["rest_speed"] = math.radians(config.rest_speed_deg_s)
     rec["max_duration_s"] = config.max_duration_s
     two_link(nominal_model(arm, SAFE_STOP_MISMATCH, seed=session.seed), rec["nominal"])
+
+
+def smallest_motor_inertia(gains, arm: Arm) -> float:
+    """``m_min`` of the robust AITSMC's layer: the smallest reflected motor inertia, which
+    must be positive for that law (it lower-bounds ``λ_min(M)``)."""
+    m_min = float(min(arm.model.armature))
+    if isinstance(gains, AitsmcGains) and gains.adaptation == "robust" and not m_min > 0.0:
+        raise ValueError(
+            f"the robust AITSMC sizes its boundary layer from the smallest reflected motor "
+            f"inertia, which is {m_min:g} kg·m² on this device: give every drive its "
+            "reflected inertia (ExoJoint.reflected_inertia_kgm2 > 0), or use aitsmc-paper")
+    return m_min
 
 
 def first_cycle_s(session: Session) -> float:
@@ -217,11 +256,17 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     plant["noise"] = math.radians(encoder.noise_std_deg)
     rc = 1.0 / (2.0 * math.pi * encoder.velocity_cutoff_hz)
     plant["velocity_alpha"] = dt / (rc + dt)
+    plant["velocity_estimator"] = _ESTIMATOR[encoder.velocity_estimator]
+    if encoder.velocity_estimator == "kalman" and not encoder.ideal:
+        plant["kalman_gain"] = kalman_gain(dt, encoder.kalman_jerk_density,
+                                           encoder.variance_rad2)
+    plant["levant_l"] = encoder.levant_lipschitz_rad_s3
+    plant["model_input"] = encoder.model_input
     _human(r["human"], session.condition)
     _external(r["external"], session.plant.external)
     config = session.controller
     controller_gains(r["controller"], config.name, config.gains, dt)
-    r["controller"]["m_min"] = float(min(arm.model.armature))
+    r["controller"]["m_min"] = smallest_motor_inertia(config.gains, arm)
     two_link(nominal_model(arm, config.mismatch, seed=session.seed), r["nominal"])
     _supervisor(r["supervisor"], session, arm)
     _safe_stop(r["safe_stop"], session, arm)

@@ -224,6 +224,10 @@ class SimulatedArms:
         self.x[pk.DQ] = 0.0 if dq is None else np.asarray(dq, dtype=float).reshape(-1)
         self.data["q_m"] = self.x[pk.Q].reshape(self.n_arms, 2)
         self.data["dq_m"] = self.x[pk.DQ].reshape(self.n_arms, 2)
+        estimator = self.data["estimator"]  # the velocity estimators start from this state
+        estimator[...] = 0.0
+        estimator[:, :, 0] = self.data["q_m"]
+        estimator[:, :, 1] = self.data["dq_m"]
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         return (self.x[pk.Q].reshape(self.n_arms, 2).copy(),

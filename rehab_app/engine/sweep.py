@@ -27,7 +27,7 @@ from rehab_app.protocols import Session, session_from_data, session_to_json_data
 
 METRIC_KEYS: tuple[str, ...] = (
     "rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm", "rms_torque_nm",
-    "chattering_nm_per_s", "energy_j",
+    "chattering_nm_per_s", "chattering_rms_nm", "energy_j",
 )
 """Per-joint metrics of ``metrics.json`` reported for each run, as ``<key>_<joint>``."""
 

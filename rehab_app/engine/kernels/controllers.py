@@ -11,9 +11,10 @@ AITSMC control, eqs. (34)–(35) with the boundary layer of section 4:
 ``u = M̂q̈_r + Ĉq̇_r + Ĥ + (θ̂ᵀφ)·s/(‖s‖ + ε)``; adaptation, eq. (36), explicit Euler:
 ``dM̂/dt = Γ_M s q̈_rᵀ`` (erratum E3; ``q̇_r`` as printed with ``paper-literal``),
 ``dĈ/dt = Γ_C s q̇_rᵀ``, ``dĤ/dt = Γ_H s``, ``dθ̂/dt = Γ_θ φ‖s‖`` (6×6 ``Γ_θ``, erratum E2).
-The robust law (see :mod:`rehab_app.controllers.aitsmc`) drives every law with the
-dead-zoned ``s_Δ = s·max(0, 1 − δ/‖s‖)``, sizes the layer from the sampling limit,
-``ε_k = max(ε, θ̂ᵀφ·dt/(κ·m_min))``, and projects the estimates onto bounded sets.
+The robust law (see :mod:`rehab_app.controllers.aitsmc`) sizes the layer from the
+sampling limit, ``ε_k = max(ε, θ̂ᵀφ·dt/(κ·m_min))``, adapts ``θ̂`` only outside it (on
+``‖s‖ − max(δ, ε_k)``), drives ``M̂, Ĉ, Ĥ`` with the dead-zoned
+``s_Δ = s·max(0, 1 − δ/‖s‖)``, and projects the estimates onto bounded sets.
 
 ITSM, eqs. (25)–(26) with the boundary layer: ``u = M̄q̈_r + C̄q̇_r + H̄ + θᵀφ·s/(‖s‖+ε)``
 with a fixed ``θ`` and ``H̄ = Ḡ + F̄`` of the nominal model. Baselines: ``pd-gravity``
@@ -172,9 +173,10 @@ def _project_vector(x, bound: float) -> None:
 
 
 @kernel
-def adapt(c, cs, s, norm_s: float, dq_r, ddq_r, phi) -> None:
-    """One explicit-Euler step of the adaptation laws, eq. (36) (robust law: on ``s_Δ``,
-    then projection)."""
+def adapt(c, cs, s, norm_s: float, dq_r, ddq_r, phi, epsilon: float) -> None:
+    """One explicit-Euler step of the adaptation laws, eq. (36). The robust law drives
+    ``M̂, Ĉ, Ĥ`` with ``s_Δ`` of width ``δ`` and ``θ̂`` with ``s_Δ`` of width
+    ``max(δ, ε)`` (``ε``: the layer in use), then projects."""
     scale = 1.0
     if c.adaptation == ROBUST:
         if norm_s <= c.dead_zone:
@@ -187,16 +189,20 @@ def adapt(c, cs, s, norm_s: float, dq_r, ddq_r, phi) -> None:
             cs.M_hat[i, j] += c.gamma_M_dt[i] * (s_a * m_signal[j])
             cs.C_hat[i, j] += c.gamma_C_dt[i] * (s_a * dq_r[j])
         cs.H_hat[i] += c.gamma_H_dt[i] * s_a
-    norm_s_a = norm_s * scale if c.adaptation == ROBUST else norm_s
-    for k in range(N_PHI):
-        cs.theta_hat[k] += c.gamma_theta_dt[k] * (norm_s_a * phi[k])
-    if c.adaptation == ROBUST:
-        # θ̂ only grows (Γ_θ, φ and ‖s_Δ‖ are non-negative): only its upper bound binds.
+    if c.adaptation != ROBUST:
         for k in range(N_PHI):
-            cs.theta_hat[k] = min(cs.theta_hat[k], c.theta_max)
-        _project_matrix(cs.M_hat, c.estimate_max)
-        _project_matrix(cs.C_hat, c.estimate_max)
-        _project_vector(cs.H_hat, c.estimate_max)
+            cs.theta_hat[k] += c.gamma_theta_dt[k] * (norm_s * phi[k])
+        return
+    # θ̂ bounds the switching term: it grows only while the term is saturated, i.e. with
+    # ‖s‖ outside the layer in use (Slotine & Li §8.8), and stays in [0, θ_max].
+    excess = norm_s - max(c.dead_zone, epsilon)
+    if excess > 0.0:
+        for k in range(N_PHI):
+            cs.theta_hat[k] = min(cs.theta_hat[k] + c.gamma_theta_dt[k] * (excess * phi[k]),
+                                  c.theta_max)
+    _project_matrix(cs.M_hat, c.estimate_max)
+    _project_matrix(cs.C_hat, c.estimate_max)
+    _project_vector(cs.H_hat, c.estimate_max)
 
 
 @kernel
@@ -233,7 +239,7 @@ def aitsmc(c, cs, q, dq, q_d, dq_d, ddq_d, u) -> None:
         u[i] = ((cs.M_hat[i, 0] * ddq_r[0] + cs.M_hat[i, 1] * ddq_r[1])
                 + (cs.C_hat[i, 0] * dq_r[0] + cs.C_hat[i, 1] * dq_r[1])
                 + cs.H_hat[i] + (gain / (norm_s + epsilon)) * s[i])
-    adapt(c, cs, s, norm_s, dq_r, ddq_r, phi)
+    adapt(c, cs, s, norm_s, dq_r, ddq_r, phi, epsilon)
     cs.switching_gain = gain
 
 

@@ -8,7 +8,8 @@ while held paused, nor during a safe stop), and its steady state those from
 (``mode == 2``) are counted, and so are the pauses: each run of such rows is one.
 For the clinic: the range of motion the arm reached (the least and greatest ``q``, every
 row), the patient's mean resistance (``|τ_hum|``, every row) and the protocol time
-reached (how many repetitions were done).
+reached (how many repetitions were done). Chattering is the RMS of the torque's
+alternating part (:func:`rehab_app.engine.kernels.safety.alternating`), every row, in N·m.
 :func:`rehab_app.recording.metrics_summary` turns the sums into the reported values.
 """
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from rehab_app.engine.jit import kernel, struct
 from rehab_app.engine.kernels.maths import N_JOINTS
+from rehab_app.engine.kernels.safety import alternating
 from rehab_app.engine.layout import (
     DQ,
     MODE,
@@ -50,6 +52,8 @@ METRICS = struct(
     ("torque_variation", "f8", J),
     ("energy", "f8", J),
     ("u_last", "f8", J),
+    ("u_last2", "f8", J),  # the torque two rows ago
+    ("sq_alternating", "f8", J),
     ("q_min", "f8", J),
     ("q_max", "f8", J),
     ("abs_tau_hum", "f8", J),
@@ -100,6 +104,10 @@ def add_sample(m, row, dt: float, steady_after_s: float) -> None:
         m.sq_torque[j] += u * u
         if m.all_steps > 0:
             m.torque_variation[j] += abs(u - m.u_last[j])
+        if m.all_steps > 1:
+            buzz = alternating(u, m.u_last[j], m.u_last2[j])
+            m.sq_alternating[j] += buzz * buzz
+        m.u_last2[j] = m.u_last[j]
         m.energy[j] += abs(u * row[DQ + j]) * dt
         m.u_last[j] = u
         q = row[Q + j]

@@ -26,8 +26,22 @@ row             content
 ``VISCOUS, COULOMB, INV_VS, H``  friction constants and the step (per joint)
 =============== ==============================================================
 
-The encoder quantizes the angle and adds noise (drawn ahead by NumPy); the measured
-velocity is its finite difference through a first-order low-pass filter, as on a drive.
+The encoder quantizes the angle and adds noise (drawn ahead by NumPy). The measured
+velocity comes from one of three estimators (:data:`VELOCITY_ESTIMATORS`), fed the
+encoder's angle only:
+
+``LOW_PASS``
+    The angle's finite difference through a first-order low-pass, as on a drive.
+``KALMAN``
+    A steady-state Kalman filter on a constant-acceleration model of each joint (white
+    jerk of spectral density ``q_j``; measurement variance from the encoder's step and
+    noise): predict ``q̂ = z₀ + h z₁ + h²/2 z₂``, ``v̂ = z₁ + h z₂``, ``â = z₂``, then
+    correct all three by the gain ``K`` times the innovation ``y − q̂``.
+``LEVANT``
+    Levant's robust exact differentiator of order 2 (Levant 2003, non-recursive form,
+    coefficients 3, 1.5, 1.1) with Lipschitz constant ``L`` of ``q⃛``, explicit Euler:
+    ``ż₀ = −3L^{1/3}|σ|^{2/3}sgn σ + z₁``, ``ż₁ = −1.5L^{2/3}|σ|^{1/3}sgn σ + z₂``,
+    ``ż₂ = −1.1L sgn σ`` with ``σ = z₀ − y``.
 """
 
 from __future__ import annotations
@@ -37,6 +51,7 @@ import math
 import numpy as np
 
 from rehab_app.engine.jit import kernel, struct
+from rehab_app.engine.kernels import dynamics
 from rehab_app.engine.kernels.maths import N_JOINTS
 
 J = (N_JOINTS,)
@@ -51,8 +66,19 @@ PLANT = struct(
     ("ideal_sensors", "?"),
     ("resolution", "f8"),  # encoder step, rad (0: none)
     ("noise", "f8"),  # encoder noise standard deviation, rad
-    ("velocity_alpha", "f8"),  # dt / (RC + dt) of the velocity low-pass
+    ("velocity_estimator", "i8"),  # LOW_PASS, KALMAN or LEVANT
+    ("velocity_alpha", "f8"),  # low-pass: dt / (RC + dt)
+    ("kalman_gain", "f8", (3,)),  # Kalman: steady-state gain on [q, q̇, q̈]
+    ("levant_l", "f8"),  # Levant: Lipschitz constant of q⃛, rad/s³
+    ("model_input", "?"),  # Kalman, Levant: predict with the applied torque on a model
 )
+
+LOW_PASS, KALMAN, LEVANT = 0, 1, 2
+"""``velocity_estimator`` codes."""
+
+ESTIMATOR_STATE = (N_JOINTS, 3)
+"""Shape of an estimator's state per arm: ``z₀, z₁, z₂`` (angle, speed, acceleration) of
+each joint (the low-pass keeps the last angle and speed only)."""
 
 
 @kernel
@@ -118,13 +144,59 @@ def quantize(q: float, resolution: float) -> float:
 
 
 @kernel
-def encoder_update(p, x: np.ndarray, i: int, noise_row, q_m, dq_m, dt: float) -> None:
+def reset_estimator(z, j: int, q: float) -> None:
+    """Joint ``j`` of the estimator state ``z`` at rest at angle ``q``."""
+    z[j, 0] = q
+    z[j, 1] = 0.0
+    z[j, 2] = 0.0
+
+
+@kernel
+def _estimate_velocity(p, z, j: int, y: float, a_u: float, dt: float) -> float:
+    """One step of the velocity estimator of joint ``j`` for the new reading ``y``;
+    ``a_u``: the acceleration the torque applied over the step gives on the model."""
+    if p.velocity_estimator == KALMAN:
+        k = p.kalman_gain
+        a = z[j, 2] + a_u
+        q_pred = z[j, 0] + dt * z[j, 1] + 0.5 * dt * dt * a
+        v_pred = z[j, 1] + dt * a
+        innovation = y - q_pred
+        z[j, 0] = q_pred + k[0] * innovation
+        z[j, 1] = v_pred + k[1] * innovation
+        z[j, 2] = z[j, 2] + k[2] * innovation
+    elif p.velocity_estimator == LEVANT:
+        sigma = z[j, 0] - y
+        a = abs(sigma)
+        sgn = math.copysign(1.0, sigma) if sigma != 0.0 else 0.0
+        L = p.levant_l
+        d0 = -3.0 * L ** (1.0 / 3.0) * a ** (2.0 / 3.0) * sgn + z[j, 1]
+        d1 = -1.5 * L ** (2.0 / 3.0) * a ** (1.0 / 3.0) * sgn + z[j, 2] + a_u
+        z[j, 0] += dt * d0
+        z[j, 1] += dt * d1
+        z[j, 2] += dt * (-1.1 * L * sgn)
+    else:
+        raw_velocity = (y - z[j, 0]) / dt
+        z[j, 0] = y
+        z[j, 1] = z[j, 1] + p.velocity_alpha * (raw_velocity - z[j, 1])
+    return z[j, 1]
+
+
+@kernel
+def encoder_update(p, model, x: np.ndarray, i: int, noise_row, z, u, q_m, dq_m,
+                   dt: float) -> None:
     """The encoder reading after a step: quantized angle plus noise (``noise_row``: standard
-    normal draws), and its filtered finite difference."""
+    normal draws), and the velocity estimate from it (``z``: the estimator's state; ``u``:
+    the torque the drives applied over the step; ``model``: the estimator's model of the
+    arm, for the acceleration ``M̄(q)⁻¹u``)."""
+    a_u0, a_u1 = 0.0, 0.0
+    if p.velocity_estimator != LOW_PASS and p.model_input:
+        m11, m12, m22 = dynamics.mass_matrix(model, z[1, 0])
+        det = m11 * m22 - m12 * m12
+        a_u0 = (m22 * u[0] - m12 * u[1]) / det
+        a_u1 = (m11 * u[1] - m12 * u[0]) / det
     for j in range(N_JOINTS):
         q = quantize(x[Q, 2 * i + j], p.resolution)
         if p.noise > 0.0:
             q = q + p.noise * noise_row[j]
-        raw_velocity = (q - q_m[j]) / dt
-        dq_m[j] = dq_m[j] + p.velocity_alpha * (raw_velocity - dq_m[j])
+        dq_m[j] = _estimate_velocity(p, z, j, q, a_u0 if j == 0 else a_u1, dt)
         q_m[j] = q

@@ -2,7 +2,9 @@
 what each limit means and where it comes from).
 
 :func:`supervise` runs between the controller and the plant. The common case is one pass
-of comparisons: every entry of ``[q, q̇, q̈ estimate, e, u, Δu]`` inside its window. Only
+of comparisons: every entry of ``[q, q̇, q̈ estimate, e, u]`` inside its window, and the
+torque's alternating part (:func:`alternating`) beyond its limit on at most half of the
+recent steps. Only
 when one is outside do the counters and the checks that name a fault run. A fault is
 recorded as a code with the joint and the numbers that explain it
 (:func:`rehab_app.safety.fault_message` words it); ``urgent`` faults (range of motion,
@@ -38,6 +40,11 @@ plant, a component failed): the runner holds its reason. ``NOT_AT_REST``: the sa
 ran out of time with the arm still moving. ``SIMULATION_UNSTABLE``: the simulated state
 diverged."""
 
+CHATTERING_SHARE = 0.5
+"""Chattering: the torque's alternating part beyond its limit on more than this share
+of the window's steps (weighted exponentially). One fast response — to a push, a pause —
+lasts a few steps and passes; a drive that keeps buzzing does not."""
+
 SPEED_WINDOW_STEPS = 20
 """Steps over which the speed is also measured as the angle's difference: a speed no
 velocity filter can hide (a filter set to a near-zero cutoff would read 0)."""
@@ -54,10 +61,10 @@ SUPERVISOR = struct(
     ("velocity_limit", "f8", J),
     ("acceleration_limit", "f8"),  # rad/s²
     ("error_limit", "f8"),  # rad
-    ("torque_step_limit", "f8"),  # N·m per step (rate limit × dt)
     ("saturation_steps", "i8"),
     ("error_steps", "i8"),
-    ("chattering_window", "i8"),  # steps
+    ("chattering_avg", "f8"),  # dt/window: weight of the moving share of steps above
+    ("chattering_limit", "f8", J),  # N·m per joint
     ("estimate_norm_max", "f8"),
 )
 
@@ -68,9 +75,8 @@ SUPERVISOR_STATE = struct(
     ("counting", "?"),  # some window counter is running
     ("saturated_steps", "i8", J),
     ("error_steps", "i8", J),
-    ("jump_steps", "i8", J),
-    ("jump_sign", "f8", J),
-    ("quiet_steps", "i8"),
+    ("u_prev2", "f8", J),  # the command two steps ago
+    ("hf_share", "f8", J),  # exponentially weighted share of steps with chattering above
     ("steps", "i8"),
 )
 
@@ -121,22 +127,11 @@ def set_fault(f, code: int, joint: int, value: float, limit: float, count: int, 
 
 
 @kernel
-def _count_quiet_step(sup, ss) -> None:
-    # Reversals count towards chattering until a quiet spell as long as the window.
-    ss.quiet_steps += 1
-    if ss.quiet_steps >= sup.chattering_window:
-        for j in range(N_JOINTS):
-            ss.jump_steps[j] = 0
-            ss.jump_sign[j] = 0.0
-        ss.quiet_steps = 0
-
-
-@kernel
-def _any(values) -> bool:
-    for v in values:  # noqa: SIM110 (numba compiles no generator expressions)
-        if v != 0:
-            return True
-    return False
+def alternating(u: float, u_1: float, u_2: float) -> float:
+    """The alternating part of a sampled torque, ``(u_k − 2u_{k−1} + u_{k−2})/4``: the
+    amplitude of a buzz at half the loop's rate (the sampled loop's instability), half
+    of it at a quarter, nothing of a ramp or a smooth motion."""
+    return 0.25 * (u - 2.0 * u_1 + u_2)
 
 
 @kernel
@@ -150,10 +145,15 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
         for j in range(N_JOINTS):
             ss.dq_prev[j] = dq[j]
             ss.u_prev[j] = u[j]
+            ss.u_prev2[j] = u[j]
     ddq = ((dq[0] - ss.dq_prev[0]) / dt, (dq[1] - ss.dq_prev[1]) / dt)
-    du = (u[0] - ss.u_prev[0], u[1] - ss.u_prev[1])
     for j in range(N_JOINTS):
+        # Chattering: the command's alternating part beyond its limit on most steps.
+        buzz = alternating(u[j], ss.u_prev[j], ss.u_prev2[j])
+        above = 1.0 if abs(buzz) > sup.chattering_limit[j] else 0.0
+        ss.hf_share[j] += sup.chattering_avg * (above - ss.hf_share[j])
         ss.dq_prev[j] = dq[j]
+        ss.u_prev2[j] = ss.u_prev[j]
         ss.u_prev[j] = u[j]
     ss.steps += 1
     found = False
@@ -174,16 +174,14 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
     ok_ddq = (abs(ddq[0]) <= sup.acceleration_limit, abs(ddq[1]) <= sup.acceleration_limit)
     ok_e = (abs(e[0]) <= sup.error_limit, abs(e[1]) <= sup.error_limit)
     ok_u = (abs(u[0]) <= sup.torque_limit[0], abs(u[1]) <= sup.torque_limit[1])
-    ok_du = (abs(du[0]) <= sup.torque_step_limit, abs(du[1]) <= sup.torque_step_limit)
+    ok_hf = (ss.hf_share[0] <= CHATTERING_SHARE, ss.hf_share[1] <= CHATTERING_SHARE)
     if (ok_q[0] and ok_q[1] and ok_dq[0] and ok_dq[1] and ok_ddq[0] and ok_ddq[1]
-            and ok_e[0] and ok_e[1] and ok_u[0] and ok_u[1] and ok_du[0] and ok_du[1]):
+            and ok_e[0] and ok_e[1] and ok_u[0] and ok_u[1] and ok_hf[0] and ok_hf[1]):
         if ss.counting:
             for j in range(N_JOINTS):
                 ss.saturated_steps[j] = 0
                 ss.error_steps[j] = 0
-            if _any(ss.jump_steps):
-                _count_quiet_step(sup, ss)
-            ss.counting = _any(ss.jump_steps)
+            ss.counting = False
         u_safe[0] = u[0]
         u_safe[1] = u[1]
         return found
@@ -217,21 +215,6 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
             set_fault(fault, ACCELERATION, j, abs(ddq[j]), sup.acceleration_limit, 0, t,
                       True)
             return True
-    jumped = False
-    for j in range(N_JOINTS):
-        if not ok_du[j]:
-            jumped = True
-    if jumped:
-        # Count reversals: a large jump against the previous large jump's direction.
-        for j in range(N_JOINTS):
-            if not ok_du[j]:
-                sign = math.copysign(1.0, du[j]) if du[j] != 0.0 else 0.0
-                if sign * ss.jump_sign[j] < 0.0:
-                    ss.jump_steps[j] += 1
-                ss.jump_sign[j] = sign
-        ss.quiet_steps = 0
-    elif _any(ss.jump_steps):
-        _count_quiet_step(sup, ss)
     for j in range(N_JOINTS):
         ss.error_steps[j] = 0 if ok_e[j] else ss.error_steps[j] + 1
         ss.saturated_steps[j] = 0 if ok_u[j] else ss.saturated_steps[j] + 1
@@ -240,9 +223,9 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
             set_fault(fault, TRACKING_ERROR, j, abs(e[j]), sup.error_limit, ss.error_steps[j],
                       t, False)
             return True
-        if ss.jump_steps[j] >= 0.5 * sup.chattering_window:
-            set_fault(fault, CHATTERING, j, math.nan, sup.torque_step_limit,
-                      ss.jump_steps[j], t, False)
+        if not ok_hf[j]:
+            set_fault(fault, CHATTERING, j, ss.hf_share[j], sup.chattering_limit[j], 0, t,
+                      False)
             return True
         if ss.saturated_steps[j] >= sup.saturation_steps:
             set_fault(fault, SATURATION, j, abs(u[j]), sup.torque_limit[j],

@@ -99,6 +99,7 @@ ARM_STATE = struct(
     ("fault", safety.FAULT),
     ("metrics", metrics.METRICS),
     ("noise", "f8", (NOISE_ROWS, N_JOINTS)),  # standard normal draws for the encoder
+    ("estimator", "f8", plant.ESTIMATOR_STATE),  # the velocity estimator's state
 )
 """The state of one arm."""
 
@@ -123,6 +124,7 @@ def reset(model, data, x: np.ndarray) -> None:
             x[plant.DQ, c] = 0.0
             st.q_m[j] = plant.quantize(q0, arm.plant.resolution)
             st.dq_m[j] = 0.0
+            plant.reset_estimator(st.estimator, j, st.q_m[j])
         human.start_bursts(st.human)
         # η = −ė(0) from the first measurement and reference.
         de0 = np.empty(N_JOINTS)
@@ -136,13 +138,11 @@ def reset(model, data, x: np.ndarray) -> None:
         st.k_mark = 0
         st.supervisor.started = False
         st.supervisor.counting = False
-        st.supervisor.quiet_steps = 0
         st.supervisor.steps = 0
         for j in range(N_JOINTS):
             st.supervisor.saturated_steps[j] = 0
             st.supervisor.error_steps[j] = 0
-            st.supervisor.jump_steps[j] = 0
-            st.supervisor.jump_sign[j] = 0.0
+            st.supervisor.hf_share[j] = 0.0
         st.safe_stop.active = False
         st.fault.code = safety.NO_FAULT
 
@@ -373,8 +373,9 @@ def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
             st.status = FAULT
             return True
     if not arm.plant.ideal_sensors:
-        plant.encoder_update(arm.plant, x, i, st.noise[st.k % NOISE_ROWS], st.q_m, st.dq_m,
-                             arm.dt_s)
+        plant.encoder_update(arm.plant, arm.safe_stop.nominal, x, i,
+                             st.noise[st.k % NOISE_ROWS], st.estimator, st.u_applied, st.q_m,
+                             st.dq_m, arm.dt_s)
     st.k += 1
     _advance_protocol_time(arm, st)
     if st.ending != 0:
@@ -432,6 +433,7 @@ def open_loop_finish(model, data, x: np.ndarray, a: np.ndarray) -> None:
                 st.q_m[j] = x[plant.Q, 2 * i + j]
                 st.dq_m[j] = x[plant.DQ, 2 * i + j]
         else:
-            plant.encoder_update(arm.plant, x, i, st.noise[st.k % NOISE_ROWS], st.q_m,
-                                 st.dq_m, arm.dt_s)
+            plant.encoder_update(arm.plant, arm.safe_stop.nominal, x, i,
+                                 st.noise[st.k % NOISE_ROWS], st.estimator, st.u_applied,
+                                 st.q_m, st.dq_m, arm.dt_s)
         st.k += 1

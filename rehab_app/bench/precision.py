@@ -1,0 +1,401 @@
+"""Precision benchmark: how closely each controller tracks, with which sensors, on whom.
+
+Two parts, both on the paper's protocol (``paper-reproduction``: shoulder 0–60°, elbow
+5–85°, 10 s cycles) with each controller's default gains:
+
+1. **Table**: every controller × three sensors (ideal; the realistic encoder, 0.001°
+   steps and 0.0005° noise; a coarse 0.01° encoder) × three subjects (1.50 m / 45 kg,
+   1.69 m / 73 kg, 1.95 m / 110 kg), relaxed. Per run: steady-state RMSE per joint
+   (from the second cycle on), peak torque, chattering (RMS of the torque's alternating
+   part, :func:`rehab_app.engine.kernels.safety.alternating`) and the outcome.
+   Then the velocity estimators compared: the default controller on the paper's subject
+   with each estimator (:data:`ESTIMATORS`) and each real sensor.
+2. **Population**: the default controller (``aitsmc``) with the realistic encoder on
+   ``population`` generated subjects × the four patient conditions, the protocol
+   repeated for ``population_duration_s``. Per run: the outcome, steady-state RMSE,
+   chattering, and the growth of the adaptive gains ``Σθ̂`` over the second half of
+   the run (a law that creeps shows a steady positive rate).
+
+Targets (the issue of record): the default controller on the paper's subject within
+0.05° / 0.02° with the realistic encoder and 0.03° / 0.01° with ideal sensors, no
+fault with the coarse encoder; on the population 0 faults and every steady-state RMSE
+within 0.1°.
+
+Outputs in ``--out``: ``precision.md`` (also printed), ``precision.json`` (machine,
+targets, every row) and ``precision.csv``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import dataclasses
+import io
+import math
+import pathlib
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from rehab_app.bench.common import (
+    Target,
+    fmt,
+    jsonable,
+    markdown_table,
+    targets_table,
+    write_outputs,
+)
+from rehab_app.controllers import CONTROLLER_NAMES, default_config
+from rehab_app.engine.sweep import (
+    SweepRun,
+    batches,
+    process_pool,
+    result_row,
+    run_sweep,
+)
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.files import atomic_write_text
+from rehab_app.human import CONDITION_KINDS, condition_from_kind
+from rehab_app.machine import machine, machine_line, usable_cores
+from rehab_app.plant import Encoder
+from rehab_app.population import subject_seed, subjects
+from rehab_app.protocols import Session, paper_reproduction
+from rehab_app.subject import Subject
+
+SENSORS: dict[str, Encoder] = {
+    "ideal": Encoder(),
+    "0.001° + 0.0005° noise": Encoder(resolution_deg=0.001, noise_std_deg=0.0005),
+    "0.01°": Encoder(resolution_deg=0.01),
+}
+"""The sensors of the table: ideal, the realistic encoder, a coarse one (each with the
+default velocity estimator)."""
+REALISTIC = "0.001° + 0.0005° noise"
+
+SUBJECTS: dict[str, Subject] = {
+    "1.50 m / 45 kg": Subject(height_m=1.50, mass_kg=45.0, sex="female"),
+    "1.69 m / 73 kg": Subject(height_m=1.69, mass_kg=73.0, sex="male"),
+    "1.95 m / 110 kg": Subject(height_m=1.95, mass_kg=110.0, sex="male"),
+}
+PAPER_SUBJECT = "1.69 m / 73 kg"
+
+PERIOD_S = 10.0
+"""Cycle of the paper's protocol (both joints)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Goal:
+    """A bound on the default controller's steady-state RMSE (degrees, per joint)."""
+
+    sensor: str
+    rmse_deg: tuple[float, float]
+
+
+GOALS = (Goal(REALISTIC, (0.05, 0.02)), Goal("ideal", (0.03, 0.01)))
+POPULATION_RMSE_DEG = 0.1
+
+
+def _base(encoder: Encoder) -> Session:
+    base = paper_reproduction()
+    return base.with_changes(plant=base.plant.model_copy(update={"encoder": encoder}))
+
+
+def table_runs(controllers: Sequence[str] = CONTROLLER_NAMES) -> list[SweepRun]:
+    """Every controller × sensor × subject of the table (see the module docstring)."""
+    runs = []
+    for name in controllers:
+        for sensor, encoder in SENSORS.items():
+            base = _base(encoder)
+            for label, subject in SUBJECTS.items():
+                session = base.with_changes(controller=default_config(name), subject=subject)
+                runs.append(SweepRun.make(len(runs), session, {
+                    "controller": name, "sensor": sensor, "subject": label}))
+    return runs
+
+
+ESTIMATORS: dict[str, dict[str, Any]] = {
+    "Kalman (default)": {"velocity_estimator": "kalman"},
+    "Kalman without the torque input": {"velocity_estimator": "kalman", "model_input": False},
+    "drive low-pass 50 Hz": {"velocity_estimator": "low-pass"},
+    "Levant, L = 1000 rad/s³ (default)": {"velocity_estimator": "levant"},
+    "Levant, L = 100 rad/s³": {"velocity_estimator": "levant", "levant_lipschitz_rad_s3": 100.0},
+}
+"""The velocity estimators compared (the default controller, the paper's subject)."""
+
+
+def estimator_runs() -> list[SweepRun]:
+    """The default controller on the paper's subject with each estimator × the two real
+    sensors of the table."""
+    runs = []
+    for sensor in (REALISTIC, "0.01°"):
+        for label, options in ESTIMATORS.items():
+            session = _base(SENSORS[sensor].model_copy(update=options))
+            runs.append(SweepRun.make(len(runs), session, {
+                "controller": "aitsmc", "sensor": sensor, "subject": PAPER_SUBJECT,
+                "estimator": label}))
+    return runs
+
+
+def repeated_protocol(duration_s: float) -> Session:
+    """The paper's protocol with as many cycles as fill ``duration_s``, realistic encoder."""
+    base = _base(SENSORS[REALISTIC])
+    cycles = max(1, round((duration_s - base.protocol.duration_s) / PERIOD_S) + 3)
+    protocol = base.protocol.model_copy(update={
+        joint: getattr(base.protocol, joint).model_copy(update={"repetitions": cycles})
+        for joint in JOINT_NAMES})
+    return base.with_changes(protocol=protocol)
+
+
+def population_runs(n: int, seed: int, duration_s: float) -> list[SweepRun]:
+    base = repeated_protocol(duration_s)
+    runs = []
+    for i, subject in enumerate(subjects(n, seed)):
+        for kind in CONDITION_KINDS:
+            session = base.with_changes(subject=subject, condition=condition_from_kind(kind),
+                                        seed=subject_seed(seed, i))
+            runs.append(SweepRun.make(len(runs), session, {
+                "subject": i, "height_m": subject.height_m, "mass_kg": subject.mass_kg,
+                "sex": subject.sex, "anthropometry": subject.anthropometry,
+                "condition": kind}))
+    return runs
+
+
+def population_batch(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
+    """One batch of the population (top-level, for a worker process): each run's row with
+    ``Σθ̂`` and the largest norm of ``M̂, Ĉ, Ĥ`` at half time and at the end, and their
+    growth rates over the second half."""
+    from rehab_app.engine.runner import Runner
+
+    runner = Runner([run.session() for run in runs])
+    half_step = round(0.5 * runs[0].duration_s / runner.dt_s)
+    halfway: list[tuple[float, float]] = [(math.nan, math.nan)] * len(runs)
+
+    def estimates(i: int) -> tuple[float, float]:
+        c = runner.arm_state(i)["controller"]
+        return (float(c["theta_hat"].sum()),
+                max(float(np.linalg.norm(c[k])) for k in ("M_hat", "C_hat", "H_hat")))
+
+    def snapshot() -> None:
+        for i in range(len(runs)):
+            halfway[i] = estimates(i)
+
+    runner.call_at(half_step, snapshot)
+    results = runner.run()
+    rows = []
+    for i, (run, r) in enumerate(zip(runs, results, strict=True)):
+        row = result_row(dict(run.labels), r.status.value, r.reason, r.metrics)
+        final = estimates(i)
+        span = (r.metrics.get("duration_s") or 0.0) - half_step * runner.dt_s
+        rate = [(b - a) / span if span > 0 else None for a, b in zip(halfway[i], final,
+                                                                     strict=True)]
+        row.update(theta_sum_half=halfway[i][0], theta_sum_end=final[0],
+                   theta_growth_per_s=rate[0], estimate_norm_half=halfway[i][1],
+                   estimate_norm_end=final[1], estimate_growth_per_s=rate[1])
+        rows.append(row)
+    return rows
+
+
+def run_population(runs: Sequence[SweepRun], workers: int, progress=None) -> list[dict]:
+    groups = batches(runs, workers)
+    rows: dict[int, dict[str, Any]] = {}
+    done = 0
+    with process_pool(workers) as pool:
+        futures = {pool.submit(population_batch, group): group for group in groups}
+        for future in concurrent.futures.as_completed(futures):
+            group = futures[future]
+            for run, row in zip(group, future.result(), strict=True):
+                rows[run.index] = row
+            done += len(group)
+            if progress is not None:
+                progress(done, len(runs))
+    return [rows[run.index] for run in runs]
+
+
+# -- summaries -------------------------------------------------------------------------------
+
+
+def _pair(row: dict[str, Any], key: str, digits: int = 3) -> str:
+    return " / ".join(fmt(row.get(f"{key}_{j}"), digits) for j in JOINT_NAMES)
+
+
+def _outcome(row: dict[str, Any]) -> str:
+    if row["status"] == "completed":
+        return "completed"
+    return f"{row['status']}: {row['fault_reason']}"
+
+
+def estimator_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    return markdown_table(
+        ("sensor", "velocity estimator", "steady RMSE °", "peak τ N·m", "chattering N·m",
+         "outcome"),
+        [[r["sensor"], r["estimator"], _pair(r, "rmse_steady_deg", 2),
+          _pair(r, "peak_torque_nm"), _pair(r, "chattering_rms_nm", 2), _outcome(r)]
+         for r in rows])
+
+
+TABLE_HEADER = ("controller", "sensor", "subject", "steady RMSE °", "peak τ N·m",
+                "chattering N·m", "outcome")
+
+
+def table_markdown(rows: Sequence[dict[str, Any]], controllers: Sequence[str]) -> str:
+    return markdown_table(TABLE_HEADER, [
+        [r["controller"], r["sensor"], r["subject"], _pair(r, "rmse_steady_deg", 2),
+         _pair(r, "peak_torque_nm"), _pair(r, "chattering_rms_nm", 2), _outcome(r)]
+        for r in rows if r["controller"] in controllers])
+
+
+def _row(rows: Sequence[dict[str, Any]], sensor: str) -> dict[str, Any] | None:
+    for r in rows:
+        if (r["controller"] == "aitsmc" and r["sensor"] == sensor
+                and r["subject"] == PAPER_SUBJECT):
+            return r
+    return None
+
+
+def table_targets(rows: Sequence[dict[str, Any]]) -> list[Target]:
+    targets = []
+    for goal in GOALS:
+        r = _row(rows, goal.sensor)
+        if r is None:
+            continue
+        values = [r.get(f"rmse_steady_deg_{j}") for j in JOINT_NAMES]
+        ok = r["status"] == "completed" and all(
+            v is not None and v <= g for v, g in zip(values, goal.rmse_deg, strict=True))
+        targets.append(Target(
+            f"aitsmc, {PAPER_SUBJECT}, {goal.sensor}: steady-state RMSE",
+            f"{_pair(r, 'rmse_steady_deg', 3)}° ({r['status']})",
+            "≤ " + " / ".join(f"{g:g}" for g in goal.rmse_deg) + "°", ok))
+    coarse = _row(rows, "0.01°")
+    if coarse is not None:
+        targets.append(Target(f"aitsmc, {PAPER_SUBJECT}, 0.01° encoder: no fault",
+                              f"{coarse['status']}, {_pair(coarse, 'rmse_steady_deg', 3)}°",
+                              "completed", coarse["status"] == "completed"))
+    return targets
+
+
+def population_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    def worst(key: str) -> float | None:
+        v = [r.get(key) for r in rows if r.get(key) is not None]
+        return max(v) if v else None
+
+    faults = [r for r in rows if r["status"] != "completed"]
+    growth = [r["theta_growth_per_s"] for r in rows if r.get("theta_growth_per_s") is not None]
+    return {
+        "runs": len(rows),
+        "not_completed": len(faults),
+        "reasons": sorted({_outcome(r) for r in faults}),
+        **{f"worst_rmse_steady_deg_{j}": worst(f"rmse_steady_deg_{j}") for j in JOINT_NAMES},
+        **{f"worst_chattering_rms_nm_{j}": worst(f"chattering_rms_nm_{j}") for j in JOINT_NAMES},
+        **{f"worst_peak_torque_nm_{j}": worst(f"peak_torque_nm_{j}") for j in JOINT_NAMES},
+        "max_theta_growth_per_s": max(growth) if growth else None,
+        "median_theta_growth_per_s": float(np.median(growth)) if growth else None,
+        "max_theta_sum_end": worst("theta_sum_end"),
+        "max_estimate_growth_per_s": worst("estimate_growth_per_s"),
+        "max_estimate_norm_end": worst("estimate_norm_end"),
+    }
+
+
+def population_targets(summary: dict[str, Any]) -> list[Target]:
+    worst = [summary[f"worst_rmse_steady_deg_{j}"] for j in JOINT_NAMES]
+    return [
+        Target("population: runs not completed", str(summary["not_completed"]), "0",
+               summary["not_completed"] == 0),
+        Target("population: worst steady-state RMSE",
+               " / ".join(fmt(v) for v in worst) + "°", f"≤ {POPULATION_RMSE_DEG:g}°",
+               all(v is not None and v <= POPULATION_RMSE_DEG for v in worst)),
+        Target("population: growth of Σθ̂ over the second half (largest)",
+               f"{fmt(summary['max_theta_growth_per_s'])} /s", "no steady growth", None,
+               "reported: θ̂ changes only while ‖s‖ is outside the layer"),
+    ]
+
+
+def csv_text(rows: Sequence[dict[str, Any]]) -> str:
+    columns: list[str] = []
+    for r in rows:
+        columns += [k for k in r if k not in columns]
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return out.getvalue()
+
+
+def bench_precision(
+    population: int = 50,
+    population_duration_s: float = 600.0,
+    seed: int = 0,
+    workers: int | None = None,
+    out: pathlib.Path = pathlib.Path("bench-out"),
+    controllers: Sequence[str] = CONTROLLER_NAMES,
+) -> int:
+    """``rehab-app bench precision``: run both parts, print and write the outputs
+    (``population=0`` skips the population)."""
+    from rehab_app.cli import progress_bar
+
+    workers = workers or usable_cores()
+    runs = table_runs(controllers)
+    print(f"precision table: {len(controllers)} controllers × {len(SENSORS)} sensors × "
+          f"{len(SUBJECTS)} subjects = {len(runs)} runs", file=sys.stderr)
+    t0 = time.perf_counter()
+    with progress_bar(len(runs), "runs") as update:
+        rows = run_sweep(runs, workers=workers, progress=update)
+    estimator_rows = run_sweep(estimator_runs(), workers=workers)
+    table_s = time.perf_counter() - t0
+    targets = table_targets(rows)
+
+    population_rows: list[dict[str, Any]] = []
+    summary: dict[str, Any] = {}
+    population_s = 0.0
+    if population:
+        pruns = population_runs(population, seed, population_duration_s)
+        print(f"population: {population} subjects × {len(CONDITION_KINDS)} conditions × "
+              f"{pruns[0].duration_s:g} s = {len(pruns)} runs", file=sys.stderr)
+        t0 = time.perf_counter()
+        with progress_bar(len(pruns), "runs") as update:
+            population_rows = run_population(pruns, workers, update)
+        population_s = time.perf_counter() - t0
+        summary = population_summary(population_rows)
+        targets += population_targets(summary)
+
+    info = machine()
+    lines = [
+        "# Precision benchmark", "",
+        f"Machine: {machine_line(info)}. Table {table_s:.1f} s"
+        + (f", population {population_s:.1f} s" if population else "") + ".", "",
+        targets_table(targets), "",
+        "Steady-state RMSE from the second cycle on; chattering = RMS of the torque's "
+        "alternating part (u_k − 2u_k−1 + u_k−2)/4; shoulder / elbow.", "",
+        table_markdown(rows, controllers), "",
+        f"Velocity estimators: aitsmc, {PAPER_SUBJECT}.", "",
+        estimator_markdown(estimator_rows), "",
+    ]
+    if population:
+        lines += [
+            f"Population: {population} subjects × {len(CONDITION_KINDS)} conditions, "
+            f"{population_rows[0]['duration_s']:g} s each, aitsmc, realistic encoder: "
+            f"{summary['not_completed']} not completed; worst steady-state RMSE "
+            + " / ".join(fmt(summary[f"worst_rmse_steady_deg_{j}"]) for j in JOINT_NAMES)
+            + "°; worst chattering "
+            + " / ".join(fmt(summary[f"worst_chattering_rms_nm_{j}"]) for j in JOINT_NAMES)
+            + " N·m; Σθ̂ growth over the second half: median "
+            f"{fmt(summary['median_theta_growth_per_s'])} /s, largest "
+            f"{fmt(summary['max_theta_growth_per_s'])} /s (largest Σθ̂ at the end "
+            f"{fmt(summary['max_theta_sum_end'])}); largest norm of M̂, Ĉ, Ĥ at the end "
+            f"{fmt(summary['max_estimate_norm_end'])}, growing at most "
+            f"{fmt(summary['max_estimate_growth_per_s'])} /s.", ""]
+    markdown = "\n".join(lines)
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = {"benchmark": "precision", "machine": info, "table_s": table_s,
+            "population_s": population_s, "targets": [t.as_json() for t in targets],
+            "rows": rows, "estimators": estimator_rows,
+            "population": {"summary": summary, "rows": population_rows}}
+    paths = write_outputs(out, "precision", markdown, jsonable(data))
+    atomic_write_text(out / "precision.csv",
+                      csv_text(rows + estimator_rows + population_rows))
+    print(markdown)
+    for path in [*paths, out / "precision.csv"]:
+        print(f"wrote {path}", file=sys.stderr)
+    return 0 if all(t.passed is not False for t in targets) else 1

@@ -14,9 +14,10 @@ Two parts, both on the paper's protocol (``paper-reproduction``: shoulder 0–60
    ``population`` generated subjects × the four patient conditions, the protocol
    repeated for ``population_duration_s``. Per run: the outcome, steady-state RMSE,
    chattering, and the growth of the adaptive gains ``Σθ̂`` over the second half of
-   the run (a law that creeps shows a steady positive rate).
+   the cycles (half time to the final slow-down; a law that creeps shows a steady positive
+   rate).
 
-Targets (the issue of record): the default controller on the paper's subject within
+Targets: the default controller on the paper's subject within
 0.05° / 0.02° with the realistic encoder and 0.03° / 0.01° with ideal sensors, no
 fault with the coarse encoder; on the population 0 faults and every steady-state RMSE
 within 0.1°.
@@ -165,31 +166,39 @@ def population_runs(n: int, seed: int, duration_s: float) -> list[SweepRun]:
 def population_batch(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
     """One batch of the population (top-level, for a worker process): each run's row with
     ``Σθ̂`` and the largest norm of ``M̂, Ĉ, Ĥ`` at half time and at the end, and their
-    growth rates over the second half."""
+    growth rates from half time to the protocol's final slow-down."""
     from rehab_app.engine.runner import Runner
 
-    runner = Runner([run.session() for run in runs])
+    sessions = [run.session() for run in runs]
+    runner = Runner(sessions)
+    # The cycles' second half: from half time to the final slow-down (whose transient is
+    # the protocol's, once, not a drift).
+    motion = next(m for m in sessions[0].protocol.motions() if m is not None)
     half_step = round(0.5 * runs[0].duration_s / runner.dt_s)
+    last_step = round((motion.active_s - motion.ramp_s) / runner.dt_s)
     halfway: list[tuple[float, float]] = [(math.nan, math.nan)] * len(runs)
+    before_end: list[tuple[float, float]] = [(math.nan, math.nan)] * len(runs)
 
     def estimates(i: int) -> tuple[float, float]:
         c = runner.arm_state(i)["controller"]
         return (float(c["theta_hat"].sum()),
                 max(float(np.linalg.norm(c[k])) for k in ("M_hat", "C_hat", "H_hat")))
 
-    def snapshot() -> None:
+    def snapshot(into: list) -> None:
         for i in range(len(runs)):
-            halfway[i] = estimates(i)
+            into[i] = estimates(i)
 
-    runner.call_at(half_step, snapshot)
+    runner.call_at(half_step, lambda: snapshot(halfway))
+    runner.call_at(last_step, lambda: snapshot(before_end))
     results = runner.run()
     rows = []
     for i, (run, r) in enumerate(zip(runs, results, strict=True)):
         row = result_row(dict(run.labels), r.status.value, r.reason, r.metrics)
         final = estimates(i)
-        span = (r.metrics.get("duration_s") or 0.0) - half_step * runner.dt_s
-        rate = [(b - a) / span if span > 0 else None for a, b in zip(halfway[i], final,
-                                                                     strict=True)]
+        span = (last_step - half_step) * runner.dt_s
+        completed = r.status.value == "completed"
+        rate = [(b - a) / span if span > 0 and completed else None
+                for a, b in zip(halfway[i], before_end[i], strict=True)]
         row.update(theta_sum_half=halfway[i][0], theta_sum_end=final[0],
                    theta_growth_per_s=rate[0], estimate_norm_half=halfway[i][1],
                    estimate_norm_end=final[1], estimate_growth_per_s=rate[1])
@@ -291,6 +300,7 @@ def population_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         **{f"worst_peak_torque_nm_{j}": worst(f"peak_torque_nm_{j}") for j in JOINT_NAMES},
         "max_theta_growth_per_s": max(growth) if growth else None,
         "median_theta_growth_per_s": float(np.median(growth)) if growth else None,
+        "runs_without_theta_growth": sum(1 for g in growth if g == 0.0),
         "max_theta_sum_end": worst("theta_sum_end"),
         "max_estimate_growth_per_s": worst("estimate_growth_per_s"),
         "max_estimate_norm_end": worst("estimate_norm_end"),
@@ -305,7 +315,7 @@ def population_targets(summary: dict[str, Any]) -> list[Target]:
         Target("population: worst steady-state RMSE",
                " / ".join(fmt(v) for v in worst) + "°", f"≤ {POPULATION_RMSE_DEG:g}°",
                all(v is not None and v <= POPULATION_RMSE_DEG for v in worst)),
-        Target("population: growth of Σθ̂ over the second half (largest)",
+        Target("population: growth of Σθ̂ over the second half of the cycles (largest)",
                f"{fmt(summary['max_theta_growth_per_s'])} /s", "no steady growth", None,
                "reported: θ̂ changes only while ‖s‖ is outside the layer"),
     ]
@@ -379,9 +389,11 @@ def bench_precision(
             + " / ".join(fmt(summary[f"worst_rmse_steady_deg_{j}"]) for j in JOINT_NAMES)
             + "°; worst chattering "
             + " / ".join(fmt(summary[f"worst_chattering_rms_nm_{j}"]) for j in JOINT_NAMES)
-            + " N·m; Σθ̂ growth over the second half: median "
+            + " N·m; Σθ̂ growth over the second half of the cycles: median "
             f"{fmt(summary['median_theta_growth_per_s'])} /s, largest "
-            f"{fmt(summary['max_theta_growth_per_s'])} /s (largest Σθ̂ at the end "
+            f"{fmt(summary['max_theta_growth_per_s'])} /s, none in "
+            f"{summary['runs_without_theta_growth']} of {summary['runs']} runs (largest Σθ̂ "
+            "at the end "
             f"{fmt(summary['max_theta_sum_end'])}); largest norm of M̂, Ĉ, Ĥ at the end "
             f"{fmt(summary['max_estimate_norm_end'])}, growing at most "
             f"{fmt(summary['max_estimate_growth_per_s'])} /s.", ""]

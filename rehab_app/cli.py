@@ -11,6 +11,7 @@ import contextlib
 import math
 import os
 import pathlib
+import re
 import signal
 import sys
 import time
@@ -57,6 +58,23 @@ def _integer(low: int, high: int, note: str = ""):
 
 _seed = _integer(0, 2**32 - 1)
 _port = _integer(0, 65535, " (0: any free port)")
+
+
+def _grid(text: str):
+    from rehab_app.sweeps import parse_grid
+
+    try:
+        return parse_grid(text)
+    except InvalidInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _codes(text: str) -> list[str]:
+    codes = [c.strip() for c in text.split(",") if c.strip()]
+    if not codes or not all(re.fullmatch(r"all|[A-Z][A-Z0-9-]{0,15}", c) for c in codes):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: comma-separated patient codes (P-0001,P-0002) or all")
+    return codes
 
 
 def _folder(text: str) -> pathlib.Path:
@@ -226,43 +244,51 @@ def _for_patient(session, args: argparse.Namespace):
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    import csv
-    import io
-
     with _interrupts_deferred():
-        from rehab_app.engine.sweep import OUTCOME_COLUMNS, population_runs, run_sweep
-        from rehab_app.files import atomic_write_text, write_json
+        from rehab_app import sweeps
+        from rehab_app.engine.sweep import MAX_BATCH, OUTCOME_COLUMNS, run_sweep
         from rehab_app.machine import machine
-        from rehab_app.population import subjects
         from rehab_app.protocols import load_session
 
-    base = load_session(args.session)
-    runs = population_runs(base, subjects(args.subjects, args.seed), args.seed,
-                           args.conditions, args.controllers, args.duration)
-    simulated = sum(run.duration_s for run in runs)
-    workers = args.workers
-    t0 = time.perf_counter()
-    with progress_bar(len(runs), "runs", quiet=args.quiet) as update:
-        rows = run_sweep(runs, workers=workers, progress=update)
-    wall = time.perf_counter() - t0
-    out = pathlib.Path(args.out)
+    bases = [load_session(path) for path in args.session]
+    if args.patients is not None:
+        codes = None if args.patients == ["all"] else args.patients
+        subjects = sweeps.clinic_subjects(args.data, codes)
+    else:
+        subjects = sweeps.generated_subjects(args.subjects, args.seed)
+    runs = sweeps.plan(bases, subjects, args.conditions, args.controllers, args.grid,
+                       args.duration)
     columns = [*dict(runs[0].labels), *OUTCOME_COLUMNS]
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out / "sweep.csv", text.getvalue())
+    folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume)
+    todo = [run for run in runs if run.index not in folder.done]
+    simulated = sum(run.duration_s for run in todo)
+    with sweeps.executor(args.scheduler, args.workers) as (pool, workers, where):
+        info = {"sessions": [b.name for b in bases], "runs": len(runs),
+                "grid": {g.name: list(g.values) for g in args.grid},
+                "seed": args.seed, "where": where, "finished": False}
+        folder.write_info(**info)
+        if folder.done:
+            print(f"resuming: {len(folder.done)} of {len(runs)} runs already in "
+                  f"{folder.csv_path}", file=sys.stderr)
+        # Small enough batches that rows arrive often (and a resume loses little), large
+        # enough that the Python around each step is shared by several arms.
+        batch = max(8, min(MAX_BATCH, math.ceil(len(todo) / max(1, 4 * workers))))
+        t0 = time.perf_counter()
+        with progress_bar(len(todo), "runs", quiet=args.quiet) as update:
+            run_sweep(todo, workers=workers, executor=pool, progress=update,
+                      on_rows=folder.append, max_batch=batch)
+        wall = time.perf_counter() - t0
+    rows = folder.finish()
     statuses: dict[str, int] = {}
     for row in rows:
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
-    write_json(out / "sweep.json", {
-        "session": base.name, "runs": len(runs), "statuses": statuses,
-        "simulated_s": round(simulated, 3), "wall_time_s": round(wall, 3),
-        "workers": workers, "seed": args.seed, "machine": machine(),
-    })
+    figure = sweeps.summary_figure(rows, args.grid, folder.out / "sweep.png")
+    folder.write_info(**{**info, "finished": True, "statuses": statuses,
+                         "simulated_s": round(simulated, 3), "wall_time_s": round(wall, 3),
+                         "workers": workers, "machine": machine()})
     summary = ", ".join(f"{n} {s}" for s, n in sorted(statuses.items()))
-    print(f"{len(runs)} runs ({summary}): {simulated:.0f} s simulated in {wall:.1f} s "
-          f"({simulated / wall:.0f}× real time); wrote {out / 'sweep.csv'}")
+    print(f"{len(rows)} runs ({summary}); {len(todo)} run now, {simulated:.0f} s simulated "
+          f"in {wall:.1f} s on {where}; wrote {folder.csv_path} and {figure.name}")
     return EXIT_OK
 
 
@@ -406,14 +432,22 @@ def build_parser() -> argparse.ArgumentParser:
     data_option(run)
     run.set_defaults(func=_cmd_run)
 
-    sweep = sub.add_parser("sweep", help="run a session over a population of subjects",
-                           description="Run a session for a generated population of subjects "
-                           "× patient conditions × controllers, in batches on every core, and "
-                           "write sweep.csv (one row per run) and sweep.json.")
-    sweep.add_argument("--session", type=pathlib.Path, required=True,
-                       help="session file (JSON): protocol, plant and safety options")
+    sweep = sub.add_parser("sweep", help="run sessions over subjects, conditions, controllers "
+                           "and gain grids",
+                           description="Run every combination of protocols (session files), "
+                           "subjects (generated, or the clinic's patients), patient "
+                           "conditions, controllers and gain grids, in batches on every core "
+                           "or on a Dask cluster; sweep.csv gets one row per run as it "
+                           "arrives (every swept value a column), sweep.json the plan and "
+                           "sweep.png a summary. --resume continues a sweep that stopped.")
+    sweep.add_argument("--session", type=pathlib.Path, required=True, action="append",
+                       help="session file (JSON): protocol, plant and safety options; "
+                       "repeat for several protocols")
     sweep.add_argument("--subjects", type=_integer(1, 100_000), default=20,
                        help="generated subjects (default 20)")
+    sweep.add_argument("--patients", type=_codes, metavar="CODES",
+                       help="the clinic's patients instead: comma-separated codes, or all")
+    data_option(sweep)
     sweep.add_argument("--seed", type=_seed, default=0, help="seed of the population")
     sweep.add_argument("--conditions", type=_names(CONDITION_KINDS, "condition"),
                        help="comma-separated patient conditions (default: the session's): "
@@ -421,9 +455,18 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--controllers", type=_names(CONTROLLER_NAMES, "controller"),
                        help="comma-separated controllers (default: the session's): "
                        + ",".join(CONTROLLER_NAMES))
+    sweep.add_argument("--grid", type=_grid, action="append", default=[],
+                       metavar="GAIN=FROM:TO:COUNT|V1,V2,…",
+                       help="sweep a controller gain (repeat for more: every combination)")
     sweep.add_argument("--duration", type=_positive_seconds,
                        help="seconds per run instead of the protocol's length")
     sweep.add_argument("--workers", type=_integer(1, 256), help="processes (default: all cores)")
+    sweep.add_argument("--scheduler", metavar="tcp://HOST:PORT|local:N",
+                       help="run on a Dask cluster (pip install -e '.[cluster]'): a "
+                       "scheduler's address, or local:N for N worker processes here")
+    sweep.add_argument("--resume", action="store_true",
+                       help="continue the sweep in --out (the same arguments): run only the "
+                       "runs not in its sweep.csv")
     sweep.add_argument("--out", type=_folder, required=True, help="output folder")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.add_argument("--device", type=pathlib.Path, metavar="FILE",

@@ -129,6 +129,8 @@ def run_sweep(
     workers: int | None = None,
     executor: concurrent.futures.Executor | None = None,
     progress: Callable[[int, int], None] | None = None,
+    on_rows: Callable[[list[dict[str, Any]]], None] | None = None,
+    max_batch: int = MAX_BATCH,
 ) -> list[dict[str, Any]]:
     """Every run of ``runs``, one row each, in their order.
 
@@ -136,16 +138,21 @@ def run_sweep(
         workers: Worker processes (default: every usable core); 1 runs in this process.
         executor: Run the batches on this executor instead (not shut down here).
         progress: ``progress(done, total)`` after each batch, in runs.
+        on_rows: ``on_rows(rows)`` with each batch's rows as it finishes (to write them).
+        max_batch: Arms per batch at most.
     """
     workers = workers or usable_cores()
-    groups = batches(runs, workers)
+    groups = batches(runs, workers, max_batch)
     rows: dict[int, dict[str, Any]] = {}
     done = 0
 
     def collect(group: Sequence[SweepRun], result: Iterable[dict[str, Any]]) -> None:
         nonlocal done
+        result = list(result)
         for run, row in zip(group, result, strict=True):
             rows[run.index] = row
+        if on_rows is not None:
+            on_rows(result)
         done += len(group)
         if progress is not None:
             progress(done, len(runs))

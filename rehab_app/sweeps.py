@@ -1,0 +1,413 @@
+"""Sweeps as a researcher runs them: every combination of the swept dimensions, on this
+machine's cores or on a Dask cluster, written row by row so that nothing is lost.
+
+Dimensions (each run is one combination, in this order): protocols (one session file
+each), subjects (a generated population, or patients of the clinic), patient conditions,
+controllers, and grids of controller gains (``alpha=1:5:5``: five values from 1 to 5;
+``gamma_theta=1,10,100``: these three). Each run's row holds every swept value as a
+column, then its outcome and metrics (:data:`rehab_app.engine.sweep.OUTCOME_COLUMNS`).
+
+Where the runs go (:func:`executor`): a local pool of processes, ``local:N`` (a Dask
+``LocalCluster`` of N worker processes on loopback), or ``tcp://HOST:PORT`` (a running
+Dask scheduler). Dask is an optional extra (``pip install -e '.[cluster]'``); a worker
+that dies has its batches run again by the scheduler.
+
+The output folder (:class:`SweepFolder`): ``sweep.json`` names the plan (a digest of
+every run's complete session) and says whether the sweep finished; ``sweep.csv`` gets
+each batch's rows appended as they arrive, flushed to the disk, and is rewritten in run
+order at the end. ``resume`` reads the rows already there, checks the plan is the same,
+and runs only the others: a sweep killed at any moment continues where it stopped, and
+no row is written twice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import hashlib
+import io
+import json
+import math
+import os
+import pathlib
+import re
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.protocols import Session
+
+GRID_RANGE = re.compile(r"^\s*([^:,]+):([^:,]+):(\d+)\s*$")
+MAX_GRID_VALUES = 1000
+MAX_RUNS = 1_000_000
+
+
+@dataclasses.dataclass(frozen=True)
+class GridAxis:
+    """One swept gain: its name in the controller's gains and its values."""
+
+    name: str
+    values: tuple[float, ...]
+
+
+def parse_grid(text: str) -> GridAxis:
+    """``NAME=FROM:TO:COUNT`` (evenly spaced, both ends included) or ``NAME=V1,V2,…``."""
+    field = "--grid"
+    name, sep, spec = text.partition("=")
+    name = name.strip()
+    if not sep or not re.fullmatch(r"[a-z_][a-z0-9_]*", name):
+        raise InvalidInputError.single(field, text, "NAME=FROM:TO:COUNT or NAME=V1,V2,… "
+                                       "with NAME a gain (alpha, beta, gamma_theta…)")
+    try:
+        if match := GRID_RANGE.match(spec):
+            low, high, count = float(match[1]), float(match[2]), int(match[3])
+            if not 1 <= count <= MAX_GRID_VALUES:
+                raise InvalidInputError.single(f"{field} {name}", count,
+                                               f"a count from 1 to {MAX_GRID_VALUES}")
+            values = tuple(float(v) for v in np.linspace(low, high, count))
+        else:
+            values = tuple(float(v) for v in spec.split(","))
+    except ValueError:
+        raise InvalidInputError.single(f"{field} {name}", spec,
+                                       "numbers: FROM:TO:COUNT or V1,V2,…") from None
+    if not values or len(values) > MAX_GRID_VALUES or not all(map(math.isfinite, values)):
+        raise InvalidInputError.single(f"{field} {name}", spec,
+                                       f"1 to {MAX_GRID_VALUES} finite numbers")
+    return GridAxis(name, tuple(round(v, 12) for v in values))
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSubject:
+    """A subject of the sweep: a generated person or a patient of the clinic."""
+
+    label: str
+    session_changes: Callable[[Session], Session]
+    columns: dict[str, Any]
+
+
+def generated_subjects(n: int, seed: int) -> list[SweepSubject]:
+    from rehab_app.population import subject_seed, subjects
+
+    out = []
+    for i, subject in enumerate(subjects(n, seed)):
+        def change(base: Session, subject=subject, i=i) -> Session:
+            return base.with_changes(subject=subject, seed=subject_seed(seed, i))
+
+        out.append(SweepSubject(str(i), change, {
+            "subject": i, "height_m": subject.height_m, "mass_kg": subject.mass_kg,
+            "sex": subject.sex, "anthropometry": subject.anthropometry}))
+    return out
+
+
+def clinic_subjects(data_dir: pathlib.Path, codes: Sequence[str] | None) -> list[SweepSubject]:
+    """Patients of the clinic at ``data_dir`` (``codes``; ``None``: every patient): each
+    run gets the patient's body and start posture and is refused beyond their measured
+    range of motion (:func:`rehab_app.patients.prepare`)."""
+    from rehab_app.clinic import Clinic
+    from rehab_app.patients import prepare
+
+    clinic = Clinic(data_dir)
+    patients = [clinic.patient(code) for code in codes] if codes else clinic.patients()
+    if not patients:
+        raise InvalidInputError.single("--patients", "all", f"patients in {data_dir}: none")
+    out = []
+    for patient in patients:
+        def change(base: Session, patient=patient) -> Session:
+            return prepare(base, patient)
+
+        subject = patient.subject()
+        out.append(SweepSubject(patient.code, change, {
+            "subject": patient.code, "height_m": subject.height_m,
+            "mass_kg": subject.mass_kg, "sex": subject.sex,
+            "anthropometry": subject.anthropometry}))
+    return out
+
+
+def _with_gains(session: Session, controller: str | None, grid: dict[str, float],
+                where: str) -> Session:
+    from rehab_app.controllers import default_config
+
+    config = default_config(controller) if controller else session.controller
+    if not grid:
+        return session.with_changes(controller=config)
+    data = config.model_dump(mode="json")
+    data["gains"] = {**data["gains"], **grid}
+    try:
+        return session.with_changes(controller=data)
+    except InvalidInputError as exc:
+        raise InvalidInputError([Problem(f"--grid ({where})", p.value, p.allowed)
+                                 for p in exc.problems]) from None
+
+
+def plan(
+    bases: Sequence[Session],
+    subjects: Sequence[SweepSubject] | None,
+    conditions: Sequence[str] | None = None,
+    controllers: Sequence[str] | None = None,
+    grids: Sequence[GridAxis] = (),
+    duration_s: float | None = None,
+) -> list:
+    """Every protocol × subject × condition × controller × grid point, as
+    :class:`rehab_app.engine.sweep.SweepRun` (labels: every swept value)."""
+    from rehab_app.controllers import gains_type
+    from rehab_app.engine.sweep import SweepRun
+    from rehab_app.human import condition_from_kind
+
+    names = [g.name for g in grids]
+    if len(set(names)) != len(names):
+        raise InvalidInputError.single("--grid", ", ".join(names), "each gain once")
+    controller_list = list(controllers) if controllers else [None]
+    for name in names:
+        owners = [c or bases[0].controller.name for c in controller_list]
+        if not any(name in gains_type(c).model_fields for c in owners):
+            allowed = sorted(set().union(*(gains_type(c).model_fields for c in owners)))
+            raise InvalidInputError.single("--grid", name,
+                                           "a gain of the swept controllers: " + ", ".join(allowed))
+    points = [dict(zip(names, values, strict=True))
+              for values in (np.array(np.meshgrid(*[g.values for g in grids], indexing="ij"))
+                             .reshape(len(grids), -1).T.tolist() if grids else [[]])]
+    total = (len(bases) * len(subjects or [None]) * len(conditions or [None])
+             * len(controller_list) * len(points))
+    if total > MAX_RUNS:
+        raise InvalidInputError.single("sweep", total, f"at most {MAX_RUNS} runs")
+    runs = []
+    for base in bases:
+        for subject in subjects or [None]:
+            with_subject = subject.session_changes(base) if subject else base
+            for kind in conditions or [None]:
+                with_condition = (with_subject.with_changes(condition=condition_from_kind(kind))
+                                  if kind else with_subject)
+                for controller in controller_list:
+                    name = controller or with_condition.controller.name
+                    for point in points:
+                        grid = {k: v for k, v in point.items()
+                                if k in gains_type(name).model_fields}
+                        session = _with_gains(with_condition, controller, grid,
+                                              f"{name}, {point}")
+                        if duration_s is not None:
+                            session = session.with_changes(duration_s=duration_s)
+                        labels = {"run": len(runs), "protocol": base.name,
+                                  **(subject.columns if subject else {}),
+                                  "condition": session.condition.kind,
+                                  "controller": name, "seed": session.seed,
+                                  **{n: point[n] if n in grid else None for n in names}}
+                        runs.append(SweepRun.make(len(runs), session, labels))
+    return runs
+
+
+def plan_digest(runs: Sequence) -> str:
+    """A digest of every run's labels and complete session: the same plan, the same
+    digest (``resume`` refuses another plan's folder)."""
+    h = hashlib.sha256()
+    for run in runs:
+        h.update(json.dumps([run.labels, run.session_json], default=str).encode())
+    return h.hexdigest()[:32]
+
+
+# -- where the runs go ----------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def executor(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, int, str]]:
+    """``(executor, workers, description)`` for a sweep: ``None`` a local pool of
+    processes (the engine's), ``local:N`` a Dask LocalCluster, ``tcp://…`` a Dask
+    scheduler. The executor is shut down (and a LocalCluster closed) on leaving."""
+    from rehab_app.machine import usable_cores
+
+    if scheduler is None:
+        from rehab_app.engine.sweep import process_pool
+
+        n = workers or usable_cores()
+        if n == 1:
+            yield None, 1, "1 process (this one)"
+            return
+        pool = process_pool(n)
+        try:
+            yield pool, n, f"{n} local processes"
+        finally:
+            pool.shutdown(cancel_futures=True)
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InvalidInputError.single(
+            "--scheduler", scheduler,
+            "Dask's distributed scheduler installed: pip install -e '.[cluster]'") from None
+    cluster = None
+    if scheduler.startswith("local:"):
+        count = scheduler.partition(":")[2]
+        if not (count.isdigit() and 1 <= int(count) <= 256):
+            raise InvalidInputError.single("--scheduler", scheduler,
+                                           "local:N with N workers from 1 to 256")
+        cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+        where = f"a local Dask cluster of {count} worker processes"
+    elif re.fullmatch(r"tcp://[\w.\-\[\]:]+:\d+", scheduler):
+        client = Client(scheduler, timeout="20s")
+        where = f"the Dask scheduler at {scheduler}"
+    else:
+        raise InvalidInputError.single("--scheduler", scheduler,
+                                       "tcp://HOST:PORT or local:N")
+    try:
+        n = max(1, sum(client.nthreads().values()))
+        yield client.get_executor(pure=False), n, f"{where} ({n} worker threads)"
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# -- the output folder ---------------------------------------------------------------------
+
+
+class SweepFolder:
+    """``sweep.csv`` written row by row, and ``sweep.json`` (see the module docstring)."""
+
+    def __init__(self, out: pathlib.Path, columns: Sequence[str], digest: str,
+                 resume: bool) -> None:
+        self.out = pathlib.Path(out)
+        self.csv_path = self.out / "sweep.csv"
+        self.json_path = self.out / "sweep.json"
+        self.columns = list(columns)
+        self.digest = digest
+        self.done: dict[int, dict[str, str]] = {}
+        self.out.mkdir(parents=True, exist_ok=True)
+        if resume:
+            self._read_existing()
+        elif self.csv_path.exists() or self.json_path.exists():
+            raise InvalidInputError.single(
+                "--out", str(self.out),
+                "a folder without a sweep (or --resume to continue the one there)")
+        self._write_header_if_new()
+
+    def _read_existing(self) -> None:
+        from rehab_app.files import read_json_file
+
+        if not self.json_path.exists():
+            raise InvalidInputError.single("--resume", str(self.out),
+                                           "a folder with a sweep.json to continue")
+        info = read_json_file(self.json_path)
+        if not isinstance(info, dict) or info.get("plan") != self.digest:
+            raise InvalidInputError.single(
+                "--resume", str(self.out),
+                "the same sweep: this folder's was made with other arguments or files")
+        if not self.csv_path.exists():
+            return
+        text = self.csv_path.read_text(encoding="utf-8")
+        complete = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+        reader = csv.DictReader(io.StringIO(complete))
+        if reader.fieldnames != self.columns:
+            raise InvalidInputError.single("--resume", str(self.csv_path),
+                                           "the columns of this sweep")
+        for row in reader:
+            self.done[int(row["run"])] = row
+        # Drop a half-written last line (the sweep was killed mid-write), keep the rest.
+        if complete != text:
+            from rehab_app.files import atomic_write_text
+
+            atomic_write_text(self.csv_path, complete)
+
+    def _write_header_if_new(self) -> None:
+        from rehab_app.files import atomic_write_text
+
+        if not self.csv_path.exists():
+            buffer = io.StringIO()
+            csv.writer(buffer, lineterminator="\n").writerow(self.columns)
+            atomic_write_text(self.csv_path, buffer.getvalue())
+
+    def write_info(self, **info: Any) -> None:
+        from rehab_app.files import write_json
+
+        write_json(self.json_path, {"plan": self.digest, **info})
+
+    def append(self, rows: Sequence[dict[str, Any]]) -> None:
+        """Append the rows not written yet, in one write, and flush them to the disk."""
+        fresh = [r for r in rows if int(r["run"]) not in self.done]
+        if not fresh:
+            return
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=self.columns, lineterminator="\n",
+                                extrasaction="ignore")
+        writer.writerows(fresh)
+        with open(self.csv_path, "a", encoding="utf-8", newline="") as f:
+            f.write(buffer.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        for row in fresh:
+            self.done[int(row["run"])] = row
+
+    def finish(self) -> list[dict[str, str]]:
+        """Rewrite ``sweep.csv`` in run order (atomically); its rows as read back."""
+        from rehab_app.files import atomic_write_text
+
+        text = self.csv_path.read_text(encoding="utf-8")
+        rows = sorted(csv.DictReader(io.StringIO(text)), key=lambda r: int(r["run"]))
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=self.columns, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_text(self.csv_path, buffer.getvalue())
+        return rows
+
+
+# -- the summary figure ----------------------------------------------------------------------
+
+
+def _number(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def summary_figure(rows: Sequence[dict[str, Any]], grids: Sequence[GridAxis],
+                   path: pathlib.Path) -> pathlib.Path:
+    """``sweep.png``: the steady-state RMSE per joint of every run against the first
+    swept gain (or by controller × condition without a grid), faults marked."""
+    from matplotlib.figure import Figure
+
+    from rehab_app.bench.common import save_figure
+    from rehab_app.exoskeleton import JOINT_NAMES
+
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    axes = fig.subplots(1, len(JOINT_NAMES), squeeze=False)[0]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(f"{r['controller']} · {r['condition']}", []).append(r)
+    for ax, joint in zip(axes, JOINT_NAMES, strict=True):
+        key = f"rmse_steady_deg_{joint}"
+        if grids:
+            gain = grids[0].name
+            for label, group in groups.items():
+                x = np.array([_number(r.get(gain)) for r in group])
+                y = np.array([_number(r.get(key)) for r in group])
+                ok = np.array([r["status"] == "completed" for r in group])
+                line = ax.plot(x[ok], y[ok], "o", ms=4, alpha=0.7, label=label)[0]
+                ax.plot(x[~ok], np.full((~ok).sum(), np.nanmax(y) if np.isfinite(y).any()
+                                        else 1.0), "x", color=line.get_color(), ms=6)
+            ax.set_xlabel(gain)
+            if len(set(grids[0].values)) > 2 and min(grids[0].values) > 0 and (
+                    max(grids[0].values) / min(grids[0].values) > 50):
+                ax.set_xscale("log")
+        else:
+            labels = list(groups)
+            data = [[v for v in (_number(r.get(key)) for r in groups[lab]
+                                 if r["status"] == "completed") if math.isfinite(v)]
+                    for lab in labels]
+            ax.boxplot([d or [math.nan] for d in data], tick_labels=[
+                f"{lab}\n{sum(r['status'] == 'completed' for r in groups[lab])}"
+                f"/{len(groups[lab])}" for lab in labels])
+            ax.tick_params(axis="x", labelrotation=30, labelsize=7)
+        ax.set_yscale("log")
+        ax.set_ylabel(f"{joint} steady-state RMSE (°)")
+        ax.grid(True, alpha=0.3)
+    if grids:
+        axes[0].legend(fontsize=7)
+    done = sum(r["status"] == "completed" for r in rows)
+    fig.suptitle(f"Sweep: {len(rows)} runs, {done} completed (× a run that did not)",
+                 fontsize=10)
+    return save_figure(fig, path)

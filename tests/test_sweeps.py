@@ -1,0 +1,185 @@
+"""`rehab-app sweep`: dimensions and gain grids, rows written as they arrive, resuming a
+killed sweep, and the same rows on a Dask cluster (a LocalCluster of worker processes on
+loopback, started by the test) — even when one of its workers is killed mid-sweep."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rehab_app.cli import main
+from rehab_app.errors import InvalidInputError
+from rehab_app.sweeps import GridAxis, SweepFolder, parse_grid, plan, plan_digest
+from tests.conftest import REPO, SESSIONS
+
+PAPER = str(SESSIONS / "paper-reproduction.json")
+SMALL = ["--session", PAPER, "--subjects", "4", "--controllers", "aitsmc,itsm",
+         "--grid", "alpha=5:15:3", "--duration", "4", "--quiet"]
+"""24 runs of 4 s: small enough for a test, several batches."""
+
+
+def _rows(folder) -> list[dict[str, str]]:
+    return list(csv.DictReader(io.StringIO((folder / "sweep.csv").read_text())))
+
+
+@pytest.fixture(scope="module")
+def local_rows(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    assert main(["sweep", *SMALL, "--out", str(out)]) == 0
+    return _rows(out)
+
+
+def test_a_grid_is_a_range_or_a_list():
+    assert parse_grid("alpha=1:5:5") == GridAxis("alpha", (1.0, 2.0, 3.0, 4.0, 5.0))
+    assert parse_grid("gamma_theta=1,10,100") == GridAxis("gamma_theta", (1.0, 10.0, 100.0))
+    for bad in ("alpha", "alpha=", "alpha=1:5", "alpha=a,b", "alpha=1:5:0", "Alpha=1",
+                "alpha=1,nan", "alpha=1:2:5000"):
+        with pytest.raises(InvalidInputError) as refused:
+            parse_grid(bad)
+        assert "--grid" in str(refused.value)
+
+
+def test_every_combination_is_one_run_with_every_swept_value_a_column(local_rows):
+    assert len(local_rows) == 4 * 2 * 3
+    assert [int(r["run"]) for r in local_rows] == list(range(24))
+    assert {(r["subject"], r["controller"], r["alpha"]) for r in local_rows} == {
+        (str(s), c, f"{a:.1f}") for s in range(4) for c in ("aitsmc", "itsm")
+        for a in (5.0, 10.0, 15.0)}
+    assert all(r["status"] == "completed" for r in local_rows)
+    # The gain really changed the run: the same subject and controller, other errors.
+    by_alpha = {r["alpha"]: r["rmse_deg_shoulder"] for r in local_rows
+                if r["subject"] == "0" and r["controller"] == "itsm"}
+    assert len(set(by_alpha.values())) == 3
+
+
+def test_a_grid_of_a_gain_no_swept_controller_has_is_refused(capsys):
+    code = main(["sweep", "--session", PAPER, "--subjects", "1", "--controllers", "pd-gravity",
+                 "--grid", "alpha=1,2", "--out", "/tmp/never-written"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "--grid" in err and "alpha" in err and "kp_nm_per_rad" in err
+    assert not os.path.exists("/tmp/never-written/sweep.csv")
+
+
+def test_a_grid_value_the_gain_does_not_allow_names_the_gain(capsys):
+    code = main(["sweep", "--session", PAPER, "--subjects", "1", "--grid",
+                 "sampling_margin=1,3", "--out", "/tmp/never-written"])
+    assert code == 2
+    assert "sampling_margin" in capsys.readouterr().err
+
+
+def test_an_existing_sweep_is_not_overwritten_and_resume_refuses_another_plan(tmp_path, capsys):
+    assert main(["sweep", *SMALL, "--out", str(tmp_path)]) == 0
+    before = (tmp_path / "sweep.csv").read_text()
+    assert main(["sweep", *SMALL, "--out", str(tmp_path)]) == 2
+    assert "--resume" in capsys.readouterr().err
+    other = [a if a != "alpha=5:15:3" else "alpha=5:15:4" for a in SMALL]
+    assert main(["sweep", *other, "--resume", "--out", str(tmp_path)]) == 2
+    assert "other arguments" in capsys.readouterr().err
+    assert (tmp_path / "sweep.csv").read_text() == before
+    # Resuming a finished sweep runs nothing and changes nothing.
+    assert main(["sweep", *SMALL, "--resume", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "sweep.csv").read_text() == before
+
+
+def test_rows_are_appended_once_and_a_half_written_line_is_dropped(tmp_path):
+    from rehab_app.protocols import load_session
+    from rehab_app.sweeps import generated_subjects
+
+    runs = plan([load_session(PAPER)], generated_subjects(2, 0), duration_s=2.0)
+    columns = [*dict(runs[0].labels), "status"]
+    folder = SweepFolder(tmp_path, columns, plan_digest(runs), resume=False)
+    folder.write_info(finished=False)
+    folder.append([{"run": 0, "status": "completed"}, {"run": 1, "status": "fault"}])
+    folder.append([{"run": 1, "status": "fault"}])  # a retried batch: not written twice
+    with open(tmp_path / "sweep.csv", "a") as f:
+        f.write("2,paper-reproduction,1")  # killed mid-write
+    again = SweepFolder(tmp_path, columns, plan_digest(runs), resume=True)
+    assert sorted(again.done) == [0, 1]
+    assert (tmp_path / "sweep.csv").read_text().endswith("fault\n")
+    assert [r["run"] for r in again.finish()] == ["0", "1"]
+
+
+def test_a_sweep_killed_halfway_resumes_to_the_same_table(tmp_path, local_rows):
+    """SIGKILL once some rows are on the disk (no chance to clean up), then --resume: the
+    table equals the sweep that was never interrupted, row for row."""
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "rehab_app", "sweep", *SMALL, "--workers", "1",
+               "--out", str(out)]
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            csv_path = out / "sweep.csv"
+            if csv_path.exists() and csv_path.read_text().count("\n") >= 9:  # ≥ 8 rows
+                break
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    partial = _rows(out)
+    assert 8 <= len(partial) < 24
+    assert json.loads((out / "sweep.json").read_text())["finished"] is False
+    assert main(["sweep", *SMALL, "--resume", "--out", str(out)]) == 0
+    assert _rows(out) == local_rows
+    assert json.loads((out / "sweep.json").read_text())["finished"] is True
+
+
+@pytest.mark.slow
+def test_a_sweep_on_a_local_dask_cluster_equals_the_local_sweep(tmp_path, local_rows):
+    pytest.importorskip("distributed")
+    assert main(["sweep", *SMALL, "--scheduler", "local:2", "--out", str(tmp_path)]) == 0
+    assert _rows(tmp_path) == local_rows
+    assert "Dask" in json.loads((tmp_path / "sweep.json").read_text())["where"]
+
+
+@pytest.mark.slow
+def test_killing_a_dask_worker_mid_sweep_loses_no_row_and_repeats_none(tmp_path, local_rows):
+    """Two worker processes; once the first rows are in, one worker's process is killed.
+    The scheduler runs its batches again on the other (or on its restarted nanny) and
+    every run's row is in sweep.csv exactly once, equal to the local sweep's."""
+    distributed = pytest.importorskip("distributed")
+    from rehab_app.engine.sweep import OUTCOME_COLUMNS, run_sweep
+    from rehab_app.protocols import load_session
+    from rehab_app.sweeps import generated_subjects
+
+    runs = plan([load_session(PAPER)], generated_subjects(4, 0), controllers=["aitsmc", "itsm"],
+                grids=[parse_grid("alpha=5:15:3")], duration_s=4.0)
+    folder = SweepFolder(tmp_path, [*dict(runs[0].labels), *OUTCOME_COLUMNS],
+                         plan_digest(runs), resume=False)
+    folder.write_info(finished=False)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None)
+    client = distributed.Client(cluster)
+    try:
+        pids = client.run(os.getpid)
+        killed = []
+
+        def on_rows(rows):
+            folder.append(rows)
+            if not killed:  # after the first batch: kill a worker that still has work
+                victim = max(pids.values())
+                os.kill(victim, signal.SIGKILL)
+                killed.append(victim)
+
+        run_sweep(runs, workers=2, executor=client.get_executor(pure=False),
+                  on_rows=on_rows, max_batch=3)
+        assert killed
+    finally:
+        client.close()
+        cluster.close()
+    rows = folder.finish()
+    assert [int(r["run"]) for r in rows] == list(range(24))  # each exactly once
+    assert rows == local_rows

@@ -292,6 +292,64 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    with _interrupts_deferred():
+        from rehab_app import tuning
+        from rehab_app.bench.common import markdown_table
+        from rehab_app.clinic import Clinic
+        from rehab_app.clinic_cli import find_patient
+        from rehab_app.files import atomic_write_text, dumps_json, write_json
+        from rehab_app.patients import prepare
+        from rehab_app.protocols import load_session, session_to_json_data
+
+    session = load_session(args.session)
+    if args.patient is not None:
+        session = prepare(session, find_patient(Clinic(args.data), args.patient, "--patient"))
+    tuning.space_for(session)  # a tunable controller, before any work
+    if args.save is not None and args.save.exists():
+        raise InvalidInputError.single("--save", str(args.save),
+                                       "a new file (an existing session is never replaced)")
+    t0 = time.perf_counter()
+    with progress_bar(args.budget, "candidates", quiet=args.quiet) as update:
+        result = tuning.tune(session, budget=args.budget, duration_s=args.duration,
+                             seed=args.seed, workers=args.workers, progress=update)
+    wall = time.perf_counter() - t0
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    figure = tuning.trade_off_figure(result, out / "tune.png")
+    best, current = result.best, result.current
+    write_json(out / "tune.json", {
+        "session": session.name, "patient": session.patient, "controller": result.controller,
+        "budget": args.budget, "duration_s": result.duration_s, "seed": args.seed,
+        "score": result.score_label, "wall_time_s": round(wall, 3),
+        "current": current.as_json(), "best": best.as_json() if best else None,
+        "candidates": [c.as_json() for c in result.candidates],
+    })
+    print(f"{len(result.candidates)} candidates of {result.controller} gains, "
+          f"{result.duration_s:g} s each, in {wall:.1f} s; score: {result.score_label}, "
+          "RMS over the joints")
+    print(markdown_table(tuning.TABLE_HEADER, tuning.table(result, args.top)))
+    if best is None:
+        print("no candidate is feasible: keep the current gains", file=sys.stderr)
+        return EXIT_FAILED
+    gains = result.best_gains()
+    print(f"current: {current.score_deg:.3g}° ({tuning.describe(current.gains)})")
+    print(f"best:    {best.score_deg:.3g}° ({tuning.describe(best.gains)})")
+    print(dumps_json({"controller": {"name": result.controller,
+                                     "gains": gains.model_dump(mode="json")}}))
+    if args.save is not None:
+        base = load_session(args.session)
+        note = (f"Gains from rehab-app tune ({len(result.candidates)} candidates, seed "
+                f"{args.seed}{', patient ' + session.patient if session.patient else ''}). ")
+        tuned = base.with_changes(
+            controller={"name": result.controller, "gains": gains.model_dump(mode="json")},
+            description=(note + base.description)[:500])
+        atomic_write_text(args.save, dumps_json(session_to_json_data(tuned)))
+        print(f"wrote {args.save}")
+    print(f"wrote {out / 'tune.json'} and {figure}")
+    return EXIT_OK
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from rehab_app.protocols import load_session
 
@@ -472,6 +530,36 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--device", type=pathlib.Path, metavar="FILE",
                        help="device profile (safety limits) instead of the shipped one")
     sweep.set_defaults(func=_cmd_sweep, controller=None, condition=None)
+
+    tune = sub.add_parser("tune", help="search a controller's gains for a patient",
+                          description="Search the gains of the session's controller on the "
+                          "patient's model and condition with the batched engine: the "
+                          "score is the tracking error, under limits on peak torque, "
+                          "chattering, supervisor warnings and the sampling limit; "
+                          "quasi-random (Sobol) candidates, then a local refinement, with a "
+                          "fixed seed. Prints the best gains and the top candidates and "
+                          "writes tune.json and the trade-off plot tune.png.")
+    tune.add_argument("--session", type=pathlib.Path, required=True,
+                      help="session file (JSON): protocol, condition and controller")
+    tune.add_argument("--patient", metavar="CODE",
+                      help="tune for this patient of the clinic (their body and range)")
+    data_option(tune)
+    tune.add_argument("--budget", type=_integer(4, 4096), default=64,
+                      help="candidates in all, the current gains included (default 64)")
+    tune.add_argument("--duration", type=_positive_seconds, default=20.0,
+                      help="seconds of the protocol per candidate (default 20)")
+    tune.add_argument("--seed", type=_seed, default=0, help="seed of the search")
+    tune.add_argument("--top", type=_integer(1, 4096), default=10,
+                      help="candidates shown (default 10)")
+    tune.add_argument("--workers", type=_integer(1, 256), help="processes (default: all cores)")
+    tune.add_argument("--save", type=pathlib.Path, metavar="FILE",
+                      help="also write the session with the best gains to this new file")
+    tune.add_argument("--out", type=_folder, default=pathlib.Path("tune-out"),
+                      help="folder for tune.json and tune.png (default tune-out)")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar")
+    tune.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                      help="device profile (safety limits) instead of the shipped one")
+    tune.set_defaults(func=_cmd_tune)
 
     validate = sub.add_parser("validate", help="check session files",
                               description="Validate session files; exit code 2 if any is "

@@ -195,14 +195,15 @@ def _problems(session: Session, row: dict[str, Any], warnings: int) -> tuple[str
 
 
 def _evaluate(session: Session, points: Sequence[tuple[str, dict[str, float]]],
-              start: int, workers: int | None, metric: str) -> list[Candidate]:
+              start: int, metric: str, run: Callable[[list[Session]], list]
+              ) -> list[Candidate]:
     from rehab_app.engine.sweep import result_row
 
     sessions = [session.with_changes(controller={
         **session.controller.model_dump(mode="json"),
         "gains": _gains_with(session, values).model_dump(mode="json")})
         for _, values in points]
-    results = _run_batches(sessions, workers)
+    results = run(sessions)
     out = []
     for k, ((origin, values), r) in enumerate(zip(points, results, strict=True)):
         row = result_row({}, r.status.value, r.reason, r.metrics)
@@ -219,21 +220,49 @@ def _evaluate(session: Session, points: Sequence[tuple[str, dict[str, float]]],
     return out
 
 
-def _run_batches(sessions: Sequence[Session], workers: int | None) -> list:
-    """Run ``sessions`` as batches on ``workers`` processes (results in order)."""
-    from rehab_app.engine.runner import Runner
-    from rehab_app.machine import usable_cores
+class _Batches:
+    """Runs lists of sessions as batches on a pool of processes made once (or here, with
+    one worker), reporting each finished batch."""
 
-    workers = workers or usable_cores()
-    if workers == 1 or len(sessions) < 8:
-        return Runner(sessions).run()
-    from rehab_app.engine.sweep import process_pool
+    def __init__(self, workers: int | None, total: int,
+                 progress: Callable[[int, int], None] | None) -> None:
+        from rehab_app.machine import usable_cores
 
-    size = math.ceil(len(sessions) / workers)
-    groups = [list(sessions[k:k + size]) for k in range(0, len(sessions), size)]
-    with process_pool(workers) as pool:
-        parts = list(pool.map(_run_group, groups))
-    return [r for part in parts for r in part]
+        self.workers = workers or usable_cores()
+        self.total, self.done, self.progress = total, 0, progress
+        self.pool = None
+        if self.workers > 1:
+            from rehab_app.engine.sweep import process_pool
+
+            self.pool = process_pool(self.workers)
+
+    def __call__(self, sessions: list[Session]) -> list:
+        # Two batches per worker: progress moves, and each batch still shares its steps.
+        parts = 1 if self.pool is None else 2 * self.workers
+        size = max(1, math.ceil(len(sessions) / parts))
+        groups = [sessions[k:k + size] for k in range(0, len(sessions), size)]
+        results: list = [None] * len(groups)
+        if self.pool is None:
+            for i, group in enumerate(groups):
+                results[i] = _run_group(group)
+                self._advance(len(group))
+        else:
+            import concurrent.futures
+
+            futures = {self.pool.submit(_run_group, g): i for i, g in enumerate(groups)}
+            for future in concurrent.futures.as_completed(futures):
+                results[futures[future]] = future.result()
+                self._advance(len(groups[futures[future]]))
+        return [r for part in results for r in part]
+
+    def _advance(self, n: int) -> None:
+        self.done += n
+        if self.progress is not None:
+            self.progress(self.done, self.total)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
 
 
 def _run_group(sessions: Sequence[Session]) -> list:
@@ -255,13 +284,13 @@ def tune(
     all of it); ``budget``: candidates in all, the current gains included."""
     from scipy.stats import qmc
 
+    from rehab_app.engine.model import first_cycle_s
+
     space = space_for(session)
     if not 4 <= budget <= 4096:
         raise InvalidInputError.single("--budget", budget, "4 to 4096 candidates")
     if duration_s is not None:
         session = session.with_changes(duration_s=min(duration_s, session.run_duration_s))
-    from rehab_app.engine.model import first_cycle_s
-
     metric = ("rmse_steady_deg" if session.run_duration_s > first_cycle_s(session) + 1.0
               else "rmse_deg")
     current = _current_values(session, space)
@@ -274,22 +303,22 @@ def tune(
     points = [("current", current)] + [
         ("sobol", {d.name: d.value(float(u)) for d, u in zip(space, row, strict=True)})
         for row in units]
-    candidates = _evaluate(session, points, 0, workers, metric)
-    if progress is not None:
-        progress(len(candidates), budget)
-    feasible = [c for c in candidates if c.feasible]
-    centre = min(feasible, key=lambda c: c.score_deg).gains if feasible else current
-    refined = []
-    for row in local:
-        values = {}
-        for d, u in zip(space, row, strict=True):
-            c = d.unit(centre[d.name])
-            lo, hi = max(0.0, c - REFINE_SHARE / 2), min(1.0, c + REFINE_SHARE / 2)
-            values[d.name] = d.value(lo + float(u) * (hi - lo))
-        refined.append(("refine", values))
-    candidates += _evaluate(session, refined, len(candidates), workers, metric)
-    if progress is not None:
-        progress(len(candidates), budget)
+    run = _Batches(workers, budget, progress)
+    try:
+        candidates = _evaluate(session, points, 0, metric, run)
+        feasible = [c for c in candidates if c.feasible]
+        centre = min(feasible, key=lambda c: c.score_deg).gains if feasible else current
+        refined = []
+        for row in local:
+            values = {}
+            for d, u in zip(space, row, strict=True):
+                c = d.unit(centre[d.name])
+                lo, hi = max(0.0, c - REFINE_SHARE / 2), min(1.0, c + REFINE_SHARE / 2)
+                values[d.name] = d.value(lo + float(u) * (hi - lo))
+            refined.append(("refine", values))
+        candidates += _evaluate(session, refined, len(candidates), metric, run)
+    finally:
+        run.close()
     return TuneResult(session, session.controller.name, tuple(candidates), seed,
                       session.run_duration_s, metric)
 

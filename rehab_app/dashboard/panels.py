@@ -243,8 +243,11 @@ def add_gains_panel(gui: viser.GuiApi, values: dict[str, Any], controller: str) 
         for name in CONTROLLER_NAMES:
             sub = gui.add_folder(None, visible=name == controller)
             with sub:
-                gui.add_markdown(f"Gains of **{name}** (defaults: the paper's, section 4)"
-                                 if name.startswith("aitsmc") else f"Gains of **{name}**")
+                gui.add_markdown({
+                    "aitsmc": "Gains of **aitsmc**, the robust law (p, q, Γ: the paper's)",
+                    "aitsmc-paper": "Gains of **aitsmc-paper** (defaults: the paper's, "
+                                    "section 4)",
+                }.get(name, f"Gains of **{name}**"))
                 for field in GAIN_FIELDS[name]:
                     inputs[field.key], errors[field.key] = add_input(gui, field,
                                                                      values[field.key])

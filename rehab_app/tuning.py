@@ -342,9 +342,22 @@ def pareto(candidates: Sequence[Candidate]) -> list[Candidate]:
 def trade_off_figure(result: TuneResult, path: pathlib.Path) -> pathlib.Path:
     """``tune.png``: every candidate's error against its peak torque; infeasible ones
     crossed, the Pareto front drawn, the current and the best gains marked."""
-    from matplotlib.figure import Figure
-
     from rehab_app.bench.common import save_figure
+
+    return save_figure(_trade_off(result), path)
+
+
+def trade_off_pixels(result: TuneResult):
+    """The same plot as an RGB array (for a page)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(_trade_off(result))
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def _trade_off(result: TuneResult):
+    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(7.5, 4.8), layout="constrained")
     ax = fig.subplots()
@@ -370,7 +383,7 @@ def trade_off_figure(result: TuneResult, path: pathlib.Path) -> pathlib.Path:
     ax.legend(fontsize=8)
     ax.set_title(f"{result.controller}: {len(result.candidates)} candidates, "
                  f"{result.duration_s:g} s each", fontsize=10)
-    return save_figure(fig, path)
+    return fig
 
 
 def describe(values: dict[str, float]) -> str:

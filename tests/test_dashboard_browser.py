@@ -351,3 +351,27 @@ def test_the_watchdog_stops_a_session_whose_operator_screen_is_gone(browser, pag
     assert result.reason == "no operator screen connected for 2 s"
     expect(page.get_by_text("operator screen", exact=False).first).to_be_visible()
     live.state.take_control(min(live.views))
+
+
+def test_tune_for_this_patient_in_the_engineer_view(page, live):
+    """The button runs the search with a progress bar, shows the proposed gains next to
+    the current ones and the trade-off plot; Apply puts them in the form."""
+    page.get_by_text("View", exact=True).click()
+    page.get_by_role("checkbox", name="Engineer view").check()
+    page.get_by_text("Gains", exact=True).click()
+    button(page, "Tune for this patient").click()
+    apply = button(page, "Apply the proposed gains")
+    expect(apply).to_be_visible(timeout=120_000)
+    expect(page.get_by_text("proposed", exact=True)).to_be_visible()
+    page.get_by_text("Error against peak torque").scroll_into_view_if_needed()
+    screenshot(page, "dashboard-tuning.png")
+    proposed = live.state.tuning.proposed_gains
+    apply.click()
+    wait_until(lambda: live.state.validate().session is not None
+               and live.state.validate().session.controller.gains.model_dump(mode="json")
+               == proposed, what="the tuned gains in the session")
+    expect(apply).to_be_hidden()
+    button(page, "Reset to defaults").click()
+    page.get_by_text("Gains", exact=True).click()
+    page.get_by_role("checkbox", name="Engineer view").uncheck()
+    page.get_by_text("View", exact=True).click()

@@ -181,6 +181,17 @@ class Form:
         self._set_gains(controller)
         self._changed()
 
+    def set_gains(self, controller: str, gains: dict[str, Any]) -> None:
+        """Show ``gains`` (complete, as JSON values) for ``controller`` (tuning's)."""
+        if controller not in CONTROLLER_NAMES:
+            raise UnknownNameError("controller.name", controller, CONTROLLER_NAMES)
+        config = copy.deepcopy(self._controllers.get(controller)
+                               or default_config(controller).model_dump(mode="json"))
+        config["gains"] = copy.deepcopy(gains)
+        self._controllers[controller] = config
+        self._set_gains(controller)
+        self._changed()
+
     def _apply_preset(self, name: str) -> None:
         subject = SUBJECT_PRESETS.get(name)
         if subject is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import numpy as np
 import viser
 
 from rehab_app.controllers import CONTROLLER_NAMES
@@ -229,6 +230,35 @@ class GainsPanel:
     inputs: Inputs
     errors: dict[str, viser.GuiHtmlHandle]
     problems: viser.GuiMarkdownHandle
+    tune: TunePanel
+
+
+@dataclasses.dataclass
+class TunePanel:
+    """Tune for this patient: the button, the search's progress, what it proposes."""
+
+    start: viser.GuiButtonHandle
+    progress: viser.GuiProgressBarHandle
+    summary: viser.GuiMarkdownHandle
+    plot: viser.GuiImageHandle
+    apply: viser.GuiButtonHandle
+    discard: viser.GuiButtonHandle
+
+
+def add_tune_panel(gui: viser.GuiApi) -> TunePanel:
+    with gui.add_folder("Tune for this patient", expand_by_default=True):
+        start = gui.add_button("Tune for this patient", icon=viser.Icon.ADJUSTMENTS,
+                               hint="Search the gains on this patient's model and "
+                               "condition (about 64 short simulated runs); nothing changes "
+                               "until you apply what it proposes")
+        progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+        summary = gui.add_markdown("")
+        plot = gui.add_image(np.zeros((8, 8, 3), dtype=np.uint8), label="Error against "
+                             "peak torque (Pareto front)", visible=False)
+        apply = gui.add_button("Apply the proposed gains", color="green",
+                               icon=viser.Icon.CHECK, visible=False)
+        discard = gui.add_button("Discard", icon=viser.Icon.X, visible=False)
+    return TunePanel(start, progress, summary, plot, apply, discard)
 
 
 def add_gains_panel(gui: viser.GuiApi, values: dict[str, Any], controller: str) -> GainsPanel:
@@ -254,7 +284,8 @@ def add_gains_panel(gui: viser.GuiApi, values: dict[str, Any], controller: str) 
                 reset[name] = gui.add_button("Reset to defaults", icon=viser.Icon.RESTORE)
             folders[name] = sub
         problems = gui.add_markdown("")
-    return GainsPanel(folder, folders, reset, inputs, errors, problems)
+        tune = add_tune_panel(gui)
+    return GainsPanel(folder, folders, reset, inputs, errors, problems, tune)
 
 
 def add_metrics_panel(gui: viser.GuiApi) -> viser.GuiMarkdownHandle:

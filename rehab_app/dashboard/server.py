@@ -380,6 +380,32 @@ class Dashboard:
         except (InvalidInputError, SessionStateError) as exc:
             self._refused(client, "Gains not reset", exc)
 
+    def start_tuning(self, client: Client | None) -> bool:
+        """Tune for this patient: the search runs in the background (the operator's)."""
+        try:
+            self.state.start_tuning(_id(client))
+        except (InvalidInputError, SessionStateError) as exc:
+            self._refused(client, "Tuning not started", exc)
+            return False
+        return True
+
+    def apply_tuning(self, client: Client | None) -> bool:
+        """Put the proposed gains into the session (the user accepted them)."""
+        try:
+            self.state.apply_tuning(_id(client))
+        except (InvalidInputError, SessionStateError) as exc:
+            self._refused(client, "Gains not applied", exc)
+            return False
+        _notify(client, "Tuned gains applied",
+                "A session started with them records that they came from tuning.", "green")
+        return True
+
+    def discard_tuning(self, client: Client | None) -> None:
+        try:
+            self.state.discard_tuning(_id(client))
+        except SessionStateError as exc:
+            self._refused(client, "Not discarded", exc)
+
     def select_patient(self, client: Client | None, option: str) -> bool:
         """Choose whom the next session is for (the picker)."""
         try:
@@ -551,7 +577,17 @@ class Dashboard:
             patient_profile=history.profile_text(desk.choice, desk.patient),
             patient_selected=desk.patient is not None,
             **self._history(),
+            **self._tuning(),
         )
+
+    def _tuning(self) -> dict[str, Any]:
+        job = self.state.tuning
+        if job is None:
+            return {"tuning_revision": (0, 0)}
+        return {"tuning_revision": (job.serial, job.revision),
+                "tuning_running": job.running and not job.finished,
+                "tuning_percent": job.percent, "tuning_summary": job.summary(),
+                "tuning_figure": job.figure, "tuning_can_apply": job.proposed_gains is not None}
 
     def _history(self) -> dict[str, Any]:
         """The history table and progress data, computed again only when they change."""

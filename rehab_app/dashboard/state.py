@@ -34,6 +34,7 @@ from rehab_app.dashboard.desk import REFRESH_S, Desk
 from rehab_app.dashboard.fields import FIELDS
 from rehab_app.dashboard.form import Form, Validation
 from rehab_app.dashboard.results import RUN_FILES, RunShelf, titled
+from rehab_app.dashboard.tune import BUDGET, DURATION_S, TuningJob
 from rehab_app.device import limits_of
 from rehab_app.engine.process import LiveSession, LiveSessions
 from rehab_app.engine.runner import Status
@@ -131,6 +132,10 @@ class DashboardState:
         self.shows_run = False
         """The last live session is what the screens show (it started after the last
         load); loading another session clears it from view."""
+        self.tuning: TuningJob | None = None
+        """The last search of gains for this patient (running, or what it proposed)."""
+        self._tuned: tuple[str, dict[str, Any], str] | None = None
+        """Gains accepted from tuning: (controller, gains, what a run records of them)."""
         self.refresh_session_files()
         if patient is not None:
             self.select_patient(patient)
@@ -183,6 +188,62 @@ class DashboardState:
         with self._lock:
             self._check(by, "reset the gains")
             self._form.reset_gains(controller)
+
+    # -- tuning -------------------------------------------------------------------------------
+
+    def start_tuning(self, by: int | None = None, budget: int | None = None,
+                     duration_s: float | None = None) -> TuningJob:
+        """Search gains for the form's session and patient in the background (see
+        :mod:`rehab_app.dashboard.tune`). Refused while a session runs (the live loop
+        must have the machine) or a search is already running."""
+        from rehab_app.tuning import space_for
+
+        with self._lock:
+            self._check(by, "tune the gains")
+            if self.locked:
+                raise SessionStateError("a session is running: tune the gains before or "
+                                        "after it, not during it")
+            if self.tuning is not None and self.tuning.running:
+                raise SessionStateError("tuning is already running")
+            session = self.desk.prepare(self.valid_session())
+            space_for(session)
+            self.tuning = TuningJob(session, by, budget or BUDGET,
+                                    duration_s or DURATION_S).start()
+            return self.tuning
+
+    def apply_tuning(self, by: int | None = None) -> dict[str, Any]:
+        """Put the proposed gains into the form (the user accepted them); a session
+        started with them records that they came from tuning."""
+        with self._lock:
+            self._check(by, "apply the tuned gains")
+            job = self.tuning
+            gains = None if job is None else job.proposed_gains
+            if gains is None:
+                raise SessionStateError("no tuned gains to apply")
+            controller = job.session.controller.name
+            self._form.set_value("controller.name", controller)
+            self._form.set_gains(controller, gains)
+            self._tuned = (controller, gains, job.note())
+            self.tuning = None
+            return gains
+
+    def discard_tuning(self, by: int | None = None) -> None:
+        with self._lock:
+            self._check(by, "discard the tuning")
+            if self.tuning is not None and self.tuning.running:
+                raise SessionStateError("tuning is still running")
+            self.tuning = None
+
+    def _tuned_note(self, session: Session) -> str | None:
+        """What a run of ``session`` records of its gains' origin (if it uses the gains
+        accepted from tuning, unchanged)."""
+        if self._tuned is None:
+            return None
+        controller, gains, note = self._tuned
+        if (session.controller.name == controller
+                and session.controller.gains.model_dump(mode="json") == gains):
+            return note
+        return None
 
     def validate(self) -> Validation:
         """The session the form describes, or its problems (cached per edit)."""
@@ -400,6 +461,9 @@ class DashboardState:
                     f"{client_name(self._started_by)}): stop it before starting another")
             self._check(by, "start a session")
             self.control.check_can_start()
+            if self.tuning is not None and self.tuning.running:
+                raise SessionStateError("tuning is running: wait for it (or discard it) "
+                                        "before starting")
             session = self.desk.prepare(self.valid_session())
             runner = self._live.start(session, self.runs_dir)
             self._runner = runner
@@ -411,6 +475,9 @@ class DashboardState:
             self.shown_revision += 1
             self.shows_run = True
             self._note("start", f"started from {client_name(by)}", by=by)
+            tuned = self._tuned_note(session)
+            if tuned is not None:
+                self._note("gains", tuned, by=by)
             return runner
 
     def pause(self, by: int | None = None) -> bool:
@@ -571,7 +638,8 @@ class DashboardState:
     def _check(self, by: int | None, what: str) -> None:
         if self.locked and what in ("load another session", "reset the gains",
                                     "save the session", "choose the patient",
-                                    "add a patient"):
+                                    "add a patient", "apply the tuned gains",
+                                    "tune the gains"):
             raise SessionStateError(f"cannot {what} while a session is running")
         self.control.check(by, what)
 

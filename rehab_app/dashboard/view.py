@@ -91,6 +91,12 @@ class Frame:
     history_revision: int
     history_table: str
     progress_data: dict | None
+    tuning_revision: tuple[int, int] = (0, 0)  # (search, its revision)
+    tuning_running: bool = False
+    tuning_percent: float = 0.0
+    tuning_summary: str = ""
+    tuning_figure: Any = None
+    tuning_can_apply: bool = False
 
 
 class ClientView:
@@ -136,6 +142,7 @@ class ClientView:
         self._history_revision = -1
         self._takeover_asked: Takeover | None = None
         self._edit_revision = frame.edit_revision
+        self._tuning_revision: tuple[int, int] = (-1, -1)
         self._connect()
 
     # -- callbacks ----------------------------------------------------------------------------
@@ -174,6 +181,10 @@ class ClientView:
         pp.choice.on_update(on_user(d.select_patient, lambda: pp.choice.value))
         pp.new.on_click(on_user(self._new_patient))
         self.history.report.on_click(on_user(d.download_progress_report))
+        tp = self.gains_panel.tune
+        tp.start.on_click(on_user(d.start_tuning))
+        tp.apply.on_click(on_user(d.apply_tuning))
+        tp.discard.on_click(on_user(d.discard_tuning))
         self.engineer_view.on_update(lambda event: self._toggle_engineer())
         c.camera.on_update(lambda camera: self.arrange(camera.image_width))
 
@@ -364,7 +375,25 @@ class ClientView:
                 self._show_runs(frame.runs)
             self._show_selected_run()
             self._show_patient(frame, operator)
+            self._show_tuning(frame, operator)
         self._show_takeover_question(frame.takeover, operator)
+
+    def _show_tuning(self, frame: Frame, operator: bool) -> None:
+        tp = self.gains_panel.tune
+        self._set(tp.start, "disabled", not operator or frame.locked or frame.tuning_running)
+        self._set(tp.progress, "visible", frame.tuning_running)
+        self._set(tp.progress, "value", frame.tuning_percent)
+        self._set(tp.summary, "content", frame.tuning_summary)
+        self._set(tp.apply, "visible", frame.tuning_can_apply)
+        self._set(tp.apply, "disabled", not operator or frame.locked)
+        self._set(tp.discard, "visible", bool(frame.tuning_summary) and not frame.tuning_running)
+        self._set(tp.discard, "disabled", not operator)
+        if frame.tuning_revision != self._tuning_revision:
+            self._tuning_revision = frame.tuning_revision
+            shown = frame.tuning_figure is not None
+            if shown:
+                tp.plot.image = frame.tuning_figure
+            self._set(tp.plot, "visible", shown)
 
     def _push_form(self, frame: Frame) -> None:
         for key, handle in self.inputs.items():

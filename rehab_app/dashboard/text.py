@@ -217,8 +217,11 @@ def loaded_note(source: str, unsaved: bool, invalid_files: tuple[str, ...]) -> s
 # -- metrics ---------------------------------------------------------------------------------
 
 
-def _row(label: str, values: list[Any] | None) -> str:
-    cells = [number(v) for v in (values or [None] * len(JOINT_NAMES))]
+def _row(label: str, values: list[Any] | None, significant: bool = False) -> str:
+    """One table row per joint; ``significant``: 3 significant digits (tracking errors of
+    a few thousandths of a degree are not 0.00)."""
+    cells = [(f"{v:.3g}" if significant and isinstance(v, int | float) and np.isfinite(v)
+              else number(v)) for v in (values or [None] * len(JOINT_NAMES))]
     return f"| {label} | " + " | ".join(cells) + " |"
 
 
@@ -227,8 +230,8 @@ def joint_table(metrics: dict[str, Any]) -> list[str]:
     return [
         "| | " + " | ".join(JOINT_NAMES) + " |",
         "|:--|" + "--:|" * len(JOINT_NAMES),
-        _row("RMSE (°)", metrics.get("rmse_deg")),
-        _row("largest error (°)", metrics.get("max_abs_error_deg")),
+        _row("RMSE (°)", metrics.get("rmse_deg"), significant=True),
+        _row("largest error (°)", metrics.get("max_abs_error_deg"), significant=True),
         _row("peak torque (N·m)", metrics.get("peak_torque_nm")),
     ]
 

@@ -85,7 +85,7 @@ FAULT = struct(
     ("joint", "i8"),
     ("value", "f8"),  # the offending value, SI units
     ("limit", "f8"),  # the limit it crossed, SI units
-    ("count", "i8"),  # steps or reversals counted, for window checks
+    ("count", "i8"),  # steps counted, for window checks
     ("t_s", "f8"),
     ("urgent", "?"),
 )

@@ -218,9 +218,9 @@ def loaded_note(source: str, unsaved: bool, invalid_files: tuple[str, ...]) -> s
 
 
 def _row(label: str, values: list[Any] | None, significant: bool = False) -> str:
-    """One table row per joint; ``significant``: 3 significant digits (tracking errors of
-    a few thousandths of a degree are not 0.00)."""
-    cells = [(f"{v:.3g}" if significant and isinstance(v, int | float) and np.isfinite(v)
+    """One table row per joint, to 2 decimals; ``significant``: values below 0.01 to 3
+    significant digits (tracking errors of a few thousandths of a degree are not 0.00)."""
+    cells = [(f"{v:.3g}" if significant and isinstance(v, int | float) and 0 < abs(v) < 0.01
               else number(v)) for v in (values or [None] * len(JOINT_NAMES))]
     return f"| {label} | " + " | ".join(cells) + " |"
 

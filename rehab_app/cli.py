@@ -138,6 +138,9 @@ SIGNAL_REASONS = {
 def _interrupts_deferred() -> Iterator[None]:
     """Ctrl-C while the engine loads is acted on when it has loaded (a KeyboardInterrupt
     raised inside the compiler's callbacks would be swallowed there, and the run go on)."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started ignoring it: it stays so
+        yield
+        return
     received: list[int] = []
     previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
     try:
@@ -151,7 +154,9 @@ def _interrupts_deferred() -> Iterator[None]:
 @contextlib.contextmanager
 def _signals_stop(runner) -> Iterator[list[int]]:
     """While running, SIGINT, SIGTERM and SIGHUP stop ``runner`` (its safe stop, then the
-    record is finished); a repeated signal changes nothing. Yields the signals received."""
+    record is finished); a repeated signal changes nothing. Yields the signals received.
+    A signal the tool was started with ignored stays ignored (``nohup``: SIGHUP; a
+    background job: SIGINT)."""
     received: list[int] = []
 
     def handler(signum, frame) -> None:
@@ -159,7 +164,8 @@ def _signals_stop(runner) -> Iterator[list[int]]:
             runner.stop(SIGNAL_REASONS[signum], source="signal")
         received.append(signum)
 
-    previous = {s: signal.signal(s, handler) for s in SIGNAL_REASONS}
+    previous = {s: signal.signal(s, handler) for s in SIGNAL_REASONS
+                if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield received
     finally:

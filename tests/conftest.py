@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import signal
 
 import pytest
 
@@ -55,3 +56,13 @@ def rig(tmp_path, monkeypatch):
         return path
 
     return use
+
+
+def interactive_signals(ignored: tuple[int, ...] = ()):
+    """``preexec_fn`` for a child started as from an interactive shell: SIGINT, SIGTERM
+    and SIGHUP at their defaults (tests run in the background inherit SIGINT ignored,
+    which the tool, like any Unix program, keeps ignoring), except ``ignored``."""
+    def preexec() -> None:
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_IGN if s in ignored else signal.SIG_DFL)
+    return preexec

@@ -23,7 +23,7 @@ from rehab_app.dashboard.desk import DEMO
 from rehab_app.errors import InvalidInputError
 from rehab_app.protocols import Session, paper_reproduction, session_from_data, session_to_json_data
 from rehab_app.recording import load_samples, read_run
-from tests.conftest import REPO, SESSIONS
+from tests.conftest import REPO, SESSIONS, interactive_signals
 
 
 def _tree(folder: pathlib.Path) -> dict[str, str]:
@@ -221,6 +221,7 @@ def test_ctrl_c_on_a_headless_run_finishes_the_record_as_stopped(tmp_path):
         [sys.executable, "-m", "rehab_app.cli", "run", str(SESSIONS / "gentle-elbow.json"),
          "--duration", "3600", "--out", str(runs), "--quiet"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=interactive_signals(),
     )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:

@@ -18,6 +18,7 @@ import urllib.request
 
 import pytest
 
+from tests.conftest import interactive_signals
 from tests.dashboard_helpers import REPO, free_port, listening_addresses, sessions_folder
 
 SCRIPT = pathlib.Path(sys.executable).with_name("rehab-app")
@@ -44,6 +45,7 @@ class Served:
             [*command, "serve", *args], cwd=REPO, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+            preexec_fn=interactive_signals(),
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.stdout: list[str] = []

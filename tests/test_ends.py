@@ -20,7 +20,7 @@ from rehab_app.engine.ring import SampleRing
 from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.recording import RunRecorder, load_samples, read_run
 from rehab_app.timing import Pacer
-from tests.conftest import REPO, SESSIONS, short_session
+from tests.conftest import REPO, SESSIONS, interactive_signals, short_session
 from tests.dashboard_helpers import wait_until
 from tests.rigs import small_disk
 
@@ -135,11 +135,13 @@ SCRIPT = pathlib.Path(sys.executable).with_name("rehab-app")
 COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "rehab_app"]
 
 
-def start_run(tmp_path, seconds: str = "3600") -> subprocess.Popen:
+def start_run(tmp_path, seconds: str = "3600",
+              ignored: tuple[int, ...] = ()) -> subprocess.Popen:
     return subprocess.Popen(
         [*COMMAND, "run", str(SESSIONS / "gentle-elbow.json"),
          "--duration", seconds, "--out", str(tmp_path / "runs"), "--quiet"],
-        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=interactive_signals(ignored))
 
 
 def wait_for_samples(tmp_path, size: int = 100_000) -> None:
@@ -161,6 +163,21 @@ def test_sigterm_and_sighup_end_a_headless_run_like_stop_with_the_reason(tmp_pat
     assert info.status == "stopped" and info.metrics["stop_reason"] == reason
     samples = load_samples(run)
     assert len(samples["t"]) == info.metrics["steps"] and at_rest(samples)
+
+
+def test_a_signal_the_run_was_started_ignoring_stays_ignored(tmp_path):
+    """``nohup rehab-app run …`` ignores SIGHUP: a hang-up does not stop its session;
+    SIGTERM still does, like Stop."""
+    proc = start_run(tmp_path, ignored=(signal.SIGHUP,))
+    wait_for_samples(tmp_path)
+    proc.send_signal(signal.SIGHUP)
+    time.sleep(1.0)
+    assert proc.poll() is None, "a SIGHUP the run ignores stopped it"
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    (run,) = (tmp_path / "runs").iterdir()
+    assert read_run(run).metrics["stop_reason"] == "terminated (SIGTERM)"
 
 
 def test_a_second_ctrl_c_does_not_interrupt_the_final_write(tmp_path):

@@ -694,9 +694,10 @@ def serve(
 
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C, SIGTERM and SIGHUP only ask the loop below to end, so that shutting down
-        # is never cut short half-way (a second Ctrl-C changes nothing).
+        # is never cut short half-way (a second Ctrl-C changes nothing). One the tool was
+        # started ignoring (nohup: SIGHUP) stays ignored.
         for signum in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-            if signum is not None:
+            if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:
                 previous[signum] = signal.signal(signum, ask_to_stop)
     try:
         if not is_loopback(host):

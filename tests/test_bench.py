@@ -92,8 +92,8 @@ def test_fault_kinds_drop_the_numbers():
     assert fault_kind("tracking error 12.3° on elbow for 0.25 s") == "tracking error"
     assert fault_kind("torque saturated on shoulder (|u| ≥ 40.0 N·m) for 0.50 s") == \
         "torque saturated on shoulder"
-    assert fault_kind("torque chattering on elbow: the command reversed by more than 1 N·m "
-                      "per step 25 times within 0.05 s") == "torque chattering on elbow"
+    assert fault_kind("torque chattering on elbow: the command alternated by more than "
+                      "1.5 N·m on 51% of the last 0.05 s") == "torque chattering on elbow"
     assert fault_kind(None) == "unknown"
 
 
@@ -113,7 +113,8 @@ def test_bench_controllers_command_writes_table_csv_json_and_figures(tmp_path, c
     assert {r["status"] for r in rows} <= {"completed", "stopped", "fault"}
     for r in rows:
         if r["status"] == "completed":
-            assert float(r["rmse_deg_elbow"]) >= 0.0 and float(r["duration_s"]) == 2.0
+            # A measured, plausible error (not NaN, not a divergence) over the whole 2 s.
+            assert 0.0 < float(r["rmse_deg_elbow"]) < 5.0 and float(r["duration_s"]) == 2.0
         else:
             assert r["fault_reason"]
     data = json.loads((out / "controllers.json").read_text())

@@ -30,6 +30,8 @@ def _estimate(method: int, y: np.ndarray, variance: float, a_u: np.ndarray | Non
     p = records(np.zeros(1, pk.PLANT))[0]
     p["velocity_estimator"] = method
     p["levant_l"] = lipschitz
+    p["levant_l13"] = lipschitz ** (1.0 / 3.0)
+    p["levant_l23"] = lipschitz ** (2.0 / 3.0)
     p["model_input"] = a_u is not None
     rc = 1.0 / (2.0 * math.pi * 50.0)
     p["velocity_alpha"] = DT / (rc + DT)

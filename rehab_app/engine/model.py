@@ -80,6 +80,7 @@ def kalman_gain(dt: float, jerk_density: float, variance: float) -> np.ndarray:
         P = predicted - np.outer(new_gain, predicted[0, :])
         P = 0.5 * (P + P.T)
         if np.allclose(new_gain, gain, rtol=1e-12, atol=0.0):
+            new_gain.setflags(write=False)  # cached: shared by every caller
             return new_gain
         gain = new_gain
     raise ArithmeticError("the Kalman filter's covariance did not converge")
@@ -261,6 +262,8 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
         plant["kalman_gain"] = kalman_gain(dt, encoder.kalman_jerk_density,
                                            encoder.variance_rad2)
     plant["levant_l"] = encoder.levant_lipschitz_rad_s3
+    plant["levant_l13"] = encoder.levant_lipschitz_rad_s3 ** (1.0 / 3.0)
+    plant["levant_l23"] = encoder.levant_lipschitz_rad_s3 ** (2.0 / 3.0)
     plant["model_input"] = encoder.model_input
     _human(r["human"], session.condition)
     _external(r["external"], session.plant.external)

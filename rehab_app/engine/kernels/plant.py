@@ -27,20 +27,21 @@ row             content
 =============== ==============================================================
 
 The encoder quantizes the angle and adds noise (drawn ahead by NumPy). The measured
-velocity comes from one of three estimators (:data:`VELOCITY_ESTIMATORS`), fed the
-encoder's angle only:
+velocity comes from one of three estimators (``velocity_estimator``), fed the encoder's
+angle and, with ``model_input``, the acceleration ``a_u = M̄(q)⁻¹u`` the applied torque
+gives on a model of the arm (the rest — gravity, friction, the patient — is estimated):
 
 ``LOW_PASS``
     The angle's finite difference through a first-order low-pass, as on a drive.
 ``KALMAN``
     A steady-state Kalman filter on a constant-acceleration model of each joint (white
     jerk of spectral density ``q_j``; measurement variance from the encoder's step and
-    noise): predict ``q̂ = z₀ + h z₁ + h²/2 z₂``, ``v̂ = z₁ + h z₂``, ``â = z₂``, then
-    correct all three by the gain ``K`` times the innovation ``y − q̂``.
+    noise): with ``a = z₂ + a_u`` predict ``q̂ = z₀ + h z₁ + h²/2 a``, ``v̂ = z₁ + h a``,
+    then correct ``z₀, z₁, z₂`` by the gain ``K`` times the innovation ``y − q̂``.
 ``LEVANT``
     Levant's robust exact differentiator of order 2 (Levant 2003, non-recursive form,
     coefficients 3, 1.5, 1.1) with Lipschitz constant ``L`` of ``q⃛``, explicit Euler:
-    ``ż₀ = −3L^{1/3}|σ|^{2/3}sgn σ + z₁``, ``ż₁ = −1.5L^{2/3}|σ|^{1/3}sgn σ + z₂``,
+    ``ż₀ = −3L^{1/3}|σ|^{2/3}sgn σ + z₁``, ``ż₁ = −1.5L^{2/3}|σ|^{1/3}sgn σ + z₂ + a_u``,
     ``ż₂ = −1.1L sgn σ`` with ``σ = z₀ − y``.
 """
 
@@ -70,6 +71,8 @@ PLANT = struct(
     ("velocity_alpha", "f8"),  # low-pass: dt / (RC + dt)
     ("kalman_gain", "f8", (3,)),  # Kalman: steady-state gain on [q, q̇, q̈]
     ("levant_l", "f8"),  # Levant: Lipschitz constant of q⃛, rad/s³
+    ("levant_l13", "f8"),  # L^(1/3), L^(2/3): computed once
+    ("levant_l23", "f8"),
     ("model_input", "?"),  # Kalman, Levant: predict with the applied torque on a model
 )
 
@@ -168,12 +171,12 @@ def _estimate_velocity(p, z, j: int, y: float, a_u: float, dt: float) -> float:
         sigma = z[j, 0] - y
         a = abs(sigma)
         sgn = math.copysign(1.0, sigma) if sigma != 0.0 else 0.0
-        L = p.levant_l
-        d0 = -3.0 * L ** (1.0 / 3.0) * a ** (2.0 / 3.0) * sgn + z[j, 1]
-        d1 = -1.5 * L ** (2.0 / 3.0) * a ** (1.0 / 3.0) * sgn + z[j, 2] + a_u
+        root = a ** (1.0 / 3.0)
+        d0 = -3.0 * p.levant_l13 * root * root * sgn + z[j, 1]
+        d1 = -1.5 * p.levant_l23 * root * sgn + z[j, 2] + a_u
         z[j, 0] += dt * d0
         z[j, 1] += dt * d1
-        z[j, 2] += dt * (-1.1 * L * sgn)
+        z[j, 2] += dt * (-1.1 * p.levant_l * sgn)
     else:
         raw_velocity = (y - z[j, 0]) / dt
         z[j, 0] = y

@@ -21,11 +21,12 @@ needs no tuning of its own, and because with a fixed seed it is exactly reproduc
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import pathlib
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -167,7 +168,7 @@ def _current_values(session: Session, space: Sequence[Dimension]) -> dict[str, f
     return out
 
 
-def _problems(session: Session, row: dict[str, Any], warnings: int) -> tuple[str, ...]:
+def _problems(session: Session, row: dict[str, Any]) -> tuple[str, ...]:
     from rehab_app.device import limits_of
     from rehab_app.exoskeleton import DEFAULT_EXOSKELETON
     from rehab_app.safety import torque_limits
@@ -179,8 +180,8 @@ def _problems(session: Session, row: dict[str, Any], warnings: int) -> tuple[str
     if row["status"] != "completed":
         out.append(f"{row['status']}: {row['fault_reason'] or ''}".strip(": "))
         return tuple(out)
-    if warnings:
-        out.append(f"{warnings} supervisor warning(s)")
+    if row["warnings"]:
+        out.append(f"{row['warnings']} supervisor warning(s)")
     for j, joint in enumerate(JOINT_NAMES):
         peak = row.get(f"peak_torque_nm_{joint}") or 0.0
         if peak > TORQUE_SHARE * torque[j]:
@@ -195,80 +196,60 @@ def _problems(session: Session, row: dict[str, Any], warnings: int) -> tuple[str
 
 
 def _evaluate(session: Session, points: Sequence[tuple[str, dict[str, float]]],
-              start: int, metric: str, run: Callable[[list[Session]], list]
+              start: int, metric: str, run: Callable[[list], list[dict[str, Any]]]
               ) -> list[Candidate]:
-    from rehab_app.engine.sweep import result_row
+    """Run the candidates ``points`` (as a sweep, by ``run``) and judge each."""
+    from rehab_app.engine.sweep import SweepRun
 
-    sessions = [session.with_changes(controller={
+    runs = [SweepRun.make(k, session.with_changes(controller={
         **session.controller.model_dump(mode="json"),
-        "gains": _gains_with(session, values).model_dump(mode="json")})
-        for _, values in points]
-    results = run(sessions)
+        "gains": _gains_with(session, values).model_dump(mode="json")}), {})
+        for k, (_, values) in enumerate(points)]
     out = []
-    for k, ((origin, values), r) in enumerate(zip(points, results, strict=True)):
-        row = result_row({}, r.status.value, r.reason, r.metrics)
+    for k, ((origin, values), row) in enumerate(zip(points, run(runs), strict=True)):
         rmse = [row.get(f"{metric}_{j}") for j in JOINT_NAMES]
         score = (math.sqrt(sum(v * v for v in rmse) / len(rmse))
                  if all(v is not None for v in rmse) else math.inf)
-        warnings = sum(1 for e in r.metrics.get("events", []) if e.get("kind") == "warning")
         out.append(Candidate(
             start + k, origin, dict(values), row["status"], row["fault_reason"], score,
             tuple(row.get(f"peak_torque_nm_{j}") or 0.0 for j in JOINT_NAMES),
             tuple(row.get(f"chattering_rms_nm_{j}") or 0.0 for j in JOINT_NAMES),
             tuple(row.get(f"max_abs_error_deg_{j}") or 0.0 for j in JOINT_NAMES),
-            _problems(session, row, warnings)))
+            _problems(session, row)))
     return out
 
 
-class _Batches:
-    """Runs lists of sessions as batches on a pool of processes made once (or here, with
-    one worker), reporting each finished batch."""
+@contextlib.contextmanager
+def _sweeper(workers: int | None, total: int,
+             progress: Callable[[int, int], None] | None) -> Iterator[Callable]:
+    """``run(runs) -> rows``: the engine's sweep on one pool of processes kept for every
+    call (two per worker batches each, so that progress moves), progress counted over
+    all calls."""
+    from rehab_app.engine.sweep import process_pool, run_sweep
+    from rehab_app.machine import usable_cores
 
-    def __init__(self, workers: int | None, total: int,
-                 progress: Callable[[int, int], None] | None) -> None:
-        from rehab_app.machine import usable_cores
+    workers = workers or usable_cores()
+    pool = process_pool(workers) if workers > 1 else None
+    done = 0
 
-        self.workers = workers or usable_cores()
-        self.total, self.done, self.progress = total, 0, progress
-        self.pool = None
-        if self.workers > 1:
-            from rehab_app.engine.sweep import process_pool
+    def run(runs: list) -> list[dict[str, Any]]:
+        nonlocal done
+        base = done
 
-            self.pool = process_pool(self.workers)
+        def advance(n: int, _total: int) -> None:
+            nonlocal done
+            done = base + n
+            if progress is not None:
+                progress(done, total)
 
-    def __call__(self, sessions: list[Session]) -> list:
-        # Two batches per worker: progress moves, and each batch still shares its steps.
-        parts = 1 if self.pool is None else 2 * self.workers
-        size = max(1, math.ceil(len(sessions) / parts))
-        groups = [sessions[k:k + size] for k in range(0, len(sessions), size)]
-        results: list = [None] * len(groups)
-        if self.pool is None:
-            for i, group in enumerate(groups):
-                results[i] = _run_group(group)
-                self._advance(len(group))
-        else:
-            import concurrent.futures
+        return run_sweep(runs, workers=workers, executor=pool, progress=advance,
+                         max_batch=max(1, math.ceil(len(runs) / (2 * workers))))
 
-            futures = {self.pool.submit(_run_group, g): i for i, g in enumerate(groups)}
-            for future in concurrent.futures.as_completed(futures):
-                results[futures[future]] = future.result()
-                self._advance(len(groups[futures[future]]))
-        return [r for part in results for r in part]
-
-    def _advance(self, n: int) -> None:
-        self.done += n
-        if self.progress is not None:
-            self.progress(self.done, self.total)
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
-
-
-def _run_group(sessions: Sequence[Session]) -> list:
-    from rehab_app.engine.runner import Runner
-
-    return Runner(sessions).run()  # no samples kept: status, reason, metrics, events
+    try:
+        yield run
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
 
 
 def tune(
@@ -303,8 +284,7 @@ def tune(
     points = [("current", current)] + [
         ("sobol", {d.name: d.value(float(u)) for d, u in zip(space, row, strict=True)})
         for row in units]
-    run = _Batches(workers, budget, progress)
-    try:
+    with _sweeper(workers, budget, progress) as run:
         candidates = _evaluate(session, points, 0, metric, run)
         feasible = [c for c in candidates if c.feasible]
         centre = min(feasible, key=lambda c: c.score_deg).gains if feasible else current
@@ -317,8 +297,6 @@ def tune(
                 values[d.name] = d.value(lo + float(u) * (hi - lo))
             refined.append(("refine", values))
         candidates += _evaluate(session, refined, len(candidates), metric, run)
-    finally:
-        run.close()
     return TuneResult(session, session.controller.name, tuple(candidates), seed,
                       session.run_duration_s, metric)
 

@@ -32,7 +32,7 @@ METRIC_KEYS: tuple[str, ...] = (
 """Per-joint metrics of ``metrics.json`` reported for each run, as ``<key>_<joint>``."""
 
 OUTCOME_COLUMNS: tuple[str, ...] = (
-    "status", "fault_reason", "stopped_at_s", "duration_s",
+    "status", "fault_reason", "warnings", "stopped_at_s", "duration_s",
     *(f"{key}_{joint}" for key in METRIC_KEYS for joint in JOINT_NAMES),
 )
 """Columns of a result row after the labels."""
@@ -72,8 +72,9 @@ def result_row(labels: dict[str, Any], status: str, reason: str | None,
                metrics: dict[str, Any]) -> dict[str, Any]:
     """One flat row: labels, outcome and per-joint metrics."""
     row: dict[str, Any] = dict(labels)
-    row.update(status=status, fault_reason=reason, stopped_at_s=metrics.get("stopped_at_s"),
-               duration_s=metrics.get("duration_s"))
+    warnings = sum(1 for e in metrics.get("events", ()) if e.get("kind") == "warning")
+    row.update(status=status, fault_reason=reason, warnings=warnings,
+               stopped_at_s=metrics.get("stopped_at_s"), duration_s=metrics.get("duration_s"))
     for key in METRIC_KEYS:
         values = metrics.get(key) or [None] * len(JOINT_NAMES)
         for joint, value in zip(JOINT_NAMES, values, strict=True):

@@ -19,6 +19,7 @@ from collections.abc import Iterator, Sequence
 
 from rehab_app.errors import InvalidInputError, RehabError
 from rehab_app.files import printable
+from rehab_app.progress import TimeBar, progress_bar
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -201,7 +202,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             session, clinic = _for_patient(session, args)
         runner = SessionRunner(session, runs_dir=None if args.no_record else args.out,
                                keep_samples=False)
-    bar = None if args.quiet else _TimeBar(session.run_duration_s)
+    bar = None if args.quiet else TimeBar(session.run_duration_s)
     with _signals_stop(runner) as received:
         try:
             result = runner.run(progress=bar)
@@ -698,42 +699,6 @@ def main(argv: Sequence[str] | None = None) -> int:
               "(a bug: please report it with the command that caused it; "
               "REHAB_APP_DEBUG=1 shows the traceback)", file=sys.stderr)
         return EXIT_FAILED
-
-
-@contextlib.contextmanager
-def progress_bar(total: int, unit: str, quiet: bool = False):
-    """A bar of ``total`` items on stderr; yields ``update(done, total)`` (a sweep's
-    ``progress``)."""
-    if quiet:
-        yield None
-        return
-    bar = _tqdm(total=total, unit=unit.rstrip("s"))
-    try:
-        yield lambda done, _total: bar.update(done - bar.n)
-    finally:
-        bar.close()
-
-
-def _tqdm(**kwargs):
-    """A progress bar on stderr that appears only for runs longer than two seconds."""
-    from tqdm import tqdm
-
-    return tqdm(file=sys.stderr, delay=2.0, dynamic_ncols=True, **kwargs)
-
-
-class _TimeBar:
-    """Progress of a run in simulated seconds, as the runner's ``progress`` callback."""
-
-    def __init__(self, total_s: float) -> None:
-        self.bar = _tqdm(total=round(total_s, 3), unit="s", unit_scale=False,
-                         bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated "
-                         "[{elapsed}<{remaining}]")
-
-    def __call__(self, t_s: float, total_s: float) -> None:
-        self.bar.update(round(t_s, 3) - self.bar.n)
-
-    def close(self) -> None:
-        self.bar.close()
 
 
 if __name__ == "__main__":

@@ -366,7 +366,7 @@ def bench_controllers(
     executor: concurrent.futures.Executor | None = None,
 ) -> int:
     """``rehab-app bench controllers``: run the sweep, print and write the outputs."""
-    from rehab_app.cli import progress_bar
+    from rehab_app.progress import progress_bar
 
     sessions, skipped = load_protocol_sessions(sessions_dir)
     for line in skipped:

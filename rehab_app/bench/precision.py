@@ -342,7 +342,7 @@ def bench_precision(
 ) -> int:
     """``rehab-app bench precision``: run both parts, print and write the outputs
     (``population=0`` skips the population)."""
-    from rehab_app.cli import progress_bar
+    from rehab_app.progress import progress_bar
 
     workers = workers or usable_cores()
     runs = table_runs(controllers)

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-import pytest
+from typing import Annotated, Literal
 
-from rehab_app.controllers import CONFIGS, CONTROLLER_NAMES, default_config
+import pytest
+from pydantic import BaseModel
+
+from rehab_app.controllers import CONFIGS, CONTROLLER_NAMES, Gains, default_config, gain
+from rehab_app.controllers.base import JointGain, PositiveGain
+from rehab_app.controllers.itsm import Epsilon
 from rehab_app.dashboard.fields import (
     CONDITION_FIELDS,
     FIELDS,
@@ -12,9 +17,11 @@ from rehab_app.dashboard.fields import (
     PROTOCOL_FIELDS,
     SUBJECT_FIELDS,
     SUBJECT_PRESETS,
+    Field,
     Kind,
     describe,
     field_for_problem,
+    gain_fields,
 )
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import JointMotion, paper_reproduction
@@ -47,6 +54,50 @@ def test_gain_inputs_edit_every_gain_of_their_controller(controller):
     others = {f.path.removeprefix("controller.") for f in GAIN_FIELDS[controller]} - {
         f"gains.{name}" for name in edited}
     assert others == set(CONFIGS[controller].model_fields) - {"name", "gains"}
+
+
+class _TrialGains(Gains):
+    """A controller's gains as a new controller would declare them."""
+
+    epsilon: Epsilon = 0.2
+    k_new_nm: Annotated[JointGain, gain("K_new", unit="N·m", step=0.25,
+                                        description="A gain added to the model")] = 1.0
+    weights: Annotated[tuple[PositiveGain, ...], gain("w (several)")] = (1.0, 2.0)
+    law: Annotated[Literal["fast", "slow"], gain("Law")] = "fast"
+    undeclared: int = 3
+
+
+class _TrialConfig(BaseModel):
+    name: Literal["trial"] = "trial"
+    gains: _TrialGains = _TrialGains()
+    mismatch_extra: Annotated[float, gain("Extra", step=0.5, ge=0.0, le=1.0)] = 0.5
+
+
+def test_a_gain_added_to_a_model_is_an_input_with_what_the_model_declares():
+    fields = {f.key: f for f in gain_fields("trial", _TrialConfig)}
+    assert list(fields) == ["trial.epsilon", "trial.k_new_nm", "trial.weights", "trial.law",
+                            "trial.undeclared", "trial.mismatch_extra"]
+    assert fields["trial.k_new_nm"] == Field(
+        "trial.k_new_nm", "K_new (shoulder; elbow) (N·m)", "controller.gains.k_new_nm",
+        Kind.PER_JOINT, step=0.25, hint="A gain added to the model")
+    assert fields["trial.epsilon"] == Field(
+        "trial.epsilon", "ε boundary layer (rad/s)", "controller.gains.epsilon", Kind.NUMBER,
+        step=0.001, hint=FIELDS["itsm.epsilon"].hint)
+    assert fields["trial.weights"].kind is Kind.NUMBERS
+    assert (fields["trial.law"].kind, fields["trial.law"].choices) == (Kind.CHOICE,
+                                                                       ("fast", "slow"))
+    assert (fields["trial.undeclared"].label, fields["trial.undeclared"].kind) == (
+        "undeclared", Kind.INTEGER)  # no title: its name; still an input
+    assert fields["trial.mismatch_extra"].path == "controller.mismatch_extra"
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+def test_every_gain_input_says_what_its_model_field_declares(controller):
+    gains = CONFIGS[controller].model_fields["gains"].annotation
+    for name, info in gains.model_fields.items():
+        field = FIELDS[f"{controller}.{name}"]
+        assert info.title and field.label.startswith(info.title), name
+        assert field.hint == info.description
 
 
 @pytest.mark.parametrize("controller", CONTROLLER_NAMES)

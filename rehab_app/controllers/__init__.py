@@ -21,13 +21,13 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from rehab_app.controllers.aitsmc import AitsmcGains, PaperAitsmcGains
-from rehab_app.controllers.base import Gains
+from rehab_app.controllers.base import GainInfo, Gains, gain
 from rehab_app.controllers.baselines import ComputedTorqueGains, PdGravityGains, SmcGains
 from rehab_app.controllers.itsm import ItsmGains, SurfaceGains
 
-Mismatch = Annotated[
-    float, Field(ge=0.0, le=0.9, description="Relative mass error of the nominal model")
-]
+Mismatch = Annotated[float, gain(
+    "Nominal model mass error (0–0.9)", step=0.05, ge=0.0, le=0.9,
+    description="Relative mass error of the model this controller is given")]
 
 
 class _Config(BaseModel):
@@ -117,6 +117,7 @@ __all__ = [
     "ComputedTorqueConfig",
     "ComputedTorqueGains",
     "ControllerConfig",
+    "GainInfo",
     "Gains",
     "ItsmConfig",
     "ItsmGains",
@@ -127,5 +128,6 @@ __all__ = [
     "SmcGains",
     "SurfaceGains",
     "default_config",
+    "gain",
     "gains_type",
 ]

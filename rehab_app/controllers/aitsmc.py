@@ -45,50 +45,53 @@ Erratum E1: the paper prints ``p = 7, q = 9``; the defaults here are ``p = 9, q 
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import field_validator
 
-from rehab_app.controllers.base import JointGain, PositiveGain
-from rehab_app.controllers.itsm import SurfaceGains
+from rehab_app.controllers.base import JointGain, PositiveGain, gain
+from rehab_app.controllers.itsm import Alpha, Beta, Epsilon, SurfaceGains
 
 Adaptation = Literal["robust", "paper", "paper-literal"]
+
+ADAPTATION_HINT = ("robust: sampling-limited ε, no θ̂ adaptation inside it, dead zone and "
+                   "projection; paper: eq. (36)")
+
+
+def _rate(symbol: str, estimate: str) -> Any:
+    return gain(f"Γ_{symbol}", step=0.1, description=f"Adaptation rate of {estimate}, eq. (36)")
 
 
 class AitsmcGains(SurfaceGains):
     """Gains of the AITSMC: the paper's section 4 values (p, q, α, β, Γ) and the robust
     law's own (ε, κ, δ and the projection bounds), measured in the README's precision
-    table."""
+    table. With the robust law, ε is the smallest boundary layer (it widens with the
+    switching gain); ``gamma_theta`` is the diagonal of the 6×6 Γ_θ (erratum E2)."""
 
-    gamma_M: JointGain = 10.0
-    gamma_C: JointGain = 10.0
-    gamma_H: JointGain = 10.0
-    gamma_theta: PositiveGain | tuple[PositiveGain, ...] = Field(
-        10.0, description="Diagonal of the 6×6 Γ_θ (erratum E2), one value or six"
-    )
-    adaptation: Adaptation = "robust"
-    alpha: JointGain = 10.0
-    beta: JointGain = 25.0
-    epsilon: float = Field(
-        0.01, gt=0.0, le=100.0,
-        description="Boundary-layer width ε (robust law: the smallest layer; it widens "
-        "with the switching gain)",
-    )
-    sampling_margin: float = Field(
-        1.5, gt=0.0, le=2.0,
-        description="Robust law: κ, the sampled loop gain θ̂ᵀφ·dt/(ε·m_min) is kept at most κ "
-        "(the loop is unstable near 2)",
-    )
-    dead_zone: float = Field(
-        0.01, gt=0.0, le=100.0,
-        description="Robust law: width δ of the adaptation dead zone on ‖s‖, rad/s",
-    )
-    theta_max: PositiveGain = Field(
-        50.0, description="Robust law: upper bound of each θ̂ entry (projection)"
-    )
-    estimate_max: PositiveGain = Field(
-        100.0, description="Robust law: bound of ‖M̂‖, ‖Ĉ‖, ‖Ĥ‖ (projection)"
-    )
+    gamma_M: Annotated[JointGain, _rate("M", "M̂")] = 10.0
+    gamma_C: Annotated[JointGain, _rate("C", "Ĉ")] = 10.0
+    gamma_H: Annotated[JointGain, _rate("H", "Ĥ")] = 10.0
+    gamma_theta: Annotated[PositiveGain | tuple[PositiveGain, ...], gain(
+        "Γ_θ (one value or six)",
+        description="Diagonal of the 6×6 Γ_θ: one value for all, or six separated by ';'",
+    )] = 10.0
+    adaptation: Annotated[Adaptation, gain("Adaptation law", description=ADAPTATION_HINT)] = (
+        "robust")
+    alpha: Alpha = 10.0
+    beta: Beta = 25.0
+    epsilon: Epsilon = 0.01
+    sampling_margin: Annotated[float, gain(
+        "κ sampled loop gain (≤ 2)", step=0.1, gt=0.0, le=2.0,
+        description="Robust law: the layer keeps θ̂ᵀφ·dt/(ε·m_min) at most κ; higher is more "
+        "precise, 2 is the sampled loop's limit")] = 1.5
+    dead_zone: Annotated[float, gain(
+        "Dead zone δ", unit="rad/s", step=0.001, gt=0.0, le=100.0,
+        description="Robust law: M̂, Ĉ, Ĥ do not adapt while ‖s‖ < δ")] = 0.01
+    theta_max: Annotated[PositiveGain, gain(
+        "θ̂ bound", step=1.0, description="Robust law: upper bound of each θ̂ entry")] = 50.0
+    estimate_max: Annotated[PositiveGain, gain(
+        "‖M̂‖, ‖Ĉ‖, ‖Ĥ‖ bound", step=1.0,
+        description="Robust law: bound of the estimates' norms")] = 100.0
 
     @field_validator("gamma_theta")
     @classmethod
@@ -101,7 +104,8 @@ class AitsmcGains(SurfaceGains):
 class PaperAitsmcGains(AitsmcGains):
     """The AITSMC with the paper's own adaptation law, whatever else is configured."""
 
-    adaptation: Literal["paper", "paper-literal"] = "paper"
-    alpha: JointGain = 3.0
-    beta: JointGain = 1.0
-    epsilon: float = Field(0.1, gt=0.0, le=100.0, description="Boundary-layer width ε")
+    adaptation: Annotated[Literal["paper", "paper-literal"],
+                          gain("Adaptation law", description=ADAPTATION_HINT)] = "paper"
+    alpha: Alpha = 3.0
+    beta: Beta = 1.0
+    epsilon: Epsilon = 0.1

@@ -1,19 +1,65 @@
-"""What every controller's configuration shares: immutable, validated gains.
+"""What every controller's configuration shares: immutable, validated gains, each
+declared once with what a user interface shows of it.
 
 The laws themselves are compiled kernels (:mod:`rehab_app.engine.kernels.controllers`);
 these pydantic models are their public configuration (session files, the dashboard).
+A gain's field carries its bounds (``ge``/``gt``/``le``/``lt``), its ``title`` (the
+paper's symbol, as an input's label), its ``description`` (an input's tooltip) and, in
+``json_schema_extra``, its ``unit`` and the ``step`` of a number input: :func:`gain`
+builds such a field and :class:`GainInfo` reads it back, so that the dashboard's inputs
+are made from the models and a new gain needs no other declaration.
 """
 
 from __future__ import annotations
 
-from typing import Annotated
+import dataclasses
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
+from pydantic.fields import FieldInfo
 
 PositiveGain = Annotated[float, Field(gt=0.0, le=1e6)]
 NonNegativeGain = Annotated[float, Field(ge=0.0, le=1e6)]
 JointGain = PositiveGain | tuple[PositiveGain, PositiveGain]
 """One gain for both joints, or ``[shoulder, elbow]``."""
+
+
+def gain(title: str, *, unit: str | None = None, step: float | None = None,
+         description: str | None = None, **bounds: float) -> Any:
+    """A gain's field without its default (``Annotated[float, gain(...)] = 0.1``, so that
+    a subclass can change the default and keep the rest).
+
+    Args:
+        title: The gain's name as a user sees it (``"ε boundary layer"``), without the
+            unit and without "(shoulder; elbow)", which an interface adds.
+        unit: Its unit (``"rad/s"``), ``None`` for a pure number.
+        step: The increment of a number input (it also fixes the decimals one types).
+        description: One sentence on what it does (a tooltip).
+        bounds: ``ge``, ``gt``, ``le``, ``lt``, checked by pydantic.
+    """
+    extra = {key: value for key, value in (("unit", unit), ("step", step))
+             if value is not None}
+    return Field(title=title, description=description, json_schema_extra=extra or None,
+                 **bounds)
+
+
+@dataclasses.dataclass(frozen=True)
+class GainInfo:
+    """What :func:`gain` declared of a field (a field declared otherwise: its name as the
+    title, no unit, no step)."""
+
+    title: str
+    unit: str | None = None
+    step: float | None = None
+    description: str | None = None
+
+    @classmethod
+    def of(cls, name: str, info: FieldInfo) -> GainInfo:
+        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+        step = extra.get("step")
+        unit = extra.get("unit")
+        return cls(info.title or name, str(unit) if unit is not None else None,
+                   float(step) if isinstance(step, int | float) else None, info.description)
 
 
 class Gains(BaseModel):

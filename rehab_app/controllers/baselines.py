@@ -11,24 +11,30 @@ their gains (the laws are in :mod:`rehab_app.engine.kernels.controllers`).
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Annotated
 
-from rehab_app.controllers.base import Gains, JointGain
+from rehab_app.controllers.base import Gains, JointGain, gain
 
 
 class PdGravityGains(Gains):
-    kp_nm_per_rad: JointGain = (150.0, 80.0)
-    kd_nms_per_rad: JointGain = (15.0, 8.0)
+    kp_nm_per_rad: Annotated[JointGain, gain("K_p", unit="N·m/rad", step=1.0)] = (150.0, 80.0)
+    kd_nms_per_rad: Annotated[JointGain, gain("K_d", unit="N·m·s/rad", step=0.1)] = (15.0, 8.0)
 
 
 class ComputedTorqueGains(Gains):
-    natural_frequency_rad_s: JointGain = Field(
-        10.0, description="ω_n of the linearised error dynamics: K_p = ω_n², K_d = 2ζω_n"
-    )
-    damping_ratio: float = Field(1.0, gt=0.0, le=10.0)
+    """``natural_frequency_rad_s`` is ω_n of the linearised error dynamics."""
+
+    natural_frequency_rad_s: Annotated[JointGain, gain(
+        "ω_n", unit="rad/s", step=0.5, description="K_p = ω_n², K_d = 2ζω_n")] = 10.0
+    damping_ratio: Annotated[float, gain("ζ damping ratio", step=0.05, gt=0.0, le=10.0)] = 1.0
 
 
 class SmcGains(Gains):
-    lambda_per_s: JointGain = Field(5.0, description="Slope λ of the surface σ = ė + λe")
-    switching_nm: JointGain = Field((5.0, 3.0), description="Switching gain K")
-    boundary_layer_rad_s: float = Field(0.05, gt=0.0, le=100.0, description="φ of sat(σ/φ)")
+    """``boundary_layer_rad_s`` is φ of ``sat(σ/φ)``."""
+
+    lambda_per_s: Annotated[JointGain, gain(
+        "λ", unit="1/s", step=0.5, description="Slope of the surface σ = ė + λe")] = 5.0
+    switching_nm: Annotated[JointGain, gain(
+        "K", unit="N·m", step=0.5, description="Switching gain")] = (5.0, 3.0)
+    boundary_layer_rad_s: Annotated[float, gain(
+        "φ boundary layer", unit="rad/s", step=0.01, gt=0.0, le=100.0)] = 0.05

@@ -9,19 +9,35 @@ paper's constant ``M̄, C̄, H̄``. The maths is in :mod:`rehab_app.engine.kerne
 
 from __future__ import annotations
 
-from pydantic import Field, field_validator, model_validator
+from typing import Annotated
 
-from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain
+from pydantic import field_validator, model_validator
+
+from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain, gain
+
+Alpha = Annotated[JointGain, gain("α", step=0.1,
+                                  description="Weight of ∫sig(ė)^(q/p) in s, eq. (10)")]
+Beta = Annotated[JointGain, gain("β", step=0.1,
+                                 description="Weight of ∫sig(e)^(q/(2p−q)) in s, eq. (10)")]
+Epsilon = Annotated[float, gain(
+    "ε boundary layer", unit="rad/s", step=0.001, gt=0.0, le=100.0,
+    description="Width of the boundary layer of the switching term s/(‖s‖ + ε)")]
+"""Gains the AITSMC shares with the surface, with defaults of its own."""
 
 
 class SurfaceGains(Gains):
-    """Parameters of the sliding surface (eq. 10) and of the boundary layer."""
+    """Parameters of the sliding surface (eq. 10) and of the boundary layer.
 
-    p: int = Field(9, ge=1, le=999, description="Odd integer, p > q (erratum E1: p = 9)")
-    q: int = Field(7, ge=1, le=999, description="Odd integer, 0 < q < p (erratum E1: q = 7)")
-    alpha: JointGain = 3.0
-    beta: JointGain = 1.0
-    epsilon: float = Field(0.1, gt=0.0, le=100.0, description="Boundary-layer width ε")
+    ``p`` and ``q`` are odd integers with ``0 < q < p`` (erratum E1: ``p = 9, q = 7``).
+    """
+
+    p: Annotated[int, gain(
+        "p (odd, > q)", step=2, ge=1, le=999,
+        description="Exponents q/p and q/(2p−q) of the sliding surface, eq. (10)")] = 9
+    q: Annotated[int, gain("q (odd, < p)", step=2, ge=1, le=999)] = 7
+    alpha: Alpha = 3.0
+    beta: Beta = 1.0
+    epsilon: Epsilon = 0.1
 
     @field_validator("p", "q")
     @classmethod
@@ -47,9 +63,10 @@ class SurfaceGains(Gains):
 class ItsmGains(SurfaceGains):
     """Theorem 1 with a known bound ``θ`` (eq. 17) and a nominal model."""
 
-    theta: tuple[NonNegativeGain, ...] = Field(
-        (3.0, 1.0, 0.5, 1.0, 0.5, 0.5), description="The six entries of θ, eq. (19)"
-    )
+    theta: Annotated[tuple[NonNegativeGain, ...], gain(
+        "θ (six values)",
+        description="The known bound θ of eq. (19): six values separated by ';'",
+    )] = (3.0, 1.0, 0.5, 1.0, 0.5, 0.5)
 
     @field_validator("theta")
     @classmethod

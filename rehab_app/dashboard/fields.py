@@ -6,6 +6,9 @@ in the session's JSON data (``protocol.elbow.period_s``), and its ``kind``. Erro
 validating the session name the same paths, which is how each error is shown next to its
 input.
 
+The gains' inputs are made from the controllers' models (:func:`gain_fields`): a gain
+declared there, with its title, unit and description, is an input here.
+
 Angles are in degrees here, as in session files: this is the human edge. Number inputs
 are text boxes (:mod:`rehab_app.dashboard.form` reads them): a decimal comma is a decimal
 point, and several values are separated by ``;``.
@@ -15,8 +18,14 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import types
+import typing
+from typing import Any
 
-from rehab_app.controllers import CONTROLLER_NAMES
+from pydantic import BaseModel
+from pydantic.fields import FieldInfo
+
+from rehab_app.controllers import CONFIGS, CONTROLLER_NAMES, GainInfo
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.human import CONDITION_KINDS
 from rehab_app.subject import HEIGHT_RANGE_M, MASS_RANGE_KG, Subject
@@ -128,89 +137,56 @@ CONTROLLER_FIELD = Field("controller.name", "Controller", "controller.name", Kin
                          choices=CONTROLLER_NAMES)
 
 
-def _gain(controller: str, name: str, label: str, kind: Kind, step: float | None = None,
-          hint: str | None = None, choices: tuple[str, ...] = (),
-          under: str = "gains") -> Field:
+def _input_kind(annotation: Any) -> tuple[Kind, tuple[str, ...]]:
+    """How a model field's type is edited: a dropdown for a ``Literal``, one number, one
+    per joint for ``x | tuple[x, x]``, a list for a ``tuple[x, ...]``."""
+    if typing.get_origin(annotation) is typing.Literal:
+        return Kind.CHOICE, tuple(str(a) for a in typing.get_args(annotation))
+    if annotation is int:
+        return Kind.INTEGER, ()
+    if annotation is float:
+        return Kind.NUMBER, ()
+    union = typing.get_origin(annotation) in (typing.Union, types.UnionType)
+    for member in typing.get_args(annotation) if union else (annotation,):
+        if typing.get_origin(member) is tuple:
+            entries = typing.get_args(member)
+            if len(entries) == len(JOINT_NAMES) and Ellipsis not in entries:
+                return Kind.PER_JOINT, ()
+            return Kind.NUMBERS, ()
+    raise TypeError(f"no input for a gain of type {annotation}")
+
+
+def gain_field(controller: str, name: str, info: FieldInfo, under: str = "gains") -> Field:
+    """The input of one field of a controller's model (``under`` its ``gains``, or of
+    the configuration itself with ``under=""``), from what the model declares of it
+    (:func:`rehab_app.controllers.gain`): the title as the label, with
+    "(shoulder; elbow)" for a per-joint gain and the unit in parentheses; the
+    description as the tooltip."""
+    meta = GainInfo.of(name, info)
+    kind, choices = _input_kind(info.annotation)
+    label = meta.title
+    if kind is Kind.PER_JOINT:
+        label += f" ({'; '.join(JOINT_NAMES)})"
+    if meta.unit:
+        label += f" ({meta.unit})"
     path = f"controller.{under}.{name}" if under else f"controller.{name}"
-    return Field(f"{controller}.{name}", label, path, kind, choices, step, hint)
+    return Field(f"{controller}.{name}", label, path, kind, choices, meta.step,
+                 meta.description)
 
 
-def _surface_gains(c: str) -> tuple[Field, ...]:
+def gain_fields(controller: str, config: type[BaseModel]) -> tuple[Field, ...]:
+    """The inputs of a controller: every field of its gains model, then the
+    configuration's own (the nominal model's mass error)."""
+    gains = config.model_fields["gains"].annotation
     return (
-        _gain(c, "p", "p (odd, > q)", Kind.INTEGER, 2,
-              "Exponents q/p and q/(2p−q) of the sliding surface, eq. (10)"),
-        _gain(c, "q", "q (odd, < p)", Kind.INTEGER, 2),
-        _gain(c, "alpha", "α (shoulder; elbow)", Kind.PER_JOINT, 0.1,
-              "Weight of ∫sig(ė)^(q/p) in s, eq. (10)"),
-        _gain(c, "beta", "β (shoulder; elbow)", Kind.PER_JOINT, 0.1,
-              "Weight of ∫sig(e)^(q/(2p−q)) in s, eq. (10)"),
-        _gain(c, "epsilon", "ε boundary layer (rad/s)", Kind.NUMBER, 0.001,
-              "Width of the boundary layer of the switching term s/(‖s‖ + ε)"),
+        *(gain_field(controller, name, info) for name, info in gains.model_fields.items()),
+        *(gain_field(controller, name, info, under="")
+          for name, info in config.model_fields.items() if name not in ("name", "gains")),
     )
-
-
-def _aitsmc_gains(c: str) -> tuple[Field, ...]:
-    return (
-        *_surface_gains(c),
-        _gain(c, "gamma_M", "Γ_M (shoulder; elbow)", Kind.PER_JOINT, 0.1,
-              "Adaptation rate of M̂, eq. (36)"),
-        _gain(c, "gamma_C", "Γ_C (shoulder; elbow)", Kind.PER_JOINT, 0.1,
-              "Adaptation rate of Ĉ, eq. (36)"),
-        _gain(c, "gamma_H", "Γ_H (shoulder; elbow)", Kind.PER_JOINT, 0.1,
-              "Adaptation rate of Ĥ, eq. (36)"),
-        _gain(c, "gamma_theta", "Γ_θ (one value or six)", Kind.NUMBERS,
-              hint="Diagonal of the 6×6 Γ_θ: one value for all, or six separated by ';'"),
-        _gain(c, "adaptation", "Adaptation law", Kind.CHOICE,
-              choices=("robust", "paper", "paper-literal"),
-              hint="robust: sampling-limited ε, no θ̂ adaptation inside it, dead zone and "
-              "projection; paper: eq. (36)"),
-        _gain(c, "sampling_margin", "κ sampled loop gain (≤ 2)", Kind.NUMBER, 0.1,
-              "Robust law: the layer keeps θ̂ᵀφ·dt/(ε·m_min) at most κ; higher is more "
-              "precise, 2 is the sampled loop's limit"),
-        _gain(c, "dead_zone", "Dead zone δ (rad/s)", Kind.NUMBER, 0.001,
-              "Robust law: M̂, Ĉ, Ĥ do not adapt while ‖s‖ < δ"),
-        _gain(c, "theta_max", "θ̂ bound", Kind.NUMBER, 1.0,
-              "Robust law: upper bound of each θ̂ entry"),
-        _gain(c, "estimate_max", "‖M̂‖, ‖Ĉ‖, ‖Ĥ‖ bound", Kind.NUMBER, 1.0,
-              "Robust law: bound of the estimates' norms"),
-    )
-
-
-def _mismatch(c: str) -> Field:
-    return _gain(c, "nominal_mismatch", "Nominal model mass error (0–0.9)", Kind.NUMBER, 0.05,
-                 "Relative mass error of the model this controller is given", under="")
 
 
 GAIN_FIELDS: dict[str, tuple[Field, ...]] = {
-    "aitsmc": _aitsmc_gains("aitsmc"),
-    "aitsmc-paper": _aitsmc_gains("aitsmc-paper"),
-    "itsm": (
-        *_surface_gains("itsm"),
-        _gain("itsm", "theta", "θ (six values)", Kind.NUMBERS,
-              hint="The known bound θ of eq. (19): six values separated by ';'"),
-        _mismatch("itsm"),
-    ),
-    "pd-gravity": (
-        _gain("pd-gravity", "kp_nm_per_rad", "K_p (shoulder; elbow) (N·m/rad)",
-              Kind.PER_JOINT, 1.0),
-        _gain("pd-gravity", "kd_nms_per_rad", "K_d (shoulder; elbow) (N·m·s/rad)",
-              Kind.PER_JOINT, 0.1),
-        _mismatch("pd-gravity"),
-    ),
-    "computed-torque": (
-        _gain("computed-torque", "natural_frequency_rad_s", "ω_n (shoulder; elbow) (rad/s)",
-              Kind.PER_JOINT, 0.5, "K_p = ω_n², K_d = 2ζω_n"),
-        _gain("computed-torque", "damping_ratio", "ζ damping ratio", Kind.NUMBER, 0.05),
-        _mismatch("computed-torque"),
-    ),
-    "smc": (
-        _gain("smc", "lambda_per_s", "λ (shoulder; elbow) (1/s)", Kind.PER_JOINT, 0.5,
-              "Slope of the surface σ = ė + λe"),
-        _gain("smc", "switching_nm", "K (shoulder; elbow) (N·m)", Kind.PER_JOINT, 0.5,
-              "Switching gain"),
-        _gain("smc", "boundary_layer_rad_s", "φ boundary layer (rad/s)", Kind.NUMBER, 0.01),
-        _mismatch("smc"),
-    ),
+    name: gain_fields(name, config) for name, config in CONFIGS.items()
 }
 """Gains of each controller, with the paper's names (the defaults are the paper's)."""
 

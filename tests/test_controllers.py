@@ -277,15 +277,20 @@ def test_estimates_are_effective_values_not_the_arms_parameters(arm, paper_sessi
                            keep_samples=False)
     runner.run()
     M_hat = runner.arm_state()["controller"]["M_hat"].copy()
-    assert np.linalg.norm(M_hat) > 0.1  # it adapted (measured 0.30 after 10 s)
+    assert np.linalg.norm(M_hat) > 0.1  # it adapted (measured 0.55 after 10 s)
     # Not an inertia matrix: not symmetric, or not positive definite (measured: both).
     asymmetric = np.abs(M_hat - M_hat.T).max() > 0.05
     indefinite = np.linalg.eigvalsh(0.5 * (M_hat + M_hat.T)).min() <= 0.0
     assert asymmetric or indefinite, M_hat
-    # And far from M(q) at every posture of the arm's range (measured: ≥ 0.76 kg·m²).
+    # And adapting moved it away from every M(q) of the arm's range, not towards one:
+    # farther from the nearest than a zero estimate is (measured 0.99 against 0.62 kg·m²;
+    # the armature alone keeps ‖M(q)‖ above 0.5, so a mere distance bound would hold for
+    # M̂ = 0).
     postures = [np.array([a, b]) for a in np.linspace(-0.5, 2.6, 30)
                 for b in np.linspace(0.0, 2.5, 30)]
-    assert min(np.linalg.norm(M_hat - arm.mass_matrix(q)) for q in postures) > 0.5
+    nearest = min(np.linalg.norm(M_hat - arm.mass_matrix(q)) for q in postures)
+    zero_estimate = min(np.linalg.norm(arm.mass_matrix(q)) for q in postures)
+    assert nearest > zero_estimate + 0.2, (nearest, zero_estimate)
 
 
 def test_itsm_uses_the_nominal_model_and_a_fixed_theta(arm):

@@ -14,14 +14,17 @@ import pytest
 
 from rehab_app.bench.controllers import CSV_COLUMNS, fault_kind, make_runs
 from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min
-from rehab_app.bench.speed import make_targets, speed_session
+from rehab_app.bench.speed import make_targets, measure_headless, speed_session
 from rehab_app.cli import main
 from rehab_app.controllers import CONTROLLER_NAMES
+from rehab_app.device import limits_of
+from rehab_app.engine.kernels import safety as ks
 from rehab_app.engine.runner import Runner, run_session
 from rehab_app.engine.sweep import OUTCOME_COLUMNS, run_batch, run_sweep
 from rehab_app.population import members, subject_seed
 from rehab_app.protocols import list_sessions
-from tests.conftest import SESSIONS
+from rehab_app.safety import fault_message
+from tests.conftest import SESSIONS, short_session
 
 
 def test_the_peer_loop_computes_what_the_engine_computes():
@@ -88,13 +91,30 @@ def test_an_engine_error_in_a_batch_is_recorded_not_raised(monkeypatch):
     assert rows[0]["fault_reason"] == "FloatingPointError: overflow in the plant"
 
 
-def test_fault_kinds_drop_the_numbers():
-    assert fault_kind("tracking error 12.3° on elbow for 0.25 s") == "tracking error"
-    assert fault_kind("torque saturated on shoulder (|u| ≥ 40.0 N·m) for 0.50 s") == \
-        "torque saturated on shoulder"
-    assert fault_kind("torque chattering on elbow: the command alternated by more than "
-                      "1.5 N·m on 51% of the last 0.05 s") == "torque chattering on elbow"
-    assert fault_kind(None) == "unknown"
+def supervisor_reason(code: int, joint: int, value: float, limit: float, count: int) -> str:
+    """The fault reason the supervisor writes (as a run's ``fault_reason``)."""
+    fault = np.zeros((), dtype=ks.FAULT)
+    fault["code"], fault["joint"] = code, joint
+    fault["value"], fault["limit"], fault["count"] = value, limit, count
+    return fault_message(fault, limits_of(short_session()), 0.001)
+
+
+@pytest.mark.parametrize(("code", "joint", "value", "limit", "count", "kind"), [
+    (ks.TRACKING_ERROR, 1, 0.215, 0.17, 250, "tracking error"),
+    (ks.SATURATION, 0, 40.2, 40.0, 500, "torque saturated on shoulder"),
+    (ks.CHATTERING, 1, 0.51, 1.5, 0, "torque chattering on elbow"),
+    (ks.SPEED, 0, 3.5, 3.0, 0, "shoulder speed"),
+    (ks.RANGE_OF_MOTION, 1, 2.4, 2.2, 0, "range of motion"),
+    (ks.ESTIMATE_BOUND, -1, 1.2e4, 1e4, 0, "adaptive estimates norm"),
+])
+def test_fault_kinds_drop_the_numbers(code, joint, value, limit, count, kind):
+    reason = supervisor_reason(code, joint, value, limit, count)
+    assert any(c.isdigit() for c in reason), reason  # the reason has numbers to drop
+    assert fault_kind(reason) == kind, reason
+
+
+def test_a_missing_fault_reason_is_of_unknown_kind():
+    assert fault_kind(None) == fault_kind("") == "unknown"
 
 
 def test_bench_controllers_command_writes_table_csv_json_and_figures(tmp_path, capsys):
@@ -183,6 +203,24 @@ def test_bench_speed_command_reports_every_figure_against_its_target(tmp_path, c
     assert live[1]["messages_per_client"][0] > 0, "the client kept reading the stream"
     for t in data["targets"]:
         assert t["result"] in ("PASS", "MISS", "n/a") and f"| {t['result']} |" in printed
+
+
+def test_the_speed_benchmark_times_a_short_headless_session_in_each_loop(tmp_path):
+    """The headless part of ``bench speed`` (the slow test above runs it all) on 0.2 s:
+    each loop timed over the session's steps, the engine's time split into its parts."""
+    pytest.importorskip("mujoco")
+    headless = measure_headless(speed_session(0.2), repeats=1, tmp=tmp_path)
+    for kind in ("engine", "peer", "engine, unrecorded"):
+        figures = headless[kind]
+        assert figures["steps"] == 200 and len(figures["us_per_step_all"]) == 1
+        assert 0.0 < figures["us_per_step_min"] <= figures["us_per_step_median"]
+        assert all(0.0 < e < 1.0 for e in figures["rmse_deg"]), (kind, figures["rmse_deg"])
+    assert headless["ratio_peer_over_engine"] == pytest.approx(
+        headless["peer"]["us_per_step_median"] / headless["engine"]["us_per_step_median"])
+    parts = headless["breakdown_us_per_step"]
+    assert parts["total"] == headless["engine"]["us_per_step_median"]
+    assert 0.0 < parts["pinocchio.aba (4 calls)"] < parts["total"]
+    assert (tmp_path / "timed-0").is_dir(), "the recorded engine run wrote its run folder"
 
 
 def test_bench_speed_rejects_bad_client_counts(tmp_path, capsys):

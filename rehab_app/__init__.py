@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from importlib import import_module
 
-__version__ = "0.3.0"
+from rehab_app.version import VERSION
+
+__version__ = VERSION
 
 _EXPORTS = {
     "Arm": "rehab_app.arm",

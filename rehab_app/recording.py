@@ -22,7 +22,6 @@ import math
 import os
 import pathlib
 import platform
-from importlib import metadata
 from typing import Any
 
 import numpy as np
@@ -39,6 +38,7 @@ from rehab_app.files import (
     sanitize_name,
     write_json,
 )
+from rehab_app.version import VERSION
 
 FLUSH_EVERY_S = 0.25
 """Samples reach the operating system at least this often (simulated time)."""
@@ -85,12 +85,8 @@ def software_versions() -> dict[str, str]:
     import pinocchio
     import pydantic
 
-    try:
-        version = metadata.version("rehab_app")
-    except metadata.PackageNotFoundError:  # running from a source tree that is not installed
-        version = "unknown"
     return {
-        "rehab_app": version,
+        "rehab_app": VERSION,
         "python": platform.python_version(),
         "numpy": numpy.__version__,
         "numba": numba.__version__,

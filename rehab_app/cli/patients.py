@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import math
 import pathlib
 import re
 from collections.abc import Sequence
@@ -27,97 +26,6 @@ OPTION_OF_FIELD = {
     "rom_elbow": "--rom elbow", "rom_margin_deg": "--margin",
 }
 """The option that sets each field of a patient's record (messages name the option)."""
-
-ROM_RE = re.compile(r"^\s*([A-Za-z_]+)\s*=\s*([^:]+?)\s*:\s*(.+?)\s*$")
-
-
-# -- argument types ---------------------------------------------------------------------------
-
-
-def _bounded(low: float, high: float, unit: str, digits: int = 2):
-    """An argparse type: a finite number in ``[low, high]`` (``unit`` is shown)."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number ({unit})") from None
-        if not math.isfinite(value) or not low <= value <= high:
-            raise argparse.ArgumentTypeError(
-                f"{text} must be in [{low:.{digits}f}, {high:.{digits}f}] {unit}")
-        return value
-
-    return parse
-
-
-def _code(text: str) -> str:
-    from rehab_app.patients import CODE_RE, CODE_RULE
-
-    if not CODE_RE.fullmatch(text):
-        raise argparse.ArgumentTypeError(f"{text!r} {CODE_RULE}")
-    return text
-
-
-def _date(text: str) -> str:
-    try:
-        day = _dt.date.fromisoformat(text.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a date YYYY-MM-DD") from None
-    if day > _dt.date.today():
-        raise argparse.ArgumentTypeError(
-            f"{text} must not be in the future (today is {_dt.date.today().isoformat()})")
-    return day.isoformat()
-
-
-def _birth_year(text: str) -> int:
-    this_year = _dt.date.today().year
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a year") from None
-    if not 1900 <= value <= this_year:
-        raise argparse.ArgumentTypeError(f"{text} must be in [1900, {this_year}]")
-    return value
-
-
-def _rom(text: str) -> tuple[str, float, float]:
-    """An argparse type: ``JOINT=FROM:TO`` in degrees, within the joint's mechanical limits."""
-    from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-
-    match = ROM_RE.fullmatch(text)
-    if match is None:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} must be JOINT=FROM:TO in degrees, e.g. shoulder=0:120 or elbow=5:130")
-    joint, low, high = match.group(1).lower(), match.group(2), match.group(3)
-    if joint not in JOINT_NAMES:
-        raise argparse.ArgumentTypeError(
-            f"unknown joint {match.group(1)!r} in {text!r}; choose from: "
-            + ", ".join(JOINT_NAMES))
-    try:
-        lo, hi = float(low), float(high)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: FROM and TO must be numbers of degrees, e.g. {joint}=0:120") from None
-    limits = DEFAULT_EXOSKELETON.joints[JOINT_NAMES.index(joint)]
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo < limits.lower_deg \
-            or hi > limits.upper_deg:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: the {joint} range must be within the {joint} joint limits "
-            f"[{limits.lower_deg:g}, {limits.upper_deg:g}]°")
-    if hi - lo < 1.0:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: FROM ({lo:g}°) must be at least 1° below TO ({hi:g}°)")
-    return joint, lo, hi
-
-
-def _text(what: str, limit: int):
-    def parse(text: str) -> str:
-        if len(text) > limit:
-            raise argparse.ArgumentTypeError(
-                f"must be at most {limit} characters ({what}; got {len(text)})")
-        return text
-
-    return parse
 
 
 # -- the record from the options --------------------------------------------------------------
@@ -184,7 +92,7 @@ def find_patient(clinic, code: str, field: str = "patient"):
 # -- commands ---------------------------------------------------------------------------------
 
 
-def _cmd_patient_add(args: argparse.Namespace) -> int:
+def cmd_patient_add(args: argparse.Namespace) -> int:
     clinic = _clinic(args)
     data = _changes(args)
     if args.code is not None:
@@ -197,7 +105,7 @@ def _cmd_patient_add(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_patient_edit(args: argparse.Namespace) -> int:
+def cmd_patient_edit(args: argparse.Namespace) -> int:
     clinic = _clinic(args)
     find_patient(clinic, args.code, "CODE")
     changes = _changes(args)
@@ -213,7 +121,7 @@ def _cmd_patient_edit(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_patient_list(args: argparse.Namespace) -> int:
+def cmd_patient_list(args: argparse.Namespace) -> int:
     from rehab_app.files import printable
 
     clinic = _clinic(args)
@@ -233,7 +141,7 @@ def _cmd_patient_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_patient_show(args: argparse.Namespace) -> int:
+def cmd_patient_show(args: argparse.Namespace) -> int:
     from rehab_app.exoskeleton import JOINT_NAMES
     from rehab_app.files import printable
 
@@ -287,7 +195,7 @@ def _cmd_patient_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_patient_report(args: argparse.Namespace) -> int:
+def cmd_patient_report(args: argparse.Namespace) -> int:
     from rehab_app.progress_report import write_progress_report
 
     clinic = _clinic(args)
@@ -296,7 +204,7 @@ def _cmd_patient_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_clinic_reindex(args: argparse.Namespace) -> int:
+def cmd_clinic_reindex(args: argparse.Namespace) -> int:
     clinic = _clinic(args)
     runs_dirs = args.runs or [pathlib.Path("runs")]
     patients, runs = clinic.reindex(runs_dirs)
@@ -343,7 +251,7 @@ def demo_patient_data(number: int, day: str) -> dict[str, Any]:
     return data
 
 
-def _cmd_clinic_demo(args: argparse.Namespace) -> int:
+def cmd_clinic_demo(args: argparse.Namespace) -> int:
     clinic = _clinic(args)
     taken = [int(m.group(1)) for p in clinic.patients()
              if (m := re.fullmatch(r"Demo patient (\d+)", p.display_name))]
@@ -384,135 +292,3 @@ def _print_table(headers: Sequence[str], rows: Sequence[Sequence[str] | str]) ->
         else:
             print("  " + "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True))
                   .rstrip())
-
-
-# -- parser -----------------------------------------------------------------------------------
-
-
-def data_option(parser: argparse.ArgumentParser) -> None:
-    """``--data DIR``: the clinic's data folder."""
-    from rehab_app.cli import _folder
-    from rehab_app.clinic import DEFAULT_DATA_DIR
-
-    parser.add_argument("--data", type=_folder, default=DEFAULT_DATA_DIR, metavar="DIR",
-                        help="the clinic's data folder: database and patient records "
-                        f"(default: {DEFAULT_DATA_DIR}/, created on first use)")
-
-
-def _record_options(parser: argparse.ArgumentParser, adding: bool) -> None:
-    from rehab_app.cli import _choice
-    from rehab_app.patients import SEXES, SIDES
-    from rehab_app.subject import (
-        FOREARM_RANGE_M,
-        HEIGHT_RANGE_M,
-        MASS_RANGE_KG,
-        UPPER_ARM_RANGE_M,
-    )
-
-    parser.add_argument("--height", type=_bounded(*HEIGHT_RANGE_M, "m"), required=adding,
-                        help=f"height, m ({HEIGHT_RANGE_M[0]:.2f}–{HEIGHT_RANGE_M[1]:.2f})")
-    parser.add_argument("--mass", type=_bounded(*MASS_RANGE_KG, "kg", 0), required=adding,
-                        help=f"body mass, kg ({MASS_RANGE_KG[0]:g}–{MASS_RANGE_KG[1]:g})")
-    parser.add_argument("--sex", type=_choice(SEXES, "sex"), required=adding,
-                        help=", ".join(SEXES))
-    parser.add_argument("--side", type=_choice(SIDES, "side"),
-                        help="affected side: " + ", ".join(SIDES)
-                        + (" (default right)" if adding else ""))
-    parser.add_argument("--rom", type=_rom, action="append", metavar="JOINT=FROM:TO",
-                        help="measured passive range of motion in degrees, e.g. "
-                        "shoulder=0:120 (once per joint; "
-                        + ("" if adding else "a new measurement; ")
-                        + "within the joint limits: shoulder -30:150, elbow -5:145)")
-    parser.add_argument("--rom-date", type=_date, metavar="YYYY-MM-DD",
-                        help="when --rom was measured (default today)")
-    parser.add_argument("--margin", type=_bounded(0.0, 30.0, "°", 0),
-                        help="protocols stay this far inside the measured range, ° (0–30"
-                        + ("; default 5)" if adding else ")"))
-    parser.add_argument("--name", type=_text("--name", 120),
-                        help="display name (optional; the code is what identifies)")
-    parser.add_argument("--birth-year", type=_birth_year, metavar="YEAR")
-    parser.add_argument("--diagnosis", type=_text("--diagnosis", 200))
-    parser.add_argument("--notes", type=_text("--notes", 5000))
-    parser.add_argument("--upper-arm", type=_bounded(*UPPER_ARM_RANGE_M, "m"), metavar="M",
-                        help="measured upper-arm length, m (overrides the anthropometric "
-                        f"table; {UPPER_ARM_RANGE_M[0]:.2f}–{UPPER_ARM_RANGE_M[1]:.2f})")
-    parser.add_argument("--forearm", type=_bounded(*FOREARM_RANGE_M, "m"), metavar="M",
-                        help="measured forearm length, m (overrides the anthropometric "
-                        f"table; {FOREARM_RANGE_M[0]:.2f}–{FOREARM_RANGE_M[1]:.2f})")
-
-
-def add_parsers(sub: argparse._SubParsersAction) -> None:
-    """The ``patient`` and ``clinic`` commands, added to ``rehab-app``'s subcommands."""
-    from rehab_app.cli import _folder, _integer
-
-    patient = sub.add_parser("patient", help="patients' records and history",
-                             description="Add, list, show and edit patients' records (a "
-                             "pseudonymous code, body, measured range of motion), and "
-                             "write a patient's progress report.")
-    patient_sub = patient.add_subparsers(dest="patient_command", metavar="ACTION",
-                                         required=True)
-
-    add = patient_sub.add_parser("add", help="add a patient (prints the code)",
-                                 description="Add a patient; without --code the next free "
-                                 "code (P-0001, P-0002…) is given. Prints the code.")
-    add.add_argument("--code", type=_code, help="pseudonymous code, e.g. P-0001 "
-                     "(default: the next free one)")
-    _record_options(add, adding=True)
-    data_option(add)
-    add.set_defaults(func=_cmd_patient_add)
-
-    lst = patient_sub.add_parser("list", help="list the patients",
-                                 description="The patients: code, name, body, side, how "
-                                 "many sessions and the last one's date.")
-    lst.add_argument("--search", type=_text("--search", 200), metavar="TEXT",
-                     help="only those whose code, name or diagnosis contains TEXT")
-    data_option(lst)
-    lst.set_defaults(func=_cmd_patient_list)
-
-    show = patient_sub.add_parser("show", help="a patient's record and history",
-                                  description="A patient's record, measured ranges of "
-                                  "motion and the history of sessions.")
-    show.add_argument("code", metavar="CODE")
-    data_option(show)
-    show.set_defaults(func=_cmd_patient_show)
-
-    edit = patient_sub.add_parser("edit", help="change a patient's record",
-                                  description="Change some fields of a patient's record: "
-                                  "only the options given change; --rom records a new "
-                                  "measurement (the earlier ones stay in the history).")
-    edit.add_argument("code", metavar="CODE")
-    _record_options(edit, adding=False)
-    data_option(edit)
-    edit.set_defaults(func=_cmd_patient_edit)
-
-    report = patient_sub.add_parser("report", help="write a patient's progress report",
-                                    description="Write the progress report of a patient "
-                                    "over their sessions into a folder.")
-    report.add_argument("code", metavar="CODE")
-    report.add_argument("--out", type=_folder, required=True, metavar="DIR",
-                        help="folder for the report")
-    data_option(report)
-    report.set_defaults(func=_cmd_patient_report)
-
-    clinic = sub.add_parser("clinic", help="the clinic's database: rebuild, demo data",
-                            description="The clinic's database: rebuild it from the files, "
-                            "or add invented demo patients.")
-    clinic_sub = clinic.add_subparsers(dest="clinic_command", metavar="ACTION",
-                                       required=True)
-    reindex = clinic_sub.add_parser("reindex", help="rebuild the database from the files",
-                                    description="Rebuild the database from the patient "
-                                    "records in DATA/patients/ and the run folders.")
-    reindex.add_argument("--runs", type=_folder, action="append", metavar="DIR",
-                         help="folder of run folders (repeatable; default: runs/)")
-    data_option(reindex)
-    reindex.set_defaults(func=_cmd_clinic_reindex)
-    demo = clinic_sub.add_parser("demo", help="add invented demo patients",
-                                 description="Add invented, clearly fictitious patients "
-                                 "(\"Demo patient 1\"…) to try the software with.")
-    demo.add_argument("--patients", type=_integer(1, 100), default=3,
-                      help="how many (1–100, default 3)")
-    data_option(demo)
-    demo.set_defaults(func=_cmd_clinic_demo)
-
-
-__all__ = ["add_parsers", "data_option", "demo_patient_data", "find_patient"]

@@ -1,0 +1,53 @@
+"""``rehab-app``: the command line.
+
+Every error a user can cause is one line on stderr and exit code 2 (invalid input) or 1
+(anything else that went wrong); a traceback is a bug. :mod:`~rehab_app.cli.parser` holds
+the grammar, :mod:`~rehab_app.cli.commands` and :mod:`~rehab_app.cli.patients` the commands,
+:mod:`~rehab_app.cli.options` the option types.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+
+from rehab_app.cli.options import EXIT_FAILED, EXIT_INVALID
+from rehab_app.errors import InvalidInputError, RehabError
+from rehab_app.files import printable
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        from rehab_app.cli.parser import build_parser
+
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "device", None) is not None:
+            from rehab_app.device import use
+
+            use(args.device)
+        return args.func(args)
+    except InvalidInputError as exc:
+        for line in exc.lines():
+            print(f"rehab-app: error: {line}", file=sys.stderr)
+        return EXIT_INVALID
+    except FileExistsError as exc:
+        print(f"rehab-app: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except RehabError as exc:
+        print(f"rehab-app: error: {printable(str(exc))}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("rehab-app: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug: one line, the traceback on request
+        if os.environ.get("REHAB_APP_DEBUG"):
+            raise
+        print(f"rehab-app: internal error: {type(exc).__name__}: {printable(str(exc))[:300]} "
+              "(a bug: please report it with the command that caused it; "
+              "REHAB_APP_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return EXIT_FAILED
+
+
+__all__ = ["main"]

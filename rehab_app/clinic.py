@@ -25,112 +25,28 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
-import math
 import pathlib
 import sqlite3
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
 from typing import Any
 
+from rehab_app.clinic_schema import MIGRATIONS, SCHEMA_VERSION, statements
 from rehab_app.errors import InvalidInputError, UnknownNameError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file, write_json
 from rehab_app.patients import CODE_PREFIX, Patient, patient_from_data, patient_to_json_data
-from rehab_app.protocols import session_from_data
-from rehab_app.recording import read_run
-from rehab_app.trajectory import repetitions_done
+from rehab_app.run_records import (
+    NOTE_FILE,
+    JointResult,
+    RunRecord,
+    note_text,
+    read_note,
+    run_from_folder,
+)
 
 DEFAULT_DATA_DIR = pathlib.Path("clinic")
 DATABASE_NAME = "clinic.sqlite3"
 BUSY_TIMEOUT_S = 30.0
-
-MIGRATIONS: tuple[str, ...] = (
-    # 1: patients, their measured ranges of motion, the index of runs.
-    """
-    CREATE TABLE patients (
-        code TEXT PRIMARY KEY,
-        record TEXT NOT NULL,            -- the Patient as JSON (patients.py)
-        display_name TEXT NOT NULL DEFAULT '',
-        created_at TEXT NOT NULL,
-        updated_at TEXT NOT NULL
-    );
-    CREATE TABLE rom_measurements (
-        id INTEGER PRIMARY KEY,
-        patient TEXT NOT NULL REFERENCES patients(code) ON DELETE CASCADE,
-        joint TEXT NOT NULL,
-        from_deg REAL NOT NULL,
-        to_deg REAL NOT NULL,
-        measured_on TEXT NOT NULL,
-        UNIQUE (patient, joint, measured_on, from_deg, to_deg)
-    );
-    CREATE TABLE runs (
-        folder TEXT PRIMARY KEY,         -- absolute path of the run folder
-        patient TEXT REFERENCES patients(code) ON DELETE SET NULL,
-        session_name TEXT NOT NULL,
-        protocol TEXT NOT NULL,
-        started_at TEXT NOT NULL,
-        duration_s REAL,
-        status TEXT NOT NULL,
-        reason TEXT NOT NULL DEFAULT '',
-        emergency_stops INTEGER NOT NULL DEFAULT 0,
-        paused_s REAL,
-        note TEXT NOT NULL DEFAULT ''
-    );
-    CREATE INDEX runs_by_patient ON runs (patient, started_at);
-    CREATE TABLE run_joints (
-        folder TEXT NOT NULL REFERENCES runs(folder) ON DELETE CASCADE,
-        joint TEXT NOT NULL,
-        repetitions INTEGER,
-        repetitions_planned INTEGER,
-        range_from_deg REAL,
-        range_to_deg REAL,
-        rmse_deg REAL,
-        peak_torque_nm REAL,
-        resistance_nm REAL,
-        PRIMARY KEY (folder, joint)
-    );
-    """,
-)
-SCHEMA_VERSION = len(MIGRATIONS)
-
-NOTE_FILE = "therapist-note.json"
-"""A therapist's note on a run, kept in its folder (the database indexes it)."""
-
-
-@dataclass(frozen=True)
-class JointResult:
-    joint: str
-    repetitions: int | None
-    repetitions_planned: int | None
-    range_deg: tuple[float | None, float | None]
-    rmse_deg: float | None
-    peak_torque_nm: float | None
-    resistance_nm: float | None
-
-
-@dataclass(frozen=True)
-class RunRecord:
-    """One indexed run: what a history table shows."""
-
-    folder: pathlib.Path
-    patient: str | None
-    session_name: str
-    protocol: str
-    started_at: str
-    duration_s: float | None
-    status: str
-    reason: str
-    emergency_stops: int
-    paused_s: float | None
-    note: str
-    joints: tuple[JointResult, ...]
-
-    @property
-    def day(self) -> str:
-        return self.started_at[:10]
-
-    def joint(self, name: str) -> JointResult | None:
-        return next((j for j in self.joints if j.joint == name), None)
 
 
 class Clinic:
@@ -192,7 +108,7 @@ class Clinic:
         try:
             version = db.execute("PRAGMA user_version").fetchone()[0]  # another may have
             for number in range(version, SCHEMA_VERSION):
-                for statement in _statements(MIGRATIONS[number]):
+                for statement in statements(MIGRATIONS[number]):
                     db.execute(statement)
                 db.execute(f"PRAGMA user_version = {number + 1}")
         except BaseException:
@@ -284,7 +200,7 @@ class Clinic:
         """Index (or index again) one run folder; ``None`` if it is not a run whose
         session can be read. A run for a patient the clinic does not know is indexed
         without one."""
-        record = _run_from_folder(pathlib.Path(folder).resolve())
+        record = run_from_folder(pathlib.Path(folder).resolve())
         if record is None:
             return None
         with self._write() as db:
@@ -321,7 +237,7 @@ class Clinic:
     def set_note(self, folder: pathlib.Path | str, note: str) -> RunRecord:
         """The therapist's note on a run: written to its folder, then indexed."""
         folder = pathlib.Path(folder).resolve()
-        text = _note_text(note)
+        text = note_text(note)
         if not (folder / "session.json").is_file():
             raise InvalidInputError.single("run", str(folder), "is not a run folder")
         write_json(folder / NOTE_FILE, {"note": text, "written_at": _now()})
@@ -383,11 +299,6 @@ def _connect(path: pathlib.Path) -> sqlite3.Connection:
     return db
 
 
-def _statements(script: str) -> list[str]:
-    lines = [line.split("--", 1)[0] for line in script.splitlines()]
-    return [s.strip() for s in "\n".join(lines).split(";") if s.strip()]
-
-
 def _now() -> str:
     return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
 
@@ -420,16 +331,6 @@ def _add_rom(db: sqlite3.Connection, patient: Patient) -> None:
                        (patient.code, joint, rom.from_deg, rom.to_deg, rom.measured_on))
 
 
-def _note_text(note: str) -> str:
-    if not isinstance(note, str):
-        raise InvalidInputError.single("note", note, "must be text")
-    text = note.strip()
-    if len(text) > 5000:
-        raise InvalidInputError.single("note", f"{len(text)} characters",
-                                       "must be at most 5000 characters")
-    return text
-
-
 def _runs(db: sqlite3.Connection, where: str, args: tuple) -> list[RunRecord]:
     rows = db.execute(
         "SELECT folder, patient, session_name, protocol, started_at, duration_s, status, "
@@ -446,76 +347,6 @@ def _runs(db: sqlite3.Connection, where: str, args: tuple) -> list[RunRecord]:
         joints = tuple(sorted(joints, key=lambda j: order.get(j.joint, 99)))
         out.append(RunRecord(pathlib.Path(row[0]), *row[1:], joints=joints))
     return out
-
-
-def _number(values: Any, i: int) -> float | None:
-    if isinstance(values, list) and i < len(values):
-        value = values[i]
-        if isinstance(value, int | float) and not isinstance(value, bool) \
-                and math.isfinite(value):
-            return float(value)
-    return None
-
-
-def read_note(folder: pathlib.Path) -> str:
-    """The therapist's note kept in a run folder ("" if none, or unreadable)."""
-    with contextlib.suppress(InvalidInputError, KeyError, TypeError, OSError):
-        stored = read_json_file(pathlib.Path(folder) / NOTE_FILE)["note"]
-        if isinstance(stored, str):
-            return stored
-    return ""
-
-
-def _run_from_folder(folder: pathlib.Path) -> RunRecord | None:
-    """What the index holds of one run folder, read from its files."""
-    try:
-        data = read_json_file(folder / "session.json")
-        session = session_from_data(data["session"])
-    except (InvalidInputError, KeyError, TypeError):
-        return None
-    info = read_run(folder)
-    metrics = info.metrics
-    started = data.get("started_at") if isinstance(data.get("started_at"), str) else None
-    if started is None:
-        started = _dt.datetime.fromtimestamp((folder / "session.json").stat().st_mtime) \
-            .astimezone().isoformat(timespec="seconds")
-    reason = metrics.get("fault_reason") or metrics.get("stop_reason") or info.problem or ""
-    events = metrics.get("events") if isinstance(metrics.get("events"), list) else []
-    stops = sum(1 for e in events if isinstance(e, dict) and e.get("kind") == "emergency stop")
-    protocol_t = metrics.get("protocol_t_s")
-    done = (repetitions_done(session.protocol, float(protocol_t), session.plant.dt_s)
-            if isinstance(protocol_t, int | float) else [None] * len(JOINT_NAMES))
-    reached = metrics.get("range_reached_deg")
-    joints = []
-    for i, (joint, motion) in enumerate(zip(JOINT_NAMES, session.protocol.motions(),
-                                            strict=True)):
-        pair = reached[i] if isinstance(reached, list) and i < len(reached) else None
-        joints.append(JointResult(
-            joint=joint,
-            repetitions=done[i],
-            repetitions_planned=None if motion is None else motion.repetitions,
-            range_deg=(_number(pair, 0), _number(pair, 1)),
-            rmse_deg=_number(metrics.get("rmse_deg"), i),
-            peak_torque_nm=_number(metrics.get("peak_torque_nm"), i),
-            resistance_nm=_number(metrics.get("resistance_nm"), i),
-        ))
-    note = read_note(folder)
-    paused = metrics.get("paused_s")
-    duration = metrics.get("duration_s")
-    return RunRecord(
-        folder=folder,
-        patient=session.patient or None,
-        session_name=session.name,
-        protocol=session.protocol.summary(),
-        started_at=started,
-        duration_s=float(duration) if isinstance(duration, int | float) else None,
-        status=info.status,
-        reason=str(reason),
-        emergency_stops=stops,
-        paused_s=float(paused) if isinstance(paused, int | float) else None,
-        note=note,
-        joints=tuple(joints),
-    )
 
 
 __all__ = ["DEFAULT_DATA_DIR", "NOTE_FILE", "SCHEMA_VERSION", "Clinic", "JointResult",

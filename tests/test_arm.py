@@ -162,10 +162,16 @@ def test_urdf_uses_only_primitive_geometry_with_colours():
 def test_q_zero_hangs_down_and_positive_angles_flex_forward(arm):
     elbow, wrist = arm.elbow_and_wrist_positions([0.0, 0.0])
     assert elbow[2] > wrist[2] and abs(wrist[0]) < 1e-12  # straight down
-    _, wrist = arm.elbow_and_wrist_positions([math.pi / 2, 0.0])
-    assert wrist[0] > 0.5 and wrist[2] == pytest.approx(elbow[2] + 0, abs=0.4)
-    _, wrist_flexed = arm.elbow_and_wrist_positions([0.0, math.pi / 2])
-    assert wrist_flexed[0] > 0.2  # elbow flexion brings the hand forward
+    forward, wrist = arm.elbow_and_wrist_positions([math.pi / 2, 0.0])
+    # Shoulder flexed 90°: the straight arm points forward, level with the shoulder.
+    shoulder_z = elbow[2] + arm.segments.upper_arm.length_m
+    assert 0 < forward[0] < wrist[0] and wrist[0] > 0.5
+    assert forward[2] == pytest.approx(shoulder_z, abs=1e-9)
+    assert wrist[2] == pytest.approx(shoulder_z, abs=1e-9)
+    elbow_flexed, wrist_flexed = arm.elbow_and_wrist_positions([0.0, math.pi / 2])
+    # Elbow flexed 90°: the forearm forward, level with the elbow, which has not moved.
+    np.testing.assert_allclose(elbow_flexed, elbow, atol=1e-12)
+    assert wrist_flexed[0] > 0.2 and wrist_flexed[2] == pytest.approx(elbow[2], abs=1e-9)
 
 
 def test_any_subject_generates_a_loadable_urdf(tmp_path):

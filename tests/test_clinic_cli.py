@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import json
 import sys
 import types
@@ -236,6 +237,7 @@ def test_clinic_demo_makes_valid_invented_patients(cli):
     code, out, _ = cli("clinic", "demo", "--patients", "8")
     assert code == 0
     patients = Clinic(cli.data).patients()
+    today = datetime.date.today().isoformat()
     assert len(patients) == 11
     assert [p.display_name for p in patients] == [f"Demo patient {n}" for n in range(1, 12)]
     assert len({(p.sex, p.affected_side, p.diagnosis) for p in patients}) >= 5
@@ -245,8 +247,10 @@ def test_clinic_demo_makes_valid_invented_patients(cli):
             rom = p.rom(joint)
             assert rom is not None and limits.lower_deg <= rom.from_deg < rom.to_deg \
                 <= limits.upper_deg
-        assert p.rom_shoulder.from_deg >= -20 and p.rom_shoulder.to_deg <= 150
-        assert p.rom_elbow.from_deg >= 0 and p.rom_elbow.to_deg <= 145
+            assert rom.measured_on == today
+    ranges = {(p.rom_shoulder.from_deg, p.rom_shoulder.to_deg, p.rom_elbow.from_deg,
+               p.rom_elbow.to_deg) for p in patients}
+    assert len(ranges) >= 5  # invented patients differ, not one range for all
     code, _, err = cli("clinic", "demo", "--patients", "0")
     assert code == 2 and "--patients" in err and "[1, 100]" in err
 

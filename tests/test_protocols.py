@@ -13,7 +13,6 @@ from rehab_app.errors import InvalidInputError
 from rehab_app.protocols import (
     JointMotion,
     Protocol,
-    Session,
     list_sessions,
     load_session,
     paper_reproduction,
@@ -244,7 +243,8 @@ def test_with_changes_validates_again(short):
     assert short.with_changes(seed=3).seed == 3
     with pytest.raises(InvalidInputError):
         short.with_changes(seed=-3)
-    assert isinstance(short.with_changes(duration_s=1.0), Session)
+    shorter = short.with_changes(duration_s=1.0)
+    assert shorter.duration_s == 1.0 and shorter.protocol == short.protocol
 
 
 PEAK_CASES = [

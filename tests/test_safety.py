@@ -151,9 +151,11 @@ def test_a_real_time_plant_that_falls_behind_faults(tmp_path):
     assert [e.kind for e in result.events].count("fault") == 1
 
 
-def test_a_simulated_plant_that_falls_behind_warns_and_goes_on():
+def test_a_simulated_plant_that_falls_behind_warns_and_goes_on(rig):
     """The patient is simulated too: lag keeps simulated time consistent (the steps due
-    are caught up) and is a warning, not a fault."""
+    are caught up) and is a warning, not a fault. The rig warns from 0.3 s behind (the
+    device: 0.05 s), so that only the stall warns on a loaded machine."""
+    rig(lag_warning_s=0.3)
     session = short_session(duration_s=2.0)
     plant = _StallingArms([session], stall_s=0.8)
     result = SessionRunner(session, runs_dir=None, plant=plant).run(paced=True)

@@ -7,10 +7,7 @@ controllers, and grids of controller gains (``alpha=1:5:5``: five values from 1 
 ``gamma_theta=1,10,100``: these three). Each run's row holds every swept value as a
 column, then its outcome and metrics (:data:`rehab_app.engine.sweep.OUTCOME_COLUMNS`).
 
-Where the runs go (:func:`executor`): a local pool of processes, ``local:N`` (a Dask
-``LocalCluster`` of N worker processes on loopback), or ``tcp://HOST:PORT`` (a running
-Dask scheduler). Dask is an optional extra (``pip install -e '.[cluster]'``); a worker
-that dies has its batches run again by the scheduler.
+Where the runs go: :func:`rehab_app.executors.executor` (local processes or Dask).
 
 The output folder (:class:`SweepFolder`): ``sweep.json`` names the plan (a digest of
 every run's complete session) and says whether the sweep finished; ``sweep.csv`` gets
@@ -22,7 +19,6 @@ no row is written twice.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -32,7 +28,7 @@ import math
 import os
 import pathlib
 import re
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -205,60 +201,6 @@ def plan_digest(runs: Sequence) -> str:
     for run in runs:
         h.update(json.dumps([run.labels, run.session_json], default=str).encode())
     return h.hexdigest()[:32]
-
-
-# -- where the runs go ----------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def executor(scheduler: str | None, workers: int | None) -> Iterator[tuple[Any, int, str]]:
-    """``(executor, workers, description)`` for a sweep: ``None`` a local pool of
-    processes (the engine's), ``local:N`` a Dask LocalCluster, ``tcp://…`` a Dask
-    scheduler. The executor is shut down (and a LocalCluster closed) on leaving."""
-    from rehab_app.machine import usable_cores
-
-    if scheduler is None:
-        from rehab_app.engine.sweep import process_pool
-
-        n = workers or usable_cores()
-        if n == 1:
-            yield None, 1, "1 process (this one)"
-            return
-        pool = process_pool(n)
-        try:
-            yield pool, n, f"{n} local processes"
-        finally:
-            pool.shutdown(cancel_futures=True)
-        return
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise InvalidInputError.single(
-            "--scheduler", scheduler,
-            "Dask's distributed scheduler installed: pip install -e '.[cluster]'") from None
-    cluster = None
-    if scheduler.startswith("local:"):
-        count = scheduler.partition(":")[2]
-        if not (count.isdigit() and 1 <= int(count) <= 256):
-            raise InvalidInputError.single("--scheduler", scheduler,
-                                           "local:N with N workers from 1 to 256")
-        cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None)
-        client = Client(cluster)
-        where = f"a local Dask cluster of {count} worker processes"
-    elif re.fullmatch(r"tcp://[\w.\-\[\]:]+:\d+", scheduler):
-        client = Client(scheduler, timeout="20s")
-        where = f"the Dask scheduler at {scheduler}"
-    else:
-        raise InvalidInputError.single("--scheduler", scheduler,
-                                       "tcp://HOST:PORT or local:N")
-    try:
-        n = max(1, sum(client.nthreads().values()))
-        yield client.get_executor(pure=False), n, f"{where} ({n} worker threads)"
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # -- the output folder ---------------------------------------------------------------------

@@ -95,6 +95,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with interrupts_deferred():
         from rehab_app import sweeps
         from rehab_app.engine.sweep import MAX_BATCH, OUTCOME_COLUMNS, run_sweep
+        from rehab_app.executors import executor
         from rehab_app.machine import machine
         from rehab_app.protocols import load_session
 
@@ -110,7 +111,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume)
     todo = [run for run in runs if run.index not in folder.done]
     simulated = sum(run.duration_s for run in todo)
-    with sweeps.executor(args.scheduler, args.workers) as (pool, workers, where):
+    with executor(args.scheduler, args.workers) as (pool, workers, where):
         info = {"sessions": [b.name for b in bases], "runs": len(runs),
                 "grid": {g.name: list(g.values) for g in args.grid},
                 "seed": args.seed, "where": where, "finished": False}

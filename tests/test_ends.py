@@ -14,6 +14,8 @@ import time
 import numpy as np
 import pytest
 
+from rehab_app.engine import commands
+from rehab_app.engine.arms import ArmBook
 from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.process import LiveSessions
 from rehab_app.engine.ring import SampleRing
@@ -39,7 +41,7 @@ def _broken(*args, **kwargs):
 
 INJECTED = {
     "the live view's ring": (SampleRing, "extend"),
-    "the supervisor's bookkeeping": (SessionRunner, "_notice"),
+    "the supervisor's bookkeeping": (ArmBook, "notice"),
     "the pacer": (Pacer, "sleep"),
 }
 
@@ -88,10 +90,8 @@ def test_a_failure_in_a_callback_or_a_command_brings_the_arm_to_rest(tmp_path, m
         callbacks["between"] = lambda: calls.append(1) or (
             _broken() if len(calls) > 5 else None)
     else:
-        import rehab_app.engine.runner as runner_module
-
         gains = runner.session.controller.gains
-        monkeypatch.setattr(runner_module, "controller_gains", _broken)
+        monkeypatch.setattr(commands, "controller_gains", _broken)
         runner.call_at(FAIL_AT_STEP, lambda: runner.update_gains(gains, source="test"))
     with pytest.raises(ValueError, match="injected failure"):
         runner.run(**callbacks)
@@ -119,7 +119,7 @@ def test_sigterm_to_a_live_sessions_process_stops_it_like_stop(tmp_path):
     try:
         session = live.start(short_session(duration_s=60.0), tmp_path)
         wait_until(lambda: session.snapshot().sample_count > 50, 60)
-        os.kill(session._child.process.pid, signal.SIGTERM)
+        os.kill(session.pid, signal.SIGTERM)
         result = session.wait(timeout=60)
         assert result is not None and result.status == Status.STOPPED
         assert result.reason == "the session's process was ended (SIGTERM)"

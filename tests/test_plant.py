@@ -140,11 +140,11 @@ def test_the_batch_model_is_the_arms_side_by_side():
 def test_the_batch_records_use_the_kernels_own_record_types():
     """numba recognises a record type by its dtype object; a copy of the dtype (as
     ``np.concatenate`` makes) would cost a slow type check on every kernel call."""
-    from rehab_app.engine.kernels import step
+    from rehab_app.engine.kernels import batch
 
     plant = SimulatedArms([short_session(), short_session(seed=1)])
-    assert plant.model.dtype is step.ARM
-    assert plant.data.dtype is step.ARM_STATE
+    assert plant.model.dtype is batch.ARM
+    assert plant.data.dtype is batch.ARM_STATE
 
 
 def test_a_batch_steps_each_arm_as_if_it_were_alone():

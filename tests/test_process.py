@@ -29,7 +29,7 @@ def live():
 def test_a_live_session_runs_in_another_process_and_obeys_its_commands(live, tmp_path):
     session = live.start(short_session(duration_s=30.0), tmp_path)
     wait_until(lambda: session.snapshot().sample_count > 20, 60)
-    assert session._child.process.pid != os.getpid()
+    assert session.pid != os.getpid()
     session.pause(source="test")
     wait_until(lambda: session.status == Status.PAUSED, 10)
     held = session.snapshot().protocol_t_s

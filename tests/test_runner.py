@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rehab_app.controllers import AitsmcGains, PdGravityGains
-from rehab_app.engine.kernels.step import PAUSE_RAMP_S
+from rehab_app.engine.kernels.control import PAUSE_RAMP_S
 from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.ring import SampleRing
 from rehab_app.engine.runner import Runner, SessionRunner, Status, run_session

@@ -1,6 +1,6 @@
 """The constants of an arm for the kernels, built from its session (pydantic) and arm.
 
-:func:`arm_record` fills one :data:`rehab_app.engine.kernels.step.ARM` record: the
+:func:`arm_record` fills one :data:`rehab_app.engine.kernels.batch.ARM` record: the
 protocol's reference, the device's limits and sensors, the patient, the external
 torques, the controller with its gains and nominal model, the supervisor's limits and
 the safe stop. Units become SI and radians here; derived values the kernels need every
@@ -28,7 +28,7 @@ from rehab_app.device import limits_of
 from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels import human as hk
 from rehab_app.engine.kernels import plant as pk
-from rehab_app.engine.kernels.step import ARM
+from rehab_app.engine.kernels.batch import ARM
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.human import (
     ANATOMICAL_ROM_DEG,

@@ -14,7 +14,7 @@ random numbers (sensor noise, the resisting patient's bursts) are drawn by NumPy
 each arm's seed, ahead of the steps that use them.
 
 A driver for a real exoskeleton would implement the same :class:`Plant` protocol: its
-``advance`` reads the sensors, calls :func:`rehab_app.engine.kernels.step.control` and
+``advance`` reads the sensors, calls :func:`rehab_app.engine.kernels.control.control` and
 drives the motors, step by step, and it declares itself ``realtime_critical``.
 """
 
@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from rehab_app.arm import Arm
 from rehab_app.engine.jit import records
+from rehab_app.engine.kernels import batch
 from rehab_app.engine.kernels import human as hk
 from rehab_app.engine.kernels import plant as pk
 from rehab_app.engine.kernels import step as sk
@@ -37,7 +38,7 @@ from rehab_app.engine.model import arm_record
 from rehab_app.human import Resisting
 from rehab_app.protocols import Session
 
-MAX_CHUNK = sk.NOISE_ROWS
+MAX_CHUNK = batch.NOISE_ROWS
 """Most steps one :meth:`SimulatedArms.advance` call may run."""
 
 
@@ -45,7 +46,7 @@ class Plant(Protocol):
     """What the runner drives: ``n_arms`` arms advanced together at ``dt_s``.
 
     ``model`` and ``data`` are the arms' constants and state records
-    (:data:`rehab_app.engine.kernels.step.ARM`, ``ARM_STATE``); the runner writes
+    (:data:`rehab_app.engine.kernels.batch.ARM`, ``ARM_STATE``); the runner writes
     commands into ``data`` and gain changes into ``model`` between calls of
     :meth:`advance`, and reads status, faults and metrics from ``data``.
     """
@@ -111,11 +112,11 @@ class SimulatedArms:
         # Allocated with the kernels' own record type (not by concatenating records):
         # numba recognises a record type by the identity of its dtype object, and a new
         # one costs a slow type check on every kernel call.
-        model = np.zeros(self.n_arms, sk.ARM)
+        model = np.zeros(self.n_arms, batch.ARM)
         for i, (session, arm) in enumerate(zip(self.sessions, self.arms, strict=True)):
             model[i] = arm_record(session, arm)[0]
         self.model = records(model)
-        self.data = records(np.zeros(self.n_arms, sk.ARM_STATE))
+        self.data = records(np.zeros(self.n_arms, batch.ARM_STATE))
         self.x = np.zeros((pk.ROWS, 2 * self.n_arms))
         for i, arm in enumerate(self.arms):
             exo = arm.exoskeleton
@@ -152,7 +153,7 @@ class SimulatedArms:
         """Random numbers for the next ``steps`` steps of every arm that needs them."""
         for i in self._noisy:
             k = int(self.data["k"][i])
-            rows = (k + np.arange(steps)) % sk.NOISE_ROWS
+            rows = (k + np.arange(steps)) % batch.NOISE_ROWS
             self.data["noise"][i, rows] = self._sensor_rngs[i].standard_normal((steps, 2))
         # A burst lasts at least 0.05 s: a chunk consumes at most steps·dt/0.05 + 1.
         needed = math.ceil(steps * self.dt_s / 0.05) + 2

@@ -2,17 +2,18 @@
 
 For each arm that is still running, a step is
 
-    commands → reference (protocol time, pause ramps) → controller or safe stop
-    → supervisor → plant: saturation, patient, external torques, end stops → sample row
+    control (:mod:`rehab_app.engine.kernels.control`: commands → reference → controller
+    or safe stop → supervisor) → plant: saturation, patient, external torques, end stops
+    → sample row
 
 in :func:`begin` (which also loads RK4's first stage), then three :func:`rk4_stage` and
 four ``aba`` calls in Python (:mod:`rehab_app.engine.plant`), then :func:`finish`: RK4's
 result, the encoder, protocol time, and the end of the session. :func:`finish_and_begin`
 is both for consecutive steps (one call instead of two).
 
-Each arm has its own model (constants, :data:`ARM`) and state (:data:`ARM_STATE`); one
-arm's fault safe-stops that arm only. An arm that has ended is frozen: it records nothing
-and its state no longer changes.
+Each arm has its own model (constants, :data:`rehab_app.engine.kernels.batch.ARM`) and
+state (``ARM_STATE``); one arm's fault safe-stops that arm only. An arm that has ended is
+frozen: it records nothing and its state no longer changes.
 """
 
 from __future__ import annotations
@@ -22,86 +23,19 @@ import math
 import numpy as np
 
 from rehab_app.engine import layout
-from rehab_app.engine.jit import kernel, struct
-from rehab_app.engine.kernels import (
-    controllers,
-    dynamics,
-    human,
-    metrics,
-    plant,
-    reference,
-    safety,
+from rehab_app.engine.jit import kernel
+from rehab_app.engine.kernels import controllers, human, metrics, plant, reference, safety
+from rehab_app.engine.kernels.batch import (
+    COMPLETED,
+    FAULT,
+    IDLE,
+    NO_REQUEST,
+    NOISE_ROWS,
+    RUNNING,
+    STOPPING,
 )
-from rehab_app.engine.kernels.maths import N_JOINTS, smoothstep5
-
-J = (N_JOINTS,)
-
-IDLE, RUNNING, PAUSED, STOPPING, COMPLETED, STOPPED, FAULT = range(7)
-"""Status codes of an arm (:class:`rehab_app.engine.runner.Status` in the same order)."""
-
-NO_REQUEST, STOP, EMERGENCY_STOP, FAULT_STOP = 0, 1, 2, 3
-"""``stop_request`` codes: a Stop, an emergency stop, a fault found outside the step."""
-PAUSE, RESUME = 1, 2
-
-PAUSE_RAMP_S = 0.5
-"""Protocol time slows to a stop (or speeds back up) over this long on pause/resume."""
-
-NOISE_ROWS = 256
-"""Encoder noise drawn ahead per arm: the most steps one chunk may run."""
-
-ARM = struct(
-    ("dt_s", "f8"),
-    ("duration_s", "f8"),  # the run's length in protocol time
-    ("steady_after_s", "f8"),  # steady-state metrics from here (the first cycle)
-    ("reference", reference.REFERENCE),
-    ("plant", plant.PLANT),
-    ("human", human.HUMAN),
-    ("external", human.EXTERNAL),
-    ("controller", controllers.CONTROLLER),
-    ("nominal", dynamics.TWO_LINK),  # the controller's model of the arm
-    ("supervisor", safety.SUPERVISOR),
-    ("safe_stop", safety.SAFE_STOP),
-)
-"""The constants of one arm: its session, subject, device and controller."""
-
-ARM_STATE = struct(
-    ("k", "i8"),  # steps done
-    ("status", "i8"),
-    ("ending", "i8"),  # the status this arm ends with after the current step (0: none)
-    ("stop_request", "i8"),
-    ("pause_request", "i8"),
-    ("tau_steps", "f8"),  # protocol time, in steps
-    ("rate", "f8"),  # d(protocol time)/dt: 1 running, 0 paused
-    ("rate_from", "f8"),
-    ("rate_to", "f8"),
-    ("rate_t0", "f8"),
-    ("q_m", "f8", J),  # measured state
-    ("dq_m", "f8", J),
-    ("q_d", "f8", J),  # reference of the current step
-    ("dq_d", "f8", J),
-    ("ddq_d", "f8", J),
-    ("u", "f8", J),  # commanded by the controller
-    ("u_safe", "f8", J),  # after the supervisor (or the safe stop)
-    ("u_applied", "f8", J),  # after the actuators' saturation
-    ("tau_hum", "f8", J),
-    ("tau_ext", "f8", J),
-    ("e", "f8", J),  # measured tracking error of the step (the supervisor's)
-    ("q_mark", "f8", J),  # measured angle at k_mark, for the speed from its difference
-    ("k_mark", "i8"),
-    ("raw_speed", "f8", J),  # |Δq|/Δt over the last SPEED_WINDOW_STEPS
-    ("q", "f8", J),  # true state at the start of the step (the patient model's)
-    ("dq", "f8", J),
-    ("tau", "f8", J),  # torque held over the step
-    ("human", human.HUMAN_STATE),
-    ("controller", controllers.CONTROLLER_STATE),
-    ("supervisor", safety.SUPERVISOR_STATE),
-    ("safe_stop", safety.SAFE_STOP_STATE),
-    ("fault", safety.FAULT),
-    ("metrics", metrics.METRICS),
-    ("noise", "f8", (NOISE_ROWS, N_JOINTS)),  # standard normal draws for the encoder
-    ("estimator", "f8", plant.ESTIMATOR_STATE),  # the velocity estimator's state
-)
-"""The state of one arm."""
+from rehab_app.engine.kernels.control import advance_protocol_time, control
+from rehab_app.engine.kernels.maths import N_JOINTS
 
 
 @kernel
@@ -146,116 +80,6 @@ def reset(model, data, x: np.ndarray) -> None:
         st.safe_stop.active = False
         st.fault.code = safety.NO_FAULT
 
-
-@kernel
-def _apply_requests(arm, st, t: float) -> None:
-    """The operator's commands, between two steps (as they arrive)."""
-    stop = st.safe_stop
-    if st.stop_request == FAULT_STOP:
-        if not stop.active or stop.end_status != FAULT:
-            safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
-                                   True, FAULT)
-            safety.set_fault(st.fault, safety.EXTERNAL_FAULT, -1, math.nan, math.nan, 0, t,
-                             True)
-            st.status = STOPPING
-    elif st.stop_request == EMERGENCY_STOP:
-        # Always accepted, unless a fault's safe stop is already under way.
-        if not stop.active or stop.end_status != FAULT:
-            safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
-                                   True, STOPPED)
-            safety.set_fault(st.fault, safety.EMERGENCY_STOP_REQUESTED, -1, math.nan,
-                             math.nan, 0, t, True)
-            st.status = STOPPING
-    elif st.stop_request == STOP and not stop.active:
-        safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m, False,
-                               STOPPED)
-        safety.set_fault(st.fault, safety.STOP_REQUESTED, -1, math.nan, math.nan, 0, t, False)
-        st.status = STOPPING
-    st.stop_request = NO_REQUEST
-    if st.pause_request != NO_REQUEST and not stop.active:
-        if st.pause_request == PAUSE and st.rate_to == 1.0:
-            st.rate_from, st.rate_to, st.rate_t0 = st.rate, 0.0, t
-        elif st.pause_request == RESUME and st.rate_to == 0.0:
-            st.rate_from, st.rate_to, st.rate_t0 = st.rate, 1.0, t
-            st.status = RUNNING
-    st.pause_request = NO_REQUEST
-
-
-@kernel
-def _reference_now(arm, st, t: float) -> None:
-    """The reference at protocol time τ; while its rate ρ changes (pause and resume
-    ramps), ``q̇_d = q'(τ)ρ`` and ``q̈_d = q''(τ)ρ² + q'(τ)ρ̇``."""
-    tau = st.tau_steps * arm.dt_s
-    rho = st.rate
-    rho_dot = 0.0
-    if st.rate_from != st.rate_to:
-        _, ds, _ = smoothstep5((t - st.rate_t0) / PAUSE_RAMP_S)
-        rho_dot = (st.rate_to - st.rate_from) * ds / PAUSE_RAMP_S
-    for j in range(N_JOINTS):
-        q, dq, ddq = reference.joint_reference(arm.reference, j, tau)
-        st.q_d[j] = q
-        if rho == 1.0:
-            st.dq_d[j] = dq
-            st.ddq_d[j] = ddq
-        else:
-            st.dq_d[j] = dq * rho
-            st.ddq_d[j] = ddq * rho * rho + dq * rho_dot
-
-
-@kernel
-def _difference_speed(arm, st) -> None:
-    """Every :data:`SPEED_WINDOW_STEPS`, the speed from the measured angle's difference."""
-    steps = st.k - st.k_mark
-    if steps >= safety.SPEED_WINDOW_STEPS:
-        for j in range(N_JOINTS):
-            st.raw_speed[j] = abs(st.q_m[j] - st.q_mark[j]) / (steps * arm.dt_s)
-            st.q_mark[j] = st.q_m[j]
-        st.k_mark = st.k
-
-
-@kernel
-def control(arm, st, t: float) -> None:
-    """Reference, controller or safe stop, and supervisor: ``st.u_safe`` for this step
-    from the measurement ``st.q_m, st.dq_m``. May start a safe stop, or end the arm."""
-    _apply_requests(arm, st, t)
-    _reference_now(arm, st, t)
-    _difference_speed(arm, st)
-    stop = st.safe_stop
-    if not stop.active:
-        e = st.e
-        for j in range(N_JOINTS):
-            e[j] = st.q_d[j] - st.q_m[j]
-        controllers.control(arm.controller, st.controller, arm.nominal, st.q_m, st.dq_m,
-                            st.q_d, st.dq_d, st.ddq_d, st.u)
-        estimates = controllers.estimate_norm(arm.controller, st.controller)
-        if safety.supervise(arm.supervisor, st.supervisor, st.fault, t, arm.dt_s, st.q_m,
-                            st.dq_m, st.raw_speed, e, st.u, estimates, st.u_safe):
-            safety.enter_safe_stop(arm.supervisor, arm.safe_stop, stop, st.q_m, st.dq_m,
-                                   st.fault.urgent, FAULT)
-            st.status = STOPPING
-    if stop.active:
-        finite = True
-        for j in range(N_JOINTS):
-            if not (math.isfinite(st.q_m[j]) and math.isfinite(st.dq_m[j])):
-                finite = False
-        if finite:
-            outcome = safety.safe_stop_torque(arm.supervisor, arm.safe_stop, stop, st.q_m,
-                                              st.dq_m, st.raw_speed, arm.dt_s, st.u_safe)
-            if outcome == safety.AT_REST:
-                st.ending = stop.end_status
-            elif outcome == safety.OUT_OF_TIME:
-                j = 0 if abs(st.dq_m[0]) >= abs(st.dq_m[1]) else 1
-                moving = max(abs(st.dq_m[j]), st.raw_speed[j])
-                safety.set_fault(st.fault, safety.NOT_AT_REST, j, moving,
-                                 arm.safe_stop.rest_speed, 0, t, True)
-                st.ending = FAULT
-            for j in range(N_JOINTS):  # what the arm is asked to do now
-                st.q_d[j] = stop.q_ref[j]
-                st.dq_d[j] = stop.dq_ref[j]
-        else:  # nothing can be held: end at once
-            st.u_safe[0] = 0.0
-            st.u_safe[1] = 0.0
-            st.ending = FAULT
 
 
 @kernel
@@ -343,22 +167,6 @@ def rk4_stage(x: np.ndarray, a: np.ndarray, stage: int) -> None:
 
 
 @kernel
-def _advance_protocol_time(arm, st) -> None:
-    if st.rate_from == st.rate_to:
-        st.tau_steps += st.rate
-        return
-    x = (st.k * arm.dt_s - st.rate_t0) / PAUSE_RAMP_S
-    if x >= 1.0:
-        st.rate = st.rate_from = st.rate_to
-        if st.rate == 0.0 and not st.safe_stop.active:
-            st.status = PAUSED
-    else:
-        s, _, _ = smoothstep5(x)
-        st.rate = st.rate_from + (st.rate_to - st.rate_from) * s
-    st.tau_steps += st.rate
-
-
-@kernel
 def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
     """Complete the step (``row``: its sample); returns whether the arm has ended."""
     plant.rk4_finish(x, a, i)
@@ -377,7 +185,7 @@ def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
                              st.noise[st.k % NOISE_ROWS], st.estimator, st.u_applied, st.q_m,
                              st.dq_m, arm.dt_s)
     st.k += 1
-    _advance_protocol_time(arm, st)
+    advance_protocol_time(arm, st)
     if st.ending != 0:
         st.status = st.ending
         return True

@@ -1,4 +1,9 @@
-"""Golden samples of the v0.1 engine (commit f8206a5)."""
+"""Golden samples of the v0.1 engine (commit f8206a5).
+
+Written against v0.1's API (``rehab_app.session``, gone since), which had no way to act
+at an exact step: hence the wrapped ``_drain_commands`` below. Today's runner does the
+same with :meth:`rehab_app.engine.runner.Runner.call_at` (see ``make_golden.py``).
+"""
 
 import json
 import pathlib

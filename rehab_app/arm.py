@@ -17,8 +17,9 @@ two bodies whose inertia is human + exoskeleton, plus the motors' reflected iner
 from __future__ import annotations
 
 import dataclasses
+import io
 import pathlib
-import tempfile
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
 import numpy as np
@@ -149,10 +150,8 @@ def load_yourdfpy(urdf_text: str):  # -> yourdfpy.URDF (import kept local: it is
     """A ``yourdfpy.URDF`` of URDF text with primitive geometry (no mesh files)."""
     import yourdfpy
 
-    with tempfile.TemporaryDirectory() as tmp:
-        path = pathlib.Path(tmp) / "arm.urdf"
-        path.write_text(urdf_text)
-        return yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
+    return yourdfpy.URDF.load(io.StringIO(urdf_text), load_meshes=False,
+                              build_scene_graph=True)
 
 
 # -- URDF generation -------------------------------------------------------------------------
@@ -164,49 +163,59 @@ def _f(x: float) -> str:
     return "0" if text in ("-0", "") else text
 
 
-def _inertial(mass: float, com_z: float, i_transverse: float, i_long: float) -> str:
-    return (
-        "    <inertial>\n"
-        f'      <origin xyz="0 0 {_f(com_z)}" rpy="0 0 0"/>\n'
-        f'      <mass value="{_f(mass)}"/>\n'
-        f'      <inertia ixx="{_f(i_transverse)}" ixy="0" ixz="0" iyy="{_f(i_transverse)}"'
-        f' iyz="0" izz="{_f(i_long)}"/>\n'
-        "    </inertial>\n"
-    )
+def _xyz(*values: float) -> str:
+    return " ".join(_f(v) for v in values)
 
 
-def _visual(name: str, xyz: tuple[float, float, float], geometry: str, rgba: str,
-            rpy: str = "0 0 0") -> str:
-    return (
-        f'    <visual name="{name}">\n'
-        f'      <origin xyz="{" ".join(_f(v) for v in xyz)}" rpy="{rpy}"/>\n'
-        f"      <geometry>{geometry}</geometry>\n"
-        f'      <material name="{name}_material"><color rgba="{rgba}"/></material>\n'
-        "    </visual>\n"
-    )
+def _origin(parent: ET.Element, xyz: str, rpy: str = "0 0 0") -> None:
+    ET.SubElement(parent, "origin", xyz=xyz, rpy=rpy)
 
 
-def _revolute(name: str, parent: str, child: str, z: float, joint: ExoJoint) -> str:
+def _inertial(link: ET.Element, mass: float, com_z: float, i_transverse: float,
+              i_long: float) -> None:
+    inertial = ET.SubElement(link, "inertial")
+    _origin(inertial, _xyz(0.0, 0.0, com_z))
+    ET.SubElement(inertial, "mass", value=_f(mass))
+    ET.SubElement(inertial, "inertia", ixx=_f(i_transverse), ixy="0", ixz="0",
+                  iyy=_f(i_transverse), iyz="0", izz=_f(i_long))
+
+
+def _visual(link: ET.Element, name: str, xyz: tuple[float, float, float],
+            shape: tuple[str, dict[str, str]], rgba: str, rpy: str = "0 0 0") -> None:
+    visual = ET.SubElement(link, "visual", name=name)
+    _origin(visual, _xyz(*xyz), rpy)
+    ET.SubElement(ET.SubElement(visual, "geometry"), shape[0], shape[1])
+    material = ET.SubElement(visual, "material", name=f"{name}_material")
+    ET.SubElement(material, "color", rgba=rgba)
+
+
+def _fixed(robot: ET.Element, name: str, parent: str, child: str, z: float = 0.0) -> None:
+    joint = ET.SubElement(robot, "joint", name=name, type="fixed")
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    _origin(joint, _xyz(0.0, 0.0, z))
+
+
+def _revolute(robot: ET.Element, name: str, parent: str, child: str, z: float,
+              joint: ExoJoint) -> None:
     """A flexion joint (about −y) ``z`` below (or above) its parent's origin."""
-    return (
-        f'  <joint name="{name}" type="revolute">\n'
-        f'    <parent link="{parent}"/>\n    <child link="{child}"/>\n'
-        f'    <origin xyz="0 0 {_f(z)}" rpy="0 0 0"/>\n'
-        '    <axis xyz="0 -1 0"/>\n'
-        f'    <limit lower="{_f(joint.lower_rad)}" upper="{_f(joint.upper_rad)}"'
-        f' effort="{_f(joint.effort_limit_nm)}" velocity="{_f(joint.velocity_limit_rad_s)}"/>\n'
-        f'    <dynamics damping="{_f(joint.viscous_nms_per_rad)}"'
-        f' friction="{_f(joint.coulomb_nm)}"/>\n'
-        "  </joint>\n"
-    )
+    element = ET.SubElement(robot, "joint", name=name, type="revolute")
+    ET.SubElement(element, "parent", link=parent)
+    ET.SubElement(element, "child", link=child)
+    _origin(element, _xyz(0.0, 0.0, z))
+    ET.SubElement(element, "axis", xyz="0 -1 0")
+    ET.SubElement(element, "limit", lower=_f(joint.lower_rad), upper=_f(joint.upper_rad),
+                  effort=_f(joint.effort_limit_nm), velocity=_f(joint.velocity_limit_rad_s))
+    ET.SubElement(element, "dynamics", damping=_f(joint.viscous_nms_per_rad),
+                  friction=_f(joint.coulomb_nm))
 
 
-def _cylinder(radius: float, length: float) -> str:
-    return f'<cylinder radius="{_f(radius)}" length="{_f(length)}"/>'
+def _cylinder(radius: float, length: float) -> tuple[str, dict[str, str]]:
+    return "cylinder", {"radius": _f(radius), "length": _f(length)}
 
 
-def _box(x: float, y: float, z: float) -> str:
-    return f'<box size="{_f(x)} {_f(y)} {_f(z)}"/>'
+def _box(x: float, y: float, z: float) -> tuple[str, dict[str, str]]:
+    return "box", {"size": _xyz(x, y, z)}
 
 
 GHOST_INFLATE = 1.3
@@ -241,15 +250,17 @@ def generate_urdf(
 
     exo_y = -(max(upper.radius_m, fore.radius_m) + 0.6 * w)  # bars on the lateral side
 
-    def device(*args, **kwargs) -> str:
+    def device(link: ET.Element, *args, **kwargs) -> None:
         """A visual of the torso or the exoskeleton (not drawn on a ghost)."""
-        return "" if ghost else _visual(*args, **kwargs)
+        if not ghost:
+            _visual(link, *args, **kwargs)
 
-    def skin(name: str, along_z: float, radius: float, length: float) -> str:
+    def skin(link: ET.Element, name: str, along_z: float, radius: float,
+             length: float) -> None:
         """A human segment drawn as a cylinder hanging from its joint."""
         if ghost:
             radius, length = radius * GHOST_INFLATE, length + GHOST_EXTRA_LENGTH_M
-        return _visual(name, (0.0, 0.0, along_z), _cylinder(radius, length), _SKIN)
+        _visual(link, name, (0.0, 0.0, along_z), _cylinder(radius, length), _SKIN)
 
     hand = seg.hand_length_m
     hand_size = (0.45 * hand, 0.15 * hand, 0.9 * hand)
@@ -257,75 +268,65 @@ def generate_urdf(
         hand_size = (hand_size[0] * GHOST_INFLATE, hand_size[1] * GHOST_INFLATE,
                      hand_size[2] + GHOST_EXTRA_LENGTH_M)
     motor_r, motor_len = 0.045, 0.05
-    s_gear = f"{exo_s.reflected_inertia_kgm2:g}"
-    e_gear = f"{exo_e.reflected_inertia_kgm2:g}"
 
-    parts = [
-        '<?xml version="1.0"?>\n',
-        "<!-- Generated by rehab_app.arm.generate_urdf; do not edit by hand. -->\n",
-        f"<!-- Subject: {subject.label()} (anthropometric table: {subject.anthropometry}). -->\n",
+    robot = ET.Element("robot", name="rehab_arm")
+    # Torso and head: fixed base, drawing only.
+    torso = ET.SubElement(robot, "link", name="torso")
+    device(torso, "torso_shape", (0.0, half_shoulders, shoulder_z - 0.5 * torso_len - 0.04),
+           _box(0.22 * h * 0.6, 2 * half_shoulders - 0.04, torso_len), _TORSO)
+    device(torso, "head", (0.0, half_shoulders, shoulder_z + 0.12 * h * 0.6 + 0.03),
+           ("sphere", {"radius": _f(0.065 * h)}), _SKIN)
+    device(torso, "shoulder_motor", (0.0, exo_y, shoulder_z), _cylinder(motor_r, motor_len),
+           _MOTOR, rpy="1.570796 0 0")
+    # Shoulder joint and the exoskeleton upper-arm link.
+    _revolute(robot, "shoulder", "torso", "upper_arm", shoulder_z, exo_s)
+    robot.append(ET.Comment(" ASSUMED exoskeleton upper-arm link. "))
+    link = ET.SubElement(robot, "link", name="upper_arm")
+    _inertial(link, exo_s.link_mass_kg, -exo_s.link_com_fraction * upper.length_m,
+              bar_inertia(exo_s.link_mass_kg, upper.length_m), exo_s.link_mass_kg * w**2 / 6.0)
+    device(link, "upper_arm_bar", (0.0, exo_y, -0.5 * upper.length_m),
+           _box(w, w * 0.5, upper.length_m), _EXO)
+    device(link, "elbow_motor", (0.0, exo_y, -upper.length_m),
+           _cylinder(motor_r * 0.8, motor_len), _MOTOR, rpy="1.570796 0 0")
+    _fixed(robot, "upper_arm_human_mount", "upper_arm", "upper_arm_human")
+    robot.append(ET.Comment(" Human upper arm (anthropometric table). "))
+    link = ET.SubElement(robot, "link", name="upper_arm_human")
+    _inertial(link, upper.mass_kg, -upper.com_m, upper.inertia_kgm2, human_long_inertia(upper))
+    skin(link, "upper_arm_skin", -0.5 * upper.length_m, upper.radius_m, upper.length_m)
+    # Elbow joint and the exoskeleton forearm link.
+    _revolute(robot, "elbow", "upper_arm", "forearm", -upper.length_m, exo_e)
+    robot.append(ET.Comment(" ASSUMED exoskeleton forearm link. "))
+    link = ET.SubElement(robot, "link", name="forearm")
+    _inertial(link, exo_e.link_mass_kg, -exo_e.link_com_fraction * fore.length_m,
+              bar_inertia(exo_e.link_mass_kg, fore.length_m), exo_e.link_mass_kg * w**2 / 6.0)
+    device(link, "forearm_bar", (0.0, exo_y, -0.5 * fore.length_m),
+           _box(w, w * 0.5, fore.length_m), _EXO)
+    _fixed(robot, "forearm_human_mount", "forearm", "forearm_human")
+    robot.append(ET.Comment(" Human forearm and hand as one rigid segment "
+                            "(anthropometric table). "))
+    link = ET.SubElement(robot, "link", name="forearm_human")
+    _inertial(link, fore.mass_kg, -fore.com_m, fore.inertia_kgm2, human_long_inertia(fore))
+    skin(link, "forearm_skin", -0.5 * fore.length_m, 0.85 * fore.radius_m, fore.length_m)
+    _fixed(robot, "wrist", "forearm_human", "hand", -fore.length_m)
+    robot.append(ET.Comment(" Hand: drawing only, its mass is part of forearm_human. "))
+    link = ET.SubElement(robot, "link", name="hand")
+    _visual(link, "hand_skin", (0.0, 0.0, -0.45 * hand), _box(*hand_size), _SKIN)
+
+    ET.indent(robot, space="  ")
+    header = (
+        '<?xml version="1.0"?>\n'
+        "<!-- Generated by rehab_app.arm.generate_urdf; do not edit by hand. -->\n"
+        f"<!-- Subject: {_comment(subject.label())} (anthropometric table: "
+        f"{subject.anthropometry}). -->\n"
         "<!-- ASSUMED: every exoskeleton value (link masses and inertias, friction, limits,\n"
-        f"     reflected motor inertia {s_gear} / {e_gear} kg m^2 applied as Pinocchio armature)\n"
+        f"     reflected motor inertia {exo_s.reflected_inertia_kgm2:g} / "
+        f"{exo_e.reflected_inertia_kgm2:g} kg m^2 applied as Pinocchio armature)\n"
         "     is an assumption: no ULEL parameters are published."
-        " See rehab_app/exoskeleton.py. -->\n",
-        '<robot name="rehab_arm">\n',
-        # Torso and head: fixed base, drawing only.
-        '  <link name="torso">\n',
-        device("torso_shape", (0.0, half_shoulders, shoulder_z - 0.5 * torso_len - 0.04),
-               _box(0.22 * h * 0.6, 2 * half_shoulders - 0.04, torso_len), _TORSO),
-        device("head", (0.0, half_shoulders, shoulder_z + 0.12 * h * 0.6 + 0.03),
-               '<sphere radius="' + _f(0.065 * h) + '"/>', _SKIN),
-        device("shoulder_motor", (0.0, exo_y, shoulder_z), _cylinder(motor_r, motor_len),
-               _MOTOR, rpy="1.570796 0 0"),
-        "  </link>\n",
-        # Shoulder joint and the exoskeleton upper-arm link.
-        _revolute("shoulder", "torso", "upper_arm", shoulder_z, exo_s),
-        "  <!-- ASSUMED exoskeleton upper-arm link. -->\n",
-        '  <link name="upper_arm">\n',
-        _inertial(exo_s.link_mass_kg, -exo_s.link_com_fraction * upper.length_m,
-                  bar_inertia(exo_s.link_mass_kg, upper.length_m),
-                  exo_s.link_mass_kg * w**2 / 6.0),
-        device("upper_arm_bar", (0.0, exo_y, -0.5 * upper.length_m),
-               _box(w, w * 0.5, upper.length_m), _EXO),
-        device("elbow_motor", (0.0, exo_y, -upper.length_m),
-               _cylinder(motor_r * 0.8, motor_len), _MOTOR, rpy="1.570796 0 0"),
-        "  </link>\n",
-        '  <joint name="upper_arm_human_mount" type="fixed">\n',
-        '    <parent link="upper_arm"/>\n    <child link="upper_arm_human"/>\n',
-        '    <origin xyz="0 0 0" rpy="0 0 0"/>\n',
-        "  </joint>\n",
-        "  <!-- Human upper arm (anthropometric table). -->\n",
-        '  <link name="upper_arm_human">\n',
-        _inertial(upper.mass_kg, -upper.com_m, upper.inertia_kgm2, human_long_inertia(upper)),
-        skin("upper_arm_skin", -0.5 * upper.length_m, upper.radius_m, upper.length_m),
-        "  </link>\n",
-        # Elbow joint and the exoskeleton forearm link.
-        _revolute("elbow", "upper_arm", "forearm", -upper.length_m, exo_e),
-        "  <!-- ASSUMED exoskeleton forearm link. -->\n",
-        '  <link name="forearm">\n',
-        _inertial(exo_e.link_mass_kg, -exo_e.link_com_fraction * fore.length_m,
-                  bar_inertia(exo_e.link_mass_kg, fore.length_m),
-                  exo_e.link_mass_kg * w**2 / 6.0),
-        device("forearm_bar", (0.0, exo_y, -0.5 * fore.length_m),
-               _box(w, w * 0.5, fore.length_m), _EXO),
-        "  </link>\n",
-        '  <joint name="forearm_human_mount" type="fixed">\n',
-        '    <parent link="forearm"/>\n    <child link="forearm_human"/>\n',
-        '    <origin xyz="0 0 0" rpy="0 0 0"/>\n',
-        "  </joint>\n",
-        "  <!-- Human forearm and hand as one rigid segment (anthropometric table). -->\n",
-        '  <link name="forearm_human">\n',
-        _inertial(fore.mass_kg, -fore.com_m, fore.inertia_kgm2, human_long_inertia(fore)),
-        skin("forearm_skin", -0.5 * fore.length_m, 0.85 * fore.radius_m, fore.length_m),
-        "  </link>\n",
-        '  <joint name="wrist" type="fixed">\n',
-        '    <parent link="forearm_human"/>\n    <child link="hand"/>\n',
-        f'    <origin xyz="0 0 {_f(-fore.length_m)}" rpy="0 0 0"/>\n',
-        "  </joint>\n",
-        "  <!-- Hand: drawing only, its mass is part of forearm_human. -->\n",
-        '  <link name="hand">\n',
-        _visual("hand_skin", (0.0, 0.0, -0.45 * hand), _box(*hand_size), _SKIN),
-        "  </link>\n",
-        "</robot>\n",
-    ]
-    return "".join(parts)
+        " See rehab_app/exoskeleton.py. -->\n"
+    )
+    return header + ET.tostring(robot, encoding="unicode") + "\n"
+
+
+def _comment(text: str) -> str:
+    """Text that cannot end an XML comment early."""
+    return text.replace("--", "- -")

@@ -7,115 +7,151 @@
 <robot name="rehab_arm">
   <link name="torso">
     <visual name="torso_shape">
-      <origin xyz="0 0.218855 1.08892" rpy="0 0 0"/>
-      <geometry><box size="0.22308 0.39771 0.507"/></geometry>
-      <material name="torso_shape_material"><color rgba="0.55 0.60 0.66 1"/></material>
+      <origin xyz="0 0.218855 1.08892" rpy="0 0 0" />
+      <geometry>
+        <box size="0.22308 0.39771 0.507" />
+      </geometry>
+      <material name="torso_shape_material">
+        <color rgba="0.55 0.60 0.66 1" />
+      </material>
     </visual>
     <visual name="head">
-      <origin xyz="0 0.218855 1.5341" rpy="0 0 0"/>
-      <geometry><sphere radius="0.10985"/></geometry>
-      <material name="head_material"><color rgba="0.87 0.70 0.58 1"/></material>
+      <origin xyz="0 0.218855 1.5341" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.10985" />
+      </geometry>
+      <material name="head_material">
+        <color rgba="0.87 0.70 0.58 1" />
+      </material>
     </visual>
     <visual name="shoulder_motor">
-      <origin xyz="0 -0.062210469 1.38242" rpy="1.570796 0 0"/>
-      <geometry><cylinder radius="0.045" length="0.05"/></geometry>
-      <material name="shoulder_motor_material"><color rgba="0.85 0.45 0.10 1"/></material>
+      <origin xyz="0 -0.062210469 1.38242" rpy="1.570796 0 0" />
+      <geometry>
+        <cylinder radius="0.045" length="0.05" />
+      </geometry>
+      <material name="shoulder_motor_material">
+        <color rgba="0.85 0.45 0.10 1" />
+      </material>
     </visual>
   </link>
   <joint name="shoulder" type="revolute">
-    <parent link="torso"/>
-    <child link="upper_arm"/>
-    <origin xyz="0 0 1.38242" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
-    <limit lower="-0.523598776" upper="2.617993878" effort="40" velocity="2.5"/>
-    <dynamics damping="0.5" friction="0.4"/>
+    <parent link="torso" />
+    <child link="upper_arm" />
+    <origin xyz="0 0 1.38242" rpy="0 0 0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-0.523598776" upper="2.617993878" effort="40" velocity="2.5" />
+    <dynamics damping="0.5" friction="0.4" />
   </joint>
   <!-- ASSUMED exoskeleton upper-arm link. -->
   <link name="upper_arm">
     <inertial>
-      <origin xyz="0 0 -0.141453" rpy="0 0 0"/>
-      <mass value="1.5"/>
-      <inertia ixx="0.012463704" ixy="0" ixz="0" iyy="0.012463704" iyz="0" izz="0.000225"/>
+      <origin xyz="0 0 -0.141453" rpy="0 0 0" />
+      <mass value="1.5" />
+      <inertia ixx="0.012463704" ixy="0" ixz="0" iyy="0.012463704" iyz="0" izz="0.000225" />
     </inertial>
     <visual name="upper_arm_bar">
-      <origin xyz="0 -0.062210469 -0.15717" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.015 0.31434"/></geometry>
-      <material name="upper_arm_bar_material"><color rgba="0.25 0.32 0.40 1"/></material>
+      <origin xyz="0 -0.062210469 -0.15717" rpy="0 0 0" />
+      <geometry>
+        <box size="0.03 0.015 0.31434" />
+      </geometry>
+      <material name="upper_arm_bar_material">
+        <color rgba="0.25 0.32 0.40 1" />
+      </material>
     </visual>
     <visual name="elbow_motor">
-      <origin xyz="0 -0.062210469 -0.31434" rpy="1.570796 0 0"/>
-      <geometry><cylinder radius="0.036" length="0.05"/></geometry>
-      <material name="elbow_motor_material"><color rgba="0.85 0.45 0.10 1"/></material>
+      <origin xyz="0 -0.062210469 -0.31434" rpy="1.570796 0 0" />
+      <geometry>
+        <cylinder radius="0.036" length="0.05" />
+      </geometry>
+      <material name="elbow_motor_material">
+        <color rgba="0.85 0.45 0.10 1" />
+      </material>
     </visual>
   </link>
   <joint name="upper_arm_human_mount" type="fixed">
-    <parent link="upper_arm"/>
-    <child link="upper_arm_human"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <parent link="upper_arm" />
+    <child link="upper_arm_human" />
+    <origin xyz="0 0 0" rpy="0 0 0" />
   </joint>
   <!-- Human upper arm (anthropometric table). -->
   <link name="upper_arm_human">
     <inertial>
-      <origin xyz="0 0 -0.13705224" rpy="0 0 0"/>
-      <mass value="2.044"/>
-      <inertia ixx="0.020940736" ixy="0" ixz="0" iyy="0.020940736" iyz="0" izz="0.001995613"/>
+      <origin xyz="0 0 -0.13705224" rpy="0 0 0" />
+      <mass value="2.044" />
+      <inertia ixx="0.020940736" ixy="0" ixz="0" iyy="0.020940736" iyz="0" izz="0.001995613" />
     </inertial>
     <visual name="upper_arm_skin">
-      <origin xyz="0 0 -0.15717" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.044188855" length="0.31434"/></geometry>
-      <material name="upper_arm_skin_material"><color rgba="0.87 0.70 0.58 1"/></material>
+      <origin xyz="0 0 -0.15717" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.044188855" length="0.31434" />
+      </geometry>
+      <material name="upper_arm_skin_material">
+        <color rgba="0.87 0.70 0.58 1" />
+      </material>
     </visual>
   </link>
   <joint name="elbow" type="revolute">
-    <parent link="upper_arm"/>
-    <child link="forearm"/>
-    <origin xyz="0 0 -0.31434" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
-    <limit lower="-0.087266463" upper="2.530727415" effort="25" velocity="3"/>
-    <dynamics damping="0.3" friction="0.25"/>
+    <parent link="upper_arm" />
+    <child link="forearm" />
+    <origin xyz="0 0 -0.31434" rpy="0 0 0" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-0.087266463" upper="2.530727415" effort="25" velocity="3" />
+    <dynamics damping="0.3" friction="0.25" />
   </joint>
   <!-- ASSUMED exoskeleton forearm link. -->
   <link name="forearm">
     <inertial>
-      <origin xyz="0 0 -0.098696" rpy="0 0 0"/>
-      <mass value="1"/>
-      <inertia ixx="0.005148386" ixy="0" ixz="0" iyy="0.005148386" iyz="0" izz="0.00015"/>
+      <origin xyz="0 0 -0.098696" rpy="0 0 0" />
+      <mass value="1" />
+      <inertia ixx="0.005148386" ixy="0" ixz="0" iyy="0.005148386" iyz="0" izz="0.00015" />
     </inertial>
     <visual name="forearm_bar">
-      <origin xyz="0 -0.062210469 -0.12337" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.015 0.24674"/></geometry>
-      <material name="forearm_bar_material"><color rgba="0.25 0.32 0.40 1"/></material>
+      <origin xyz="0 -0.062210469 -0.12337" rpy="0 0 0" />
+      <geometry>
+        <box size="0.03 0.015 0.24674" />
+      </geometry>
+      <material name="forearm_bar_material">
+        <color rgba="0.25 0.32 0.40 1" />
+      </material>
     </visual>
   </link>
   <joint name="forearm_human_mount" type="fixed">
-    <parent link="forearm"/>
-    <child link="forearm_human"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <parent link="forearm" />
+    <child link="forearm_human" />
+    <origin xyz="0 0 0" rpy="0 0 0" />
   </joint>
   <!-- Human forearm and hand as one rigid segment (anthropometric table). -->
   <link name="forearm_human">
     <inertial>
-      <origin xyz="0 0 -0.16827668" rpy="0 0 0"/>
-      <mass value="1.606"/>
-      <inertia ixx="0.021414916" ixy="0" ixz="0" iyy="0.021414916" iyz="0" izz="0.001569516"/>
+      <origin xyz="0 0 -0.16827668" rpy="0 0 0" />
+      <mass value="1.606" />
+      <inertia ixx="0.021414916" ixy="0" ixz="0" iyy="0.021414916" iyz="0" izz="0.001569516" />
     </inertial>
     <visual name="forearm_skin">
-      <origin xyz="0 0 -0.12337" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.037578899" length="0.24674"/></geometry>
-      <material name="forearm_skin_material"><color rgba="0.87 0.70 0.58 1"/></material>
+      <origin xyz="0 0 -0.12337" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.037578899" length="0.24674" />
+      </geometry>
+      <material name="forearm_skin_material">
+        <color rgba="0.87 0.70 0.58 1" />
+      </material>
     </visual>
   </link>
   <joint name="wrist" type="fixed">
-    <parent link="forearm_human"/>
-    <child link="hand"/>
-    <origin xyz="0 0 -0.24674" rpy="0 0 0"/>
+    <parent link="forearm_human" />
+    <child link="hand" />
+    <origin xyz="0 0 -0.24674" rpy="0 0 0" />
   </joint>
   <!-- Hand: drawing only, its mass is part of forearm_human. -->
   <link name="hand">
     <visual name="hand_skin">
-      <origin xyz="0 0 -0.082134" rpy="0 0 0"/>
-      <geometry><box size="0.082134 0.027378 0.164268"/></geometry>
-      <material name="hand_skin_material"><color rgba="0.87 0.70 0.58 1"/></material>
+      <origin xyz="0 0 -0.082134" rpy="0 0 0" />
+      <geometry>
+        <box size="0.082134 0.027378 0.164268" />
+      </geometry>
+      <material name="hand_skin_material">
+        <color rgba="0.87 0.70 0.58 1" />
+      </material>
     </visual>
   </link>
 </robot>

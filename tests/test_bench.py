@@ -12,10 +12,12 @@ import pickle
 import numpy as np
 import pytest
 
-from rehab_app.bench.controllers import CSV_COLUMNS, fault_kind, make_runs
+from rehab_app.bench.controllers import CSV_COLUMNS, ControllersParams, fault_kind, make_runs
 from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min
-from rehab_app.bench.speed import make_targets, measure_headless, speed_session
+from rehab_app.bench.precision import PrecisionParams
+from rehab_app.bench.speed import SpeedParams, make_targets, measure_headless, speed_session
 from rehab_app.cli import main
+from rehab_app.cli.parser import build_parser
 from rehab_app.controllers import CONTROLLER_NAMES
 from rehab_app.device import limits_of
 from rehab_app.engine.kernels import safety as ks
@@ -223,6 +225,17 @@ def test_the_speed_benchmark_times_a_short_headless_session_in_each_loop(tmp_pat
     assert (tmp_path / "timed-0").is_dir(), "the recorded engine run wrote its run folder"
 
 
+@pytest.mark.parametrize(("which", "params"), [
+    ("controllers", ControllersParams), ("precision", PrecisionParams), ("speed", SpeedParams)])
+def test_a_benchmark_command_without_options_runs_the_default_parameters(which, params):
+    """The command line's defaults are the parameters' defaults (``--out`` aside: it is
+    resolved by the command line)."""
+    args = build_parser().parse_args(["bench", which, "--out", "somewhere"])
+    assert params.from_args(args) == params(out=args.out)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        params().out = args.out
+
+
 def test_bench_speed_rejects_bad_client_counts(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["bench", "speed", "--clients", "1,x", "--out", str(tmp_path)])
@@ -264,8 +277,8 @@ def test_precision_benchmark_writes_the_table_the_estimators_and_the_population(
 
     from rehab_app.bench.precision import bench_precision
 
-    code = bench_precision(population=1, population_duration_s=10.0, out=tmp_path,
-                           controllers=("aitsmc", "aitsmc-paper"))
+    code = bench_precision(PrecisionParams(population=1, population_duration_s=10.0,
+                                           out=tmp_path, controllers=("aitsmc", "aitsmc-paper")))
     data = json.loads((tmp_path / "precision.json").read_text())
     assert code == 0, data["targets"]
     assert len(data["rows"]) == 18 and len(data["estimators"]) == 10

@@ -20,6 +20,7 @@ plots ``controllers-tracking.png`` and ``controllers-effort.png``.
 
 from __future__ import annotations
 
+import argparse
 import collections
 import concurrent.futures
 import csv
@@ -356,24 +357,55 @@ def load_protocol_sessions(folder: pathlib.Path) -> tuple[list[Session], list[st
     return valid, skipped
 
 
+@dataclasses.dataclass(frozen=True)
+class ControllersParams:
+    """What ``rehab-app bench controllers`` runs.
+
+    Attributes:
+        subjects: Members of the generated population.
+        seed: Seed of the population (and of each member's run).
+        duration_s: Simulated length of every run; ``None``: each protocol's own.
+        sessions_dir: Folder of the session files whose protocols are run.
+        workers: Worker processes; ``None``: every usable core.
+        out: Folder that receives the Markdown, CSV, JSON and figures.
+    """
+
+    subjects: int = 20
+    seed: int = 0
+    duration_s: float | None = None
+    sessions_dir: pathlib.Path = pathlib.Path("sessions")
+    workers: int | None = None
+    out: pathlib.Path = pathlib.Path("bench-out")
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> ControllersParams:
+        """From the options of ``rehab-app bench controllers``."""
+        return cls(subjects=args.subjects, seed=args.seed, duration_s=args.duration,
+                   sessions_dir=args.sessions, workers=args.workers, out=args.out)
+
+
 def bench_controllers(
-    subjects: int = 20,
-    seed: int = 0,
-    duration_s: float | None = None,
-    sessions_dir: pathlib.Path = pathlib.Path("sessions"),
-    workers: int | None = None,
-    out: pathlib.Path = pathlib.Path("bench-out"),
+    params: ControllersParams | None = None,
     executor: concurrent.futures.Executor | None = None,
+    **fields: Any,
 ) -> int:
-    """``rehab-app bench controllers``: run the sweep, print and write the outputs."""
+    """``rehab-app bench controllers``: run the sweep, print and write the outputs.
+
+    Args:
+        params: What to run; or its fields as keywords (``bench_controllers(subjects=2)``).
+        executor: Where the sweep's batches run (default: a pool of ``params.workers``
+            processes).
+    """
     from rehab_app.progress import progress_bar
 
-    sessions, skipped = load_protocol_sessions(sessions_dir)
+    p = params if params is not None else ControllersParams(**fields)
+    seed, duration_s = p.seed, p.duration_s
+    sessions, skipped = load_protocol_sessions(p.sessions_dir)
     for line in skipped:
         print(f"warning: skipped invalid session {line}", file=sys.stderr)
-    population = members(subjects, seed)
+    population = members(p.subjects, seed)
     runs = make_runs(sessions, population, seed, duration_s)
-    workers = workers or usable_cores()
+    workers = p.workers or usable_cores()
     print(f"controller benchmark: {len(CONTROLLER_NAMES)} controllers × {len(sessions)} "
           f"protocols × {len(population)} subjects = {len(runs)} runs on "
           f"{workers if executor is None else 'the given'} worker processes", file=sys.stderr)
@@ -383,7 +415,7 @@ def bench_controllers(
     wall_s = time.perf_counter() - t0
     simulated_s = float(sum(r["duration_s"] or 0.0 for r in rows))
 
-    out = pathlib.Path(out)
+    out = pathlib.Path(p.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = summaries(rows)
     figures = [p.name for p in box_plots(rows, out)]

@@ -194,7 +194,7 @@ def lag_drift_ms_per_min(t_s: np.ndarray, lag_s: np.ndarray) -> float:
 
 def measure_one(
     n_clients: int,
-    seconds: float,
+    window_s: float,
     browsers: int = 0,
     server_factory: Callable[[Session, pathlib.Path], LiveServer] = open_server,
 ) -> LiveResult:
@@ -202,7 +202,7 @@ def measure_one(
     tabs connected (see the module docstring)."""
     from rehab_app.bench.speed import speed_session
 
-    session = speed_session(seconds + SESSION_MARGIN_S)
+    session = speed_session(window_s + SESSION_MARGIN_S)
     with tempfile.TemporaryDirectory(prefix="rehab-live-") as tmp:
         server = server_factory(session, pathlib.Path(tmp))
         result = LiveResult(n_clients, server.kind, browsers=browsers)
@@ -224,7 +224,7 @@ def measure_one(
                     time.sleep(0.05)
                 if result.error is not None:
                     return result
-            _run_window(server.start_session(), seconds, result)
+            _run_window(server.start_session(), window_s, result)
         finally:
             if clients is not None:
                 report = clients.finish()
@@ -239,12 +239,12 @@ def measure_one(
     return result
 
 
-def _run_window(live, seconds: float, result: LiveResult) -> None:
-    """Sample the lag of a live session for ``seconds`` (or until it ends), stop it, and
+def _run_window(live, window_s: float, result: LiveResult) -> None:
+    """Sample the lag of a live session for ``window_s`` (or until it ends), stop it, and
     put its figures into ``result``."""
     t0 = time.perf_counter()
     times, lags = [], []
-    while live.result is None and time.perf_counter() - t0 < seconds:
+    while live.result is None and time.perf_counter() - t0 < window_s:
         time.sleep(SAMPLE_EVERY_S)
         times.append(time.perf_counter() - t0)
         lags.append(live.snapshot(0.0).lag_s)
@@ -269,7 +269,7 @@ def _run_window(live, seconds: float, result: LiveResult) -> None:
         result.status = f"{final.status.value}: {final.reason}"
 
 
-def measure(client_counts: list[int], seconds: float, browsers: int = 0,
+def measure(client_counts: list[int], window_s: float, browsers: int = 0,
             progress: Callable[[str], None] | None = None) -> list[LiveResult]:
     """:func:`measure_one` for each client count, then with ``browsers`` tabs."""
     plan = [(n, 0) for n in client_counts] + ([(0, browsers)] if browsers else [])
@@ -277,8 +277,8 @@ def measure(client_counts: list[int], seconds: float, browsers: int = 0,
     for n, tabs in plan:
         who = f"{tabs} Chromium tab(s)" if tabs else f"{n} client(s)"
         if progress is not None:
-            progress(f"  live: {who}, {seconds:g} s …")
-        r = measure_one(n, seconds, browsers=tabs)
+            progress(f"  live: {who}, {window_s:g} s …")
+        r = measure_one(n, window_s, browsers=tabs)
         if progress is not None:
             progress(f"  live: {who}: p99 {r.p99_ms:.2f} ms, max {r.max_ms:.1f} ms"
                      + (f" ({r.error})" if r.error else ""))

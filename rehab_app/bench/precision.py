@@ -28,6 +28,7 @@ targets, every row) and ``precision.csv``.
 
 from __future__ import annotations
 
+import argparse
 import concurrent.futures
 import csv
 import dataclasses
@@ -332,19 +333,45 @@ def csv_text(rows: Sequence[dict[str, Any]]) -> str:
     return out.getvalue()
 
 
-def bench_precision(
-    population: int = 50,
-    population_duration_s: float = 600.0,
-    seed: int = 0,
-    workers: int | None = None,
-    out: pathlib.Path = pathlib.Path("bench-out"),
-    controllers: Sequence[str] = CONTROLLER_NAMES,
-) -> int:
-    """``rehab-app bench precision``: run both parts, print and write the outputs
-    (``population=0`` skips the population)."""
+@dataclasses.dataclass(frozen=True)
+class PrecisionParams:
+    """What ``rehab-app bench precision`` runs.
+
+    Attributes:
+        population: Generated subjects of the population part (× the four conditions);
+            0 skips it.
+        population_duration_s: Simulated length of each population run.
+        seed: Seed of the population.
+        workers: Worker processes; ``None``: every usable core.
+        out: Folder that receives ``precision.md``, ``.json`` and ``.csv``.
+        controllers: The controllers of the table.
+    """
+
+    population: int = 50
+    population_duration_s: float = 600.0
+    seed: int = 0
+    workers: int | None = None
+    out: pathlib.Path = pathlib.Path("bench-out")
+    controllers: tuple[str, ...] = CONTROLLER_NAMES
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> PrecisionParams:
+        """From the options of ``rehab-app bench precision``."""
+        return cls(population=args.population, population_duration_s=args.population_duration,
+                   seed=args.seed, workers=args.workers, out=args.out)
+
+
+def bench_precision(params: PrecisionParams | None = None, **fields: Any) -> int:
+    """``rehab-app bench precision``: run both parts, print and write the outputs.
+
+    Args:
+        params: What to run; or its fields as keywords (``bench_precision(population=0)``).
+    """
     from rehab_app.progress import progress_bar
 
-    workers = workers or usable_cores()
+    p = params if params is not None else PrecisionParams(**fields)
+    population, controllers = p.population, p.controllers
+    workers = p.workers or usable_cores()
     runs = table_runs(controllers)
     print(f"precision table: {len(controllers)} controllers × {len(SENSORS)} sensors × "
           f"{len(SUBJECTS)} subjects = {len(runs)} runs", file=sys.stderr)
@@ -359,7 +386,7 @@ def bench_precision(
     summary: dict[str, Any] = {}
     population_s = 0.0
     if population:
-        pruns = population_runs(population, seed, population_duration_s)
+        pruns = population_runs(population, p.seed, p.population_duration_s)
         print(f"population: {population} subjects × {len(CONDITION_KINDS)} conditions × "
               f"{pruns[0].duration_s:g} s = {len(pruns)} runs", file=sys.stderr)
         t0 = time.perf_counter()
@@ -398,7 +425,7 @@ def bench_precision(
             f"{fmt(summary['max_estimate_norm_end'])}, growing at most "
             f"{fmt(summary['max_estimate_growth_per_s'])} /s.", ""]
     markdown = "\n".join(lines)
-    out = pathlib.Path(out)
+    out = pathlib.Path(p.out)
     out.mkdir(parents=True, exist_ok=True)
     data = {"benchmark": "precision", "machine": info, "table_s": table_s,
             "population_s": population_s, "targets": [t.as_json() for t in targets],

@@ -30,6 +30,7 @@ difference is the kernels' compilation.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import math
@@ -208,35 +209,72 @@ def measure_first_run(tmp: pathlib.Path) -> dict[str, float]:
 # -- the command -----------------------------------------------------------------------------
 
 
-def bench_speed(duration_s: float = 60.0, repeats: int = 3, live_seconds: float = 60.0,
-                clients: tuple[int, ...] = (0, 1, 3), browsers: int = 0,
-                out: pathlib.Path = pathlib.Path("bench-out"),
-                population_subjects: int = POPULATION_SUBJECTS, cold: bool = True) -> int:
-    """``rehab-app bench speed``: measure, print and write ``speed.md`` and ``speed.json``."""
+@dataclasses.dataclass(frozen=True)
+class SpeedParams:
+    """What ``rehab-app bench speed`` measures, and for how long.
+
+    Attributes:
+        duration_s: Simulated length of the headless session and of each population run.
+        repeats: Timed runs of each headless loop (the figures are their medians).
+        live_seconds: Wall-clock length of each live-loop measurement window.
+        clients: Websocket client counts, one live window each.
+        browsers: Headless Chromium tabs for one more live window (0: none).
+        population_subjects: Generated subjects of the population sweep.
+        cold: Also measure with an empty kernel cache (population, first run).
+        out: Folder that receives ``speed.md`` and ``speed.json``.
+    """
+
+    duration_s: float = 60.0
+    repeats: int = 3
+    live_seconds: float = 60.0
+    clients: tuple[int, ...] = (0, 1, 3)
+    browsers: int = 0
+    population_subjects: int = POPULATION_SUBJECTS
+    cold: bool = True
+    out: pathlib.Path = pathlib.Path("bench-out")
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> SpeedParams:
+        """From the options of ``rehab-app bench speed``."""
+        return cls(duration_s=args.duration, repeats=args.repeats,
+                   live_seconds=args.live_seconds, clients=tuple(args.clients),
+                   browsers=args.browsers, population_subjects=args.population,
+                   cold=not args.warm_only, out=args.out)
+
+
+def bench_speed(params: SpeedParams | None = None, **fields: Any) -> int:
+    """``rehab-app bench speed``: measure, print and write ``speed.md`` and ``speed.json``.
+
+    Args:
+        params: What to measure; or its fields as keywords (``bench_speed(repeats=1)``).
+    """
     from rehab_app.bench import live
     from rehab_app.bench.mujoco_plant import import_mujoco
 
+    p = params if params is not None else SpeedParams(**fields)
     import_mujoco()  # the peer needs it: say so before anything runs
-    session = speed_session(duration_s)
+    session = speed_session(p.duration_s)
     with tempfile.TemporaryDirectory(prefix="rehab-bench-") as tmp_name:
         tmp = pathlib.Path(tmp_name)
-        headless = measure_headless(session, repeats, tmp)
-        say(f"  population: {population_subjects} subjects × {duration_s:g} s …")
-        population = measure_population(session, population_subjects, tmp, cold=cold)
+        headless = measure_headless(session, p.repeats, tmp)
+        say(f"  population: {p.population_subjects} subjects × {p.duration_s:g} s …")
+        population = measure_population(session, p.population_subjects, tmp, cold=p.cold)
         say(f"  population: {population['wall_s']:.1f} s")
-        first = measure_first_run(tmp) if cold else None
-    live_results = live.measure(list(clients), live_seconds, browsers=browsers, progress=say)
+        first = measure_first_run(tmp) if p.cold else None
+    live_results = live.measure(list(p.clients), p.live_seconds, browsers=p.browsers,
+                                progress=say)
     targets = make_targets(headless, population, first, live_results)
     data = {
         "benchmark": "speed", "machine": machine(),
-        "session": {"name": session.name, "duration_s": duration_s, "dt_s": session.plant.dt_s,
-                    "controller": session.controller.name, "summary": session.summary()},
-        "repeats": repeats, "headless": headless, "population": population,
+        "session": {"name": session.name, "duration_s": p.duration_s,
+                    "dt_s": session.plant.dt_s, "controller": session.controller.name,
+                    "summary": session.summary()},
+        "repeats": p.repeats, "headless": headless, "population": population,
         "first_run": first, "live": [r.as_json() for r in live_results],
         "targets": [t.as_json() for t in targets],
     }
     markdown = markdown_report(data, targets, live_results)
-    out = pathlib.Path(out)
+    out = pathlib.Path(p.out)
     out.mkdir(parents=True, exist_ok=True)
     paths = write_outputs(out, "speed", markdown, data)
     print(markdown)

@@ -15,7 +15,8 @@ import pytest
 from rehab_app.bench.controllers import CSV_COLUMNS, ControllersParams, fault_kind, make_runs
 from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min
 from rehab_app.bench.precision import PrecisionParams
-from rehab_app.bench.speed import SpeedParams, make_targets, measure_headless, speed_session
+from rehab_app.bench.speed import SpeedParams, make_targets, measure_headless
+from rehab_app.bench.workload import speed_session
 from rehab_app.cli import main
 from rehab_app.cli.parser import build_parser
 from rehab_app.controllers import CONTROLLER_NAMES
@@ -24,8 +25,8 @@ from rehab_app.engine.kernels import safety as ks
 from rehab_app.engine.runner import Runner, run_session
 from rehab_app.engine.sweep import OUTCOME_COLUMNS, run_batch, run_sweep
 from rehab_app.population import members, subject_seed
-from rehab_app.protocols import list_sessions
 from rehab_app.safety import fault_message
+from rehab_app.session_files import list_sessions
 from tests.conftest import SESSIONS, short_session
 
 

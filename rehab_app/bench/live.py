@@ -39,6 +39,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from rehab_app.bench.common import markdown_table
+from rehab_app.bench.workload import speed_session
 from rehab_app.protocols import Session
 
 LAG_P99_TARGET_MS = 2.0
@@ -200,8 +201,6 @@ def measure_one(
 ) -> LiveResult:
     """One live measurement with ``n_clients`` websocket clients or ``browsers`` Chromium
     tabs connected (see the module docstring)."""
-    from rehab_app.bench.speed import speed_session
-
     session = speed_session(window_s + SESSION_MARGIN_S)
     with tempfile.TemporaryDirectory(prefix="rehab-live-") as tmp:
         server = server_factory(session, pathlib.Path(tmp))
@@ -269,8 +268,8 @@ def _run_window(live, window_s: float, result: LiveResult) -> None:
         result.status = f"{final.status.value}: {final.reason}"
 
 
-def measure(client_counts: list[int], window_s: float, browsers: int = 0,
-            progress: Callable[[str], None] | None = None) -> list[LiveResult]:
+def measure_live(client_counts: list[int], window_s: float, browsers: int = 0,
+                 progress: Callable[[str], None] | None = None) -> list[LiveResult]:
     """:func:`measure_one` for each client count, then with ``browsers`` tabs."""
     plan = [(n, 0) for n in client_counts] + ([(0, browsers)] if browsers else [])
     results = []

@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import os
 import pathlib
 import statistics
@@ -44,10 +43,20 @@ import time
 from typing import Any
 
 from rehab_app.bench.common import Target, fmt, markdown_table, targets_table, write_outputs
+from rehab_app.bench.live import (
+    LAG_MAX_TARGET_MS,
+    LAG_P99_TARGET_MS,
+    TARGET_CLIENTS,
+    LiveResult,
+    live_markdown,
+    measure_live,
+)
+from rehab_app.bench.workload import speed_session
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import write_json
 from rehab_app.machine import machine, machine_line
-from rehab_app.protocols import Session, paper_reproduction, session_from_data, session_to_json_data
+from rehab_app.protocols import Session
+from rehab_app.session_files import session_to_json_data
 
 HEADLESS_SPEEDUP_TARGET = 1.5
 """The engine's recorded headless session should be at least this much faster than the peer."""
@@ -56,19 +65,6 @@ POPULATION_WORKERS = 2
 POPULATION_TARGET_S = 10.0
 FIRST_RUN_TARGET_S = 15.0
 WARMUP_S = 5.0
-
-
-def speed_session(duration_s: float) -> Session:
-    """The paper's experiment with its cycles repeated to last ``duration_s`` (s)."""
-    data = session_to_json_data(paper_reproduction())
-    motions = [data["protocol"][j] for j in JOINT_NAMES if data["protocol"].get(j)]
-    cycle_s = max(m["period_s"] + 2.0 * m.get("hold_s", 0.0) for m in motions)
-    repetitions = max(1, math.ceil(duration_s / cycle_s))
-    for motion in motions:
-        motion["repetitions"] = repetitions
-    data.update(name="speed-benchmark", duration_s=duration_s,
-                description="The paper's protocol repeated (speed benchmark).")
-    return session_from_data(data)
 
 
 def say(text: str) -> None:
@@ -248,7 +244,6 @@ def bench_speed(params: SpeedParams | None = None, **fields: Any) -> int:
     Args:
         params: What to measure; or its fields as keywords (``bench_speed(repeats=1)``).
     """
-    from rehab_app.bench import live
     from rehab_app.bench.mujoco_plant import import_mujoco
 
     p = params if params is not None else SpeedParams(**fields)
@@ -261,7 +256,7 @@ def bench_speed(params: SpeedParams | None = None, **fields: Any) -> int:
         population = measure_population(session, p.population_subjects, tmp, cold=p.cold)
         say(f"  population: {population['wall_s']:.1f} s")
         first = measure_first_run(tmp) if p.cold else None
-    live_results = live.measure(list(p.clients), p.live_seconds, browsers=p.browsers,
+    live_results = measure_live(list(p.clients), p.live_seconds, browsers=p.browsers,
                                 progress=say)
     targets = make_targets(headless, population, first, live_results)
     data = {
@@ -284,10 +279,9 @@ def bench_speed(params: SpeedParams | None = None, **fields: Any) -> int:
 
 
 def make_targets(headless: dict[str, Any], population: dict[str, Any],
-                 first: dict[str, float] | None, live_results: list) -> list[Target]:
+                 first: dict[str, float] | None,
+                 live_results: list[LiveResult]) -> list[Target]:
     """The targets next to what was measured."""
-    from rehab_app.bench.live import LAG_MAX_TARGET_MS, LAG_P99_TARGET_MS, TARGET_CLIENTS
-
     ratio = headless["ratio_peer_over_engine"]
     targets = [Target(
         f"headless {headless['engine']['steps'] / 1000:g} s session, recorded, vs the peer",
@@ -332,9 +326,8 @@ def make_targets(headless: dict[str, Any], population: dict[str, Any],
     return targets
 
 
-def markdown_report(data: dict[str, Any], targets: list[Target], live_results: list) -> str:
-    from rehab_app.bench.live import live_markdown
-
+def markdown_report(data: dict[str, Any], targets: list[Target],
+                    live_results: list[LiveResult]) -> str:
     s, h = data["session"], data["headless"]
     rows = [[kind, f"{h[kind]['us_per_step_median']:.2f} ({h[kind]['us_per_step_min']:.2f}–"
                    f"{h[kind]['us_per_step_max']:.2f})",

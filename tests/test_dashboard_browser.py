@@ -178,6 +178,7 @@ def test_gains_live_in_the_engineer_view_and_reach_the_session(page, live):
                and live.state.validate().session.controller.gains.epsilon == 0.2,
                what="ε = 0.2 in the session")
     expect(page.get_by_text("Sliding variable s (rad/s)")).to_be_visible()
+    expect(button(page, "Apply gains now")).to_be_disabled()  # no session is running
     screenshot(page, "dashboard-engineer.png")
     button(page, "Reset to defaults").click()
     expect(field(page, "ε boundary layer (rad/s)")).to_have_value("0.01")
@@ -279,6 +280,19 @@ def test_a_viewer_watches_cannot_start_and_its_escape_key_latches_the_emergency_
             ".some(p => p.chart.data[0].length > 40)")
         screenshot(page, "dashboard-running.png")
         screenshot(viewer, "dashboard-viewer.png")
+        # The engineer changes a gain of the running controller.
+        page.get_by_text("View", exact=True).click()
+        page.get_by_role("checkbox", name="Engineer view").check()
+        page.get_by_text("Gains", exact=True).click()
+        expect(field(page, "Period (s)")).to_be_disabled()
+        type_into(page, "ε boundary layer (rad/s)", "0.02")
+        wait_until(lambda: live.state.value(f"{runner.session.controller.name}.epsilon")
+                   == "0.02", what="ε typed while running")
+        button(page, "Apply gains now").click()
+        expect(page.get_by_text("Gains applied", exact=True)).to_be_visible()
+        page.get_by_text("Gains", exact=True).click()
+        page.get_by_role("checkbox", name="Engineer view").uncheck()
+        page.get_by_text("View", exact=True).click()
         viewer.get_by_role("textbox").first.focus()  # Escape works from inside an input
         viewer.keyboard.press("Escape")
         for p in (page, viewer):
@@ -291,6 +305,7 @@ def test_a_viewer_watches_cannot_start_and_its_escape_key_latches_the_emergency_
         assert metrics["stop_reason"] == f"emergency stop pressed on the dashboard ({watcher})"
         kinds = {(e["kind"], e["source"]) for e in metrics["events"]}
         assert ("start", operator) in kinds and ("emergency stop", watcher) in kinds
+        assert ("gains", operator) in kinds
         screenshot(page, "dashboard-latched.png")
         expect(button(viewer, "Acknowledge emergency stop")).to_be_disabled()
         button(page, "Acknowledge emergency stop").click()

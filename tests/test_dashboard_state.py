@@ -481,6 +481,41 @@ def test_an_invalid_form_does_not_start(state):
     assert state.runner is None
 
 
+def test_gains_applied_live_reach_the_running_controller_and_its_record(running):
+    state, runner = running
+    controller = runner.session.controller.name
+    epsilon = f"{controller}.epsilon"
+    assert epsilon in state.live_gain_keys
+    assert f"{controller}.nominal_mismatch" not in state.live_gain_keys, "not a gain"
+    with pytest.raises(SessionStateError, match="while a session is running"):
+        state.reset_gains(controller, by=0)
+    assert state.set_value("elbow.period_s", "20", by=0) is False, "the rest stays locked"
+    assert state.set_value(epsilon, "0,2", by=0) is True
+    assert state.set_value(epsilon, "0.3", by=1) is False, "a viewer's edit is refused"
+    with pytest.raises(SessionStateError, match="only the operator can apply the gains"):
+        state.apply_live_gains(by=1)
+    applied = state.apply_live_gains(by=0)
+    assert applied.epsilon == 0.2
+    with pytest.raises(SessionStateError, match="the gains the session runs with"):
+        state.apply_live_gains(by=0)
+
+    state.set_value(epsilon, "-1", by=0)  # refused like at Start, at its input
+    with pytest.raises(InvalidInputError, match=r"controller\.gains\.epsilon"):
+        state.apply_live_gains(by=0)
+    assert any(p.field == "controller.gains.epsilon" for p in state.validate().problems)
+
+    state.stop(by=0)
+    result = runner.wait(timeout=30)
+    assert result is not None
+    events = [e for e in read_run(runner.run_dir).metrics["events"] if e["kind"] == "gains"]
+    assert [e["source"] for e in events] == ["screen 1", "screen 1"]
+    assert events[0]["detail"] == (
+        "changed live from screen 1: ε boundary layer (rad/s) 0.01 → 0.2")
+    # The loop's own event: the controller took them (every gain, as JSON).
+    assert json.loads(events[1]["detail"]) == applied.model_dump(mode="json")
+    assert not state.live_gain_keys, "nothing is editable live once the session ended"
+
+
 def test_emergency_stop_records_stopped_and_the_reason(running):
     state, runner = running
     assert state.emergency_stop(by=0, reason="the patient said stop")

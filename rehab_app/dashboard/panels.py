@@ -43,6 +43,8 @@ input above it invalid: red border, ``aria-invalid``)."""
 
 SAFETY_PANEL_HEIGHT_PX = 300
 
+APPLY_LIVE_LABEL = "Apply gains now"
+
 
 def add_input(gui: viser.GuiApi, field: Field, value: Any) -> tuple[Any, viser.GuiHtmlHandle]:
     """One input for ``field`` showing ``value`` (the form's), and the message under it
@@ -230,6 +232,7 @@ class GainsPanel:
     inputs: Inputs
     errors: dict[str, viser.GuiHtmlHandle]
     problems: viser.GuiMarkdownHandle
+    apply_live: viser.GuiButtonHandle
     tune: TunePanel
 
 
@@ -284,8 +287,12 @@ def add_gains_panel(gui: viser.GuiApi, values: dict[str, Any], controller: str) 
                 reset[name] = gui.add_button("Reset to defaults", icon=viser.Icon.RESTORE)
             folders[name] = sub
         problems = gui.add_markdown("")
+        apply_live = gui.add_button(
+            APPLY_LIVE_LABEL, color="orange", icon=viser.Icon.BOLT, disabled=True,
+            hint="While a session runs: its controller takes the gains edited above at "
+                 "once; the session's record says who changed which gains")
         tune = add_tune_panel(gui)
-    return GainsPanel(folder, folders, reset, inputs, errors, problems, tune)
+    return GainsPanel(folder, folders, reset, inputs, errors, problems, apply_live, tune)
 
 
 def add_metrics_panel(gui: viser.GuiApi) -> viser.GuiMarkdownHandle:
@@ -357,6 +364,7 @@ class EngineerPanel:
 
 
 __all__ = [
+    "APPLY_LIVE_LABEL",
     "ESTOP_LABEL",
     "FIELD_ERROR_CLASS",
     "NO_RUNS",

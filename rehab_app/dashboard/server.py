@@ -380,6 +380,23 @@ class Dashboard:
         except (InvalidInputError, SessionStateError) as exc:
             self._refused(client, "Gains not reset", exc)
 
+    def apply_live_gains(self, client: Client | None) -> bool:
+        """Apply gains now: the running controller takes the edited gains (the engineer's,
+        on the operator's screen); a gain that is not valid is shown at its input."""
+        try:
+            self.state.apply_live_gains(_id(client))
+        except InvalidInputError:
+            _notify(client, "Gains not applied",
+                    "Correct the gains marked in the Gains panel; the session goes on with "
+                    "the gains it had.", "red")
+            return False
+        except SessionStateError as exc:
+            self._refused(client, "Gains not applied", exc)
+            return False
+        _notify(client, "Gains applied", "The running session uses them now; its record "
+                "says who changed which gains.", "green")
+        return True
+
     def start_tuning(self, client: Client | None) -> bool:
         """Tune for this patient: the search runs in the background (the operator's)."""
         try:
@@ -538,6 +555,7 @@ class Dashboard:
             snapshot=snapshot,
             validation=validation,
             locked=locked,
+            live_gain_keys=state.live_gain_keys,
             values=state.values(),
             form_revision=state.form_revision,
             edit_revision=state.edit_revision,

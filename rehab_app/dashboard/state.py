@@ -29,10 +29,11 @@ from typing import Any
 import numpy as np
 
 from rehab_app.clinic import Clinic
+from rehab_app.controllers import Gains
 from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
 from rehab_app.dashboard.desk import REFRESH_S, Desk
-from rehab_app.dashboard.fields import FIELDS
-from rehab_app.dashboard.form import Form, Validation
+from rehab_app.dashboard.fields import FIELDS, GAIN_FIELDS
+from rehab_app.dashboard.form import Form, Validation, show_numbers
 from rehab_app.dashboard.results import RUN_FILES, RunShelf, titled
 from rehab_app.dashboard.tune import BUDGET, DURATION_S, TuningJob
 from rehab_app.device import limits_of
@@ -136,6 +137,8 @@ class DashboardState:
         """The last search of gains for this patient (running, or what it proposed)."""
         self._tuned: tuple[str, dict[str, Any], str] | None = None
         """Gains accepted from tuning: (controller, gains, what a run records of them)."""
+        self._live_gains: Gains | None = None
+        """The gains the running session's controller has now."""
         self.refresh_session_files()
         if patient is not None:
             self.select_patient(patient)
@@ -163,11 +166,14 @@ class DashboardState:
     def set_value(self, key: str, value: Any, by: int | None = None) -> bool:
         """An input changed (a user typed). Returns whether the form changed.
 
-        Refused while a session runs and from a viewer (a client may still send an
-        edit): the form stays, and ``form_revision`` is bumped so the GUI puts it back.
+        Refused from a viewer (a client may still send an edit) and, while a session
+        runs, for every input but the running controller's gains (see
+        :meth:`apply_live_gains`): the form stays, and ``form_revision`` is bumped so the
+        GUI puts it back.
         """
         with self._lock:
-            if self.locked or not self.control.is_operator(by):
+            refused = self.locked and key not in self.live_gain_keys
+            if refused or not self.control.is_operator(by):
                 if key not in FIELDS:
                     raise UnknownNameError("input", key, FIELDS)
                 self._form.refresh()
@@ -467,6 +473,7 @@ class DashboardState:
             session = self.desk.prepare(self.valid_session())
             runner = self._live.start(session, self.runs_dir)
             self._runner = runner
+            self._live_gains = session.controller.gains
             if self.control.operator is None:  # started by a program: watched from now
                 self.control.operator_left_at = self.clock()
             self._started_by = by
@@ -479,6 +486,48 @@ class DashboardState:
             if tuned is not None:
                 self._note("gains", tuned, by=by)
             return runner
+
+    @property
+    def live_gains_allowed(self) -> bool:
+        """The running session takes new gains (it runs or is paused; not while it stops)."""
+        runner = self._runner
+        return runner is not None and runner.status in (Status.RUNNING, Status.PAUSED)
+
+    @property
+    def live_gain_keys(self) -> frozenset[str]:
+        """The inputs that stay editable while a session runs: its controller's gains."""
+        runner = self._runner
+        if runner is None or not self.live_gains_allowed:
+            return frozenset()
+        return frozenset(f.key for f in GAIN_FIELDS[runner.session.controller.name]
+                         if f.path.startswith("controller.gains."))
+
+    def apply_live_gains(self, by: int | None = None) -> Gains:
+        """Send the form's gains of the running controller to the running session (the
+        engineer's "Apply gains now"; the operator only).
+
+        The form is validated as at Start: a problem (shown at its input) raises
+        :class:`InvalidInputError` and nothing is sent. The run records who changed which
+        gains (a ``gains`` event in words, then the loop's own with every gain).
+        """
+        with self._lock:
+            self._check(by, "apply the gains")
+            runner = self._runner
+            if runner is None or not self.live_gains_allowed:
+                raise SessionStateError("no session is running: edited gains are used "
+                                        "from the next Start")
+            controller = runner.session.controller.name
+            gains = self.valid_session().controller
+            if gains.name != controller:
+                raise SessionStateError(f"the running controller is {controller}, not "
+                                        f"{gains.name}")
+            changes = _gain_changes(controller, self._live_gains, gains.gains)
+            if not changes:
+                raise SessionStateError("these are the gains the session runs with")
+            self._note("gains", f"changed live from {client_name(by)}: {changes}", by=by)
+            runner.update_gains(gains.gains, source=_source(by))
+            self._live_gains = gains.gains
+            return gains.gains
 
     def pause(self, by: int | None = None) -> bool:
         """Pause the running session; ``False`` if none is running."""
@@ -669,6 +718,18 @@ class DashboardState:
         running = (runner.run_dir if runner is not None and not runner.status.finished
                    else None)
         return self.shelf.report(run_name, running, self.desk.clinic)
+
+
+def _gain_changes(controller: str, before: Gains | None, after: Gains) -> str:
+    """Which gains differ, as the record says it: ``ε boundary layer (rad/s) 0.01 → 0.02``."""
+    old = before.model_dump(mode="json") if before is not None else {}
+    new = after.model_dump(mode="json")
+
+    def shown(value: Any) -> str:
+        return value if isinstance(value, str) else show_numbers(value)
+
+    return "; ".join(f"{FIELDS[f'{controller}.{name}'].label} {shown(old.get(name, '?'))} → "
+                     f"{shown(value)}" for name, value in new.items() if old.get(name) != value)
 
 
 def _source(by: int | None) -> str:

@@ -57,6 +57,7 @@ class Frame:
     snapshot: Snapshot | None
     validation: Validation
     locked: bool
+    live_gain_keys: frozenset[str]  # editable while running: the controller's gains
     values: dict[str, Any]
     form_revision: int
     edit_revision: int
@@ -171,6 +172,7 @@ class ClientView:
         sp.save.on_click(on_user(d.save_as, lambda: sp.save_name.value))
         for name, button in self.gains_panel.reset.items():
             button.on_click(on_user(d.reset_gains, lambda name=name: name))
+        self.gains_panel.apply_live.on_click(on_user(d.apply_live_gains))
         r.refresh.on_click(on_user(d.refresh_runs))
         for name, button in r.downloads.items():
             button.on_click(on_user(d.download_run, lambda: r.runs.value,
@@ -419,8 +421,9 @@ class ClientView:
         values = frame.values
         editable = operator and not frame.locked
         for key, handle in self.inputs.items():  # a patient's record sets the body
-            self._set(handle, "disabled", not editable or (
-                frame.patient_selected and key in SUBJECT_KEYS))
+            live = operator and key in frame.live_gain_keys
+            self._set(handle, "disabled", not live and (not editable or (
+                frame.patient_selected and key in SUBJECT_KEYS)))
         for joint in JOINT_NAMES:
             moves = bool(values[f"{joint}.moves"])
             for field in PROTOCOL_FIELDS[joint][1:]:
@@ -432,6 +435,8 @@ class ClientView:
             self._set(folder, "visible", name == controller)
         for button in self.gains_panel.reset.values():
             self._set(button, "disabled", not editable)
+        self._set(self.gains_panel.apply_live, "disabled",
+                  not (operator and frame.live_gain_keys))
         for key, error in self.errors.items():
             problem = frame.field_problems.get(key)
             self._set(error, "visible", problem is not None)

@@ -68,7 +68,7 @@ def test_setting_a_joint_frame_rotation_matches_yourdfpy_kinematics(q):
     urdf.update_cfg(np.array([cfg[name] for name in urdf.actuated_joint_names]))
     for name in JOINT_NAMES:
         joint = urdf.joint_map[name]
-        frame = _JointFrame(_Frame(), tf.SO3.from_matrix(joint.origin[:3, :3]).wxyz,
+        frame = _JointFrame(_Frame(), tf.SO3.from_matrix(joint.origin[:3, :3]),
                             np.asarray(joint.axis, dtype=float))
         frame.set_angle(cfg[name])
         expected = urdf.get_transform(joint.child, joint.parent)[:3, :3]

@@ -10,7 +10,8 @@ yourdfpy's.
 Posing does not go through ``ViserUrdf.update_cfg`` (yourdfpy forward kinematics for
 every link, ≈ 0.8 ms a call): the frame of a revolute joint is its fixed origin followed
 by a rotation of ``q`` about its axis, so only the two joint frames' orientations are
-set, as quaternions ``wxyz = origin ⊗ (cos(q/2), sin(q/2)·axis)``.
+set, as the origin's rotation composed with ``q`` about the axis
+(``viser.transforms.SO3``).
 
 The arm moves in the sagittal (world x–z) plane with z up; the camera looks at it from
 the subject's right side (−y), so flexion moves the hand to the right of the view.
@@ -33,30 +34,17 @@ from rehab_app.subject import Subject
 ARM_ROOT = "/arm"
 GHOST_ROOT = "/ghost"
 GHOST_RGBA = (0.30, 0.75, 1.00, 0.30)
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of quaternions ``wxyz``."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
-
-
 @dataclasses.dataclass
 class _JointFrame:
-    """A revolute joint's scene frame: ``wxyz(q) = origin ⊗ rotation(axis, q)``."""
+    """A revolute joint's scene frame: ``origin ⊗ exp(q·axis)``."""
 
     handle: viser.SceneNodeHandle
-    origin_wxyz: np.ndarray
+    origin: tf.SO3
     axis: np.ndarray
+    """Unit vector."""
 
     def set_angle(self, q_rad: float) -> None:
-        half = 0.5 * q_rad
-        rotation = np.array([np.cos(half), *(np.sin(half) * self.axis)])
-        self.handle.wxyz = _quat_mul(self.origin_wxyz, rotation)
+        self.handle.wxyz = (self.origin @ tf.SO3.exp(q_rad * self.axis)).wxyz
 
 
 class _PosedUrdf:
@@ -81,7 +69,7 @@ class _PosedUrdf:
             origin = np.eye(4) if joint.origin is None else joint.origin
             self.joints.append(_JointFrame(
                 handle=frames[name],
-                origin_wxyz=tf.SO3.from_matrix(origin[:3, :3]).wxyz,
+                origin=tf.SO3.from_matrix(origin[:3, :3]),
                 axis=np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis),
             ))
 

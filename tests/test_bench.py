@@ -6,12 +6,14 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import dataclasses
+import io
 import json
 import pickle
 
 import numpy as np
 import pytest
 
+from rehab_app.bench.common import csv_text, markdown_table
 from rehab_app.bench.controllers import CSV_COLUMNS, ControllersParams, fault_kind, make_runs
 from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min
 from rehab_app.bench.precision import PrecisionParams
@@ -152,6 +154,24 @@ def test_bench_controllers_command_writes_table_csv_json_and_figures(tmp_path, c
     for png in ("controllers-tracking.png", "controllers-effort.png"):
         assert (out / png).read_bytes().startswith(b"\x89PNG")
         assert f"]({png})" in markdown
+
+
+def test_benchmark_csv_keeps_text_with_commas_quotes_and_missing_values():
+    rows = [{"protocol": 'elbow, "slow"', "rmse_deg_elbow": 0.0123, "fault_reason": None},
+            {"protocol": "a\nb", "extra": 1}]
+    text = csv_text(rows)
+    assert text.splitlines()[0] == "protocol,rmse_deg_elbow,fault_reason,extra"
+    read = list(csv.DictReader(io.StringIO(text)))
+    assert read == [{"protocol": 'elbow, "slow"', "rmse_deg_elbow": "0.0123", "fault_reason": "",
+                     "extra": ""},
+                    {"protocol": "a\nb", "rmse_deg_elbow": "", "fault_reason": "", "extra": "1"}]
+    assert csv_text(rows, ("extra", "protocol")).splitlines()[:2] == ["extra,protocol",
+                                                                      ',"elbow, ""slow"""']
+
+
+def test_markdown_cells_cannot_break_the_table():
+    table = markdown_table(["a", "b|c"], [["x | y", "two\nlines"]]).splitlines()
+    assert table == ["| a | b\\|c |", "|---|---|", "| x \\| y | two lines |"]
 
 
 def test_bench_controllers_rejects_a_folder_without_sessions(tmp_path, capsys):

@@ -23,9 +23,7 @@ from __future__ import annotations
 import argparse
 import collections
 import concurrent.futures
-import csv
 import dataclasses
-import io
 import pathlib
 import re
 import sys
@@ -35,7 +33,14 @@ from typing import Any
 
 import numpy as np
 
-from rehab_app.bench.common import fmt, jsonable, markdown_table, save_figure, write_outputs
+from rehab_app.bench.common import (
+    csv_text,
+    fmt,
+    jsonable,
+    markdown_table,
+    save_figure,
+    write_outputs,
+)
 from rehab_app.controllers import CONTROLLER_NAMES, default_config
 from rehab_app.engine.sweep import OUTCOME_COLUMNS, SweepRun, run_sweep
 from rehab_app.errors import InvalidInputError
@@ -43,7 +48,8 @@ from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_text
 from rehab_app.machine import machine, machine_line, usable_cores
 from rehab_app.population import Member, members, subject_seed
-from rehab_app.protocols import Session, list_sessions
+from rehab_app.protocols import Session
+from rehab_app.session_files import list_sessions
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -270,15 +276,6 @@ def markdown_report(
     return "\n".join(lines) + "\n"
 
 
-def csv_text(rows: Sequence[dict[str, Any]]) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(CSV_COLUMNS), lineterminator="\n")
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: ("" if r.get(k) is None else r[k]) for k in CSV_COLUMNS})
-    return buffer.getvalue()
-
-
 # -- figures ---------------------------------------------------------------------------------
 
 
@@ -432,7 +429,7 @@ def bench_controllers(
         "machine": machine(),
     }
     markdown = markdown_report(rows, summary, info, figures)
-    atomic_write_text(out / "controllers.csv", csv_text(rows))
+    atomic_write_text(out / "controllers.csv", csv_text(rows, CSV_COLUMNS))
     data = {
         "benchmark": "controllers",
         **{k: v for k, v in info.items() if k != "machine"},

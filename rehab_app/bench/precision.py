@@ -30,9 +30,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import csv
 import dataclasses
-import io
 import math
 import pathlib
 import sys
@@ -44,6 +42,7 @@ import numpy as np
 
 from rehab_app.bench.common import (
     Target,
+    csv_text,
     fmt,
     jsonable,
     markdown_table,
@@ -320,17 +319,6 @@ def population_targets(summary: dict[str, Any]) -> list[Target]:
                f"{fmt(summary['max_theta_growth_per_s'])} /s", "no steady growth", None,
                "reported: θ̂ changes only while ‖s‖ is outside the layer"),
     ]
-
-
-def csv_text(rows: Sequence[dict[str, Any]]) -> str:
-    columns: list[str] = []
-    for r in rows:
-        columns += [k for k in r if k not in columns]
-    out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return out.getvalue()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,9 +31,9 @@ _EXPORTS = {
     "JointMotion": "rehab_app.protocols",
     "Protocol": "rehab_app.protocols",
     "Session": "rehab_app.protocols",
-    "load_session": "rehab_app.protocols",
+    "load_session": "rehab_app.session_files",
     "paper_reproduction": "rehab_app.protocols",
-    "save_session": "rehab_app.protocols",
+    "save_session": "rehab_app.session_files",
     "Subject": "rehab_app.subject",
 }
 

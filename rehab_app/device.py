@@ -25,6 +25,7 @@ from rehab_app.errors import MISSING, InvalidInputError, Problem
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
 from rehab_app.files import read_json_file
 from rehab_app.safety import SafetyConfig, over
+from rehab_app.validation import parse_model
 
 if TYPE_CHECKING:
     from rehab_app.protocols import Session
@@ -48,8 +49,6 @@ class DeviceProfile(BaseModel):
 def parse(data: object, source: str) -> DeviceProfile:
     """Validate a device profile's JSON data: every field set, torque limits within the
     URDF's effort limits; every problem names its field."""
-    from rehab_app.protocols import parse_model
-
     profile = parse_model(DeviceProfile, data, source=source)
     problems = [Problem(path, MISSING, "a device profile sets every limit")
                 for path in profile.safety.unset()]

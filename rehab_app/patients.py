@@ -33,7 +33,7 @@ from pydantic import (
 
 from rehab_app.errors import InvalidInputError, Problem
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-from rehab_app.protocols import Session, parse_model
+from rehab_app.protocols import Session
 from rehab_app.subject import (
     FOREARM_RANGE_M,
     HEIGHT_RANGE_M,
@@ -42,6 +42,7 @@ from rehab_app.subject import (
     Sex,
     Subject,
 )
+from rehab_app.validation import parse_model
 
 CODE_RE = re.compile(r"^[A-Z][A-Z0-9-]{0,15}$")
 CODE_RULE = "must be 1-16 capital letters, digits or '-', starting with a letter (e.g. P-0001)"

@@ -1,4 +1,4 @@
-"""Protocols and sessions: pydantic models, their files, and the reference trajectories.
+"""Protocols and sessions: the pydantic models of session files.
 
 A **protocol** says how each joint moves: a flexion/extension between two angles
 (``range_deg``, degrees), ``period_s`` per cycle, ``repetitions``, a smooth start and end
@@ -13,45 +13,28 @@ cycles between the two angles inside a smooth start and end (``q_d``, ``q̇_d`` 
 continuous, starting and ending at rest, as the paper's Assumption 5 asks). A joint
 without a motion holds its start posture. The session lasts until the longest joint
 finishes, plus ``settle_s``.
+
+Files are read and written by :mod:`rehab_app.session_files`; the checks that need the
+device and the trajectory are :mod:`rehab_app.session_checks`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import pathlib
 import unicodedata
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    ValidationError,
-    field_validator,
-    model_validator,
-)
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from rehab_app.controllers import AitsmcConfig, ControllerConfig
-from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
-from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-from rehab_app.files import (
-    NAME_RE,
-    NAME_RULE,
-    display_name,
-    inside,
-    is_reserved,
-    read_json_file,
-    write_json,
-)
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.files import NAME_RE, NAME_RULE, is_reserved
 from rehab_app.human import Condition, Relaxed
 from rehab_app.plant import PlantOptions
-from rehab_app.safety import SafetyConfig, loosening, over
+from rehab_app.safety import SafetyConfig
+from rehab_app.session_checks import check_session
 from rehab_app.subject import Subject
-from rehab_app.trajectory import peaks
-
-BaseModelT = TypeVar("BaseModelT", bound=BaseModel)
+from rehab_app.validation import parse_model
 
 FORMAT_VERSION = 1
 
@@ -204,7 +187,9 @@ class Session(_Frozen):
         data = self.model_dump(mode="json")
         for key, value in changes.items():
             data[key] = value.model_dump(mode="json") if isinstance(value, BaseModel) else value
-        return session_from_data(data)
+        session = parse_model(Session, data)
+        check_session(session)
+        return session
 
 
 def describe(session: Session) -> str:
@@ -217,279 +202,6 @@ def describe(session: Session) -> str:
         f"condition {session.condition.summary()}; {session.protocol.summary()}; "
         f"controller {session.controller.name}."
     )
-
-
-# -- validation ------------------------------------------------------------------------------
-
-
-def check_session(session: Session) -> None:
-    """Checks that need the device and the trajectory (pydantic has done the rest).
-
-    - the session's safety settings only tighten the device profile's;
-    - the start posture and every range inside the device's hard joint limits;
-    - peak reference speed and acceleration under the session's safety limits.
-    """
-    from rehab_app.device import current
-
-    device = current()
-    problems: list[Problem] = loosening(device.safety, session.safety)
-    if problems:
-        raise InvalidInputError(problems)
-    limits = DEFAULT_EXOSKELETON.joints
-    protocol = session.protocol
-    posture = protocol.start_posture_deg
-    for name, joint in zip(JOINT_NAMES, limits, strict=True):
-        value = getattr(posture, name)
-        if not joint.lower_deg <= value <= joint.upper_deg:
-            problems.append(
-                Problem(
-                    f"protocol.start_posture_deg.{name}", value,
-                    f"must be within the {name} joint limits [{joint.lower_deg:g}, "
-                    f"{joint.upper_deg:g}] deg",
-                )
-            )
-    for name, joint, motion in zip(JOINT_NAMES, limits, protocol.motions(), strict=True):
-        if motion is None:
-            continue
-        for k, value in enumerate(motion.range_deg):
-            if not joint.lower_deg <= value <= joint.upper_deg:
-                problems.append(
-                    Problem(
-                        f"protocol.{name}.range_deg[{k}]", value,
-                        f"must be within the {name} joint limits [{joint.lower_deg:g}, "
-                        f"{joint.upper_deg:g}] deg",
-                    )
-                )
-    if problems:
-        raise InvalidInputError(problems)
-
-    safety = over(device.safety, session.safety)
-    peak = peaks(protocol)
-    peak_speed = np.degrees(peak.speed_rad_s)
-    peak_accel = np.degrees(peak.acceleration_rad_s2)
-    for i, name in enumerate(JOINT_NAMES):
-        if peak_speed[i] > safety.max_reference_speed_deg_s:
-            problems.append(
-                Problem(
-                    f"protocol.{name}.period_s", getattr(protocol, name).period_s,
-                    f"gives a peak speed of {peak_speed[i]:.1f}°/s; the limit "
-                    f"(safety.max_reference_speed_deg_s) is "
-                    f"{safety.max_reference_speed_deg_s:g}°/s: use a longer period, a "
-                    "smaller range or a longer ramp",
-                )
-            )
-        elif peak_accel[i] > safety.max_reference_accel_deg_s2:
-            problems.append(
-                Problem(
-                    f"protocol.{name}.period_s", getattr(protocol, name).period_s,
-                    f"gives a peak acceleration of {peak_accel[i]:.1f}°/s²; the limit "
-                    f"(safety.max_reference_accel_deg_s2) is "
-                    f"{safety.max_reference_accel_deg_s2:g}°/s²: use a longer period or ramp",
-                )
-            )
-    if problems:
-        raise InvalidInputError(problems)
-
-
-def soft_limits_rad(session: Session) -> tuple[np.ndarray, np.ndarray]:
-    """Range-of-motion window of a session: its range and start posture ± the margin."""
-    from rehab_app.device import limits_of
-
-    margin = limits_of(session).soft_limit_margin_deg
-    protocol = session.protocol
-    lower, upper = [], []
-    for name, motion in zip(JOINT_NAMES, protocol.motions(), strict=True):
-        angles = [getattr(protocol.start_posture_deg, name)]
-        if motion is not None:
-            angles += list(motion.range_deg)
-        lower.append(min(angles) - margin)
-        upper.append(max(angles) + margin)
-    return np.radians(lower), np.radians(upper)
-
-
-def pydantic_problems(exc: ValidationError, data: Any) -> list[Problem]:
-    """Our :class:`Problem` list from a pydantic error: field path, value, what is allowed.
-
-    Errors of the members of one union (e.g. "a number or a pair") are merged into one
-    problem for the field.
-    """
-    merged: dict[str, Problem] = {}
-    for err in exc.errors(include_url=False):
-        path = _field_path(err["loc"], data)
-        message = err["msg"]
-        for prefix in ("Value error, ", "Assertion failed, "):
-            message = message.removeprefix(prefix)
-        kind = err["type"]
-        value = err.get("input", MISSING)
-        ctx = err.get("ctx", {})
-        if kind == "missing":
-            value, message = MISSING, "required field"
-        elif kind == "extra_forbidden":
-            message = "unknown field (not allowed here)"
-        elif kind == "union_tag_invalid":
-            message = f"must be one of: {ctx.get('expected_tags', '')}"
-            value = ctx.get("tag", value)
-            path = f"{path}.{str(ctx.get('discriminator', '')).strip(chr(39))}".lstrip(".")
-        elif kind == "union_tag_not_found":
-            message = f"required field ({ctx.get('discriminator', '')} selects the kind)"
-        if isinstance(value, dict):
-            value = WHOLE
-        message = message[:1].lower() + message[1:]
-        if path in merged:
-            if message not in merged[path].allowed:
-                merged[path].allowed += f", or {message}"
-        else:
-            merged[path] = Problem(path, value, message)
-    return list(merged.values())
-
-
-def parse_model(model: type[BaseModelT], data: Any, prefix: str = "",
-                source: str | None = None) -> BaseModelT:
-    """Validate ``data`` (parsed JSON, or the same built in Python) as ``model``, strictly:
-    as JSON text, so that ``true`` is not a number and ``"10"`` not an integer. Errors are
-    an :class:`InvalidInputError` whose field paths start with ``prefix``."""
-    try:
-        return model.model_validate_json(_json_text(data))
-    except ValidationError as exc:
-        problems = pydantic_problems(exc, data)
-        if prefix:
-            for p in problems:
-                p.field = f"{prefix}.{p.field}" if p.field else prefix
-        raise InvalidInputError(problems, source=source) from None
-
-
-def _json_text(data: Any) -> str:
-    """``data`` as JSON text for strict validation (non-finite numbers stay literals for
-    pydantic to refuse by name)."""
-    return json.dumps(data, allow_nan=True, ensure_ascii=False, default=_not_json)
-
-
-def _not_json(value: Any) -> Any:
-    if isinstance(value, BaseModel):
-        return value.model_dump(mode="json")
-    raise TypeError(f"not JSON data: {type(value).__name__}")
-
-
-def _field_path(loc: tuple, data: Any) -> str:
-    """``protocol.elbow.range_deg[1]`` from a pydantic ``loc``, without union labels.
-
-    pydantic puts the tag of a discriminated union (``'aitsmc'``) or the member type of a
-    plain union (``'float'``) in ``loc``; they are recognised because the input has no such
-    key there (a missing field, which has no key either, is always last).
-    """
-    parts: list[str] = []
-    node: Any = data
-    for depth, item in enumerate(loc):
-        last = depth == len(loc) - 1
-        if isinstance(item, int) and isinstance(node, list | tuple):
-            parts.append(f"[{item}]")
-            node = node[item] if item < len(node) else None
-        elif isinstance(node, dict) and (item in node or last):
-            parts.append(("." if parts else "") + str(item))
-            node = node.get(item)
-        elif isinstance(node, dict) or not isinstance(node, list | tuple):
-            continue  # a union label
-    return "".join(parts)
-
-
-# -- files -----------------------------------------------------------------------------------
-
-
-def session_from_data(data: Any, source: str | None = None) -> Session:
-    """Validate parsed JSON as a :class:`Session`; every problem names its field."""
-    if not isinstance(data, dict):
-        raise InvalidInputError.single(
-            "(file)", type(data).__name__, "must be a JSON object (a session)", source=source
-        )
-    version = data.get("format_version", MISSING)
-    if version is MISSING:
-        raise InvalidInputError.single(
-            "format_version", MISSING, f"this software reads format_version {FORMAT_VERSION}",
-            source=source,
-        )
-    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-        raise InvalidInputError.single(
-            "format_version", version, f"must be the integer {FORMAT_VERSION}", source=source
-        )
-    if version > FORMAT_VERSION:
-        raise InvalidInputError.single(
-            "format_version", version,
-            f"is newer than this software reads ({FORMAT_VERSION}): upgrade rehab_app",
-            source=source,
-        )
-    try:
-        session = Session.model_validate_json(_json_text(data))
-    except ValidationError as exc:
-        raise InvalidInputError(pydantic_problems(exc, data), source=source) from None
-    try:
-        check_session(session)
-    except InvalidInputError as exc:  # the session's, unless it is the device profile's
-        if exc.source is not None:
-            raise
-        raise InvalidInputError(exc.problems, source=source) from None
-    return session
-
-
-def load_session(path: pathlib.Path | str) -> Session:
-    """Read, parse and fully validate a session file."""
-    path = pathlib.Path(path)
-    return session_from_data(read_json_file(path), source=str(path))
-
-
-def session_to_json_data(session: Session) -> dict[str, Any]:
-    """The session as JSON data; an empty title is left out, so that a session without
-    one is written as it was before titles existed."""
-    data = session.model_dump(mode="json", exclude_none=True)
-    if not data.get("title"):
-        data.pop("title", None)
-    return data
-
-
-def save_session(
-    session: Session, folder: pathlib.Path, name: str | None = None, overwrite: bool = False
-) -> pathlib.Path:
-    """Write ``session`` atomically as ``folder/<name>.json`` and return the path.
-
-    Raises :class:`FileExistsError` if the file exists and ``overwrite`` is false.
-    """
-    name = name if name is not None else session.name
-    path = inside(pathlib.Path(folder), name, ".json")
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
-    if session.name != name:
-        session = session.model_copy(update={"name": name})
-    check_session(session)
-    write_json(path, session_to_json_data(session))
-    return path
-
-
-@dataclasses.dataclass(frozen=True)
-class SessionFile:
-    """One entry of a sessions folder: a valid session, or why it is not."""
-
-    path: pathlib.Path
-    session: Session | None
-    error: str | None
-
-    @property
-    def name(self) -> str:
-        """The file's name without ``.json``, as text that can be shown anywhere."""
-        return display_name(self.path.stem)
-
-
-def list_sessions(folder: pathlib.Path) -> list[SessionFile]:
-    """Every ``*.json`` in ``folder``, sorted by name, each loaded or with its error."""
-    entries = []
-    try:
-        paths = sorted(pathlib.Path(folder).glob("*.json"))
-    except OSError:
-        return []
-    for path in paths:
-        try:
-            entries.append(SessionFile(path, load_session(path), None))
-        except InvalidInputError as exc:
-            entries.append(SessionFile(path, None, str(exc)))
-    return entries
 
 
 def paper_reproduction() -> Session:

@@ -53,7 +53,7 @@ from rehab_app.errors import InvalidInputError, RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_bytes, atomic_write_text, display_name, read_json_file
 from rehab_app.patients import Patient
-from rehab_app.protocols import session_from_data
+from rehab_app.session_files import session_from_data
 from rehab_app.recording import load_samples, metrics_summary, read_run
 from rehab_app.trajectory import repetitions_done
 

@@ -14,8 +14,8 @@ from typing import Any
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file
-from rehab_app.protocols import session_from_data
 from rehab_app.recording import read_run
+from rehab_app.session_files import session_from_data
 from rehab_app.trajectory import repetitions_done
 
 NOTE_FILE = "therapist-note.json"

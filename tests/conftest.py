@@ -8,7 +8,8 @@ import signal
 import pytest
 
 from rehab_app.arm import Arm
-from rehab_app.protocols import JointMotion, Protocol, Session, load_session
+from rehab_app.protocols import JointMotion, Protocol, Session
+from rehab_app.session_files import load_session
 from tests.rigs import device_profile
 
 REPO = pathlib.Path(__file__).resolve().parent.parent

@@ -17,13 +17,8 @@ from typing import Any
 import pytest
 
 from rehab_app.dashboard.desk import DEMO
-from rehab_app.protocols import (
-    JointMotion,
-    Protocol,
-    Session,
-    load_session,
-    save_session,
-)
+from rehab_app.protocols import JointMotion, Protocol, Session
+from rehab_app.session_files import load_session, save_session
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 SESSIONS = REPO / "sessions"

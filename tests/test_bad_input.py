@@ -21,7 +21,8 @@ from hypothesis import strategies as st
 
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.errors import InvalidInputError
-from rehab_app.protocols import Session, paper_reproduction, session_from_data, session_to_json_data
+from rehab_app.protocols import paper_reproduction, Session
+from rehab_app.session_files import session_from_data, session_to_json_data
 from rehab_app.recording import load_samples, read_run
 from tests.conftest import REPO, SESSIONS, interactive_signals
 

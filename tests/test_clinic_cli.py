@@ -12,7 +12,7 @@ import pytest
 from rehab_app.cli import main
 from rehab_app.clinic import Clinic
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-from rehab_app.protocols import session_to_json_data
+from rehab_app.session_files import session_to_json_data
 from tests.conftest import short_session
 
 BODY = ["--height", "1.72", "--mass", "70", "--sex", "female"]

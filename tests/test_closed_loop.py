@@ -14,7 +14,7 @@ from rehab_app.engine.sweep import population_runs, run_sweep
 from rehab_app.human import CONDITION_KINDS
 from rehab_app.plant import Encoder, PlantOptions
 from rehab_app.population import subjects
-from rehab_app.protocols import load_session
+from rehab_app.session_files import load_session
 from tests.conftest import SESSIONS
 
 STEADY_RMSE_DEG = 0.05

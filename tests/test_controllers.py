@@ -24,7 +24,7 @@ from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels import dynamics
 from rehab_app.engine.kernels.maths import sig
 from rehab_app.engine.model import arm_record, two_link
-from rehab_app.protocols import session_from_data
+from rehab_app.session_files import session_from_data
 from rehab_app.subject import Subject
 
 DT = 0.001

@@ -30,7 +30,8 @@ from rehab_app.engine.kernels import safety as codes
 from rehab_app.engine.process import PARENT_GONE_REASON
 from rehab_app.engine.runner import SessionRunner, Status, record_incomplete
 from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
-from rehab_app.protocols import paper_reproduction, session_from_data, session_to_json_data
+from rehab_app.protocols import paper_reproduction
+from rehab_app.session_files import session_from_data, session_to_json_data
 from rehab_app.safety import SafetyConfig, fault_message
 from tests.conftest import short_session
 

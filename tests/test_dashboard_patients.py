@@ -33,7 +33,7 @@ from rehab_app.dashboard.state import DashboardState
 from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.errors import InvalidInputError
 from rehab_app.patients import prepare
-from rehab_app.protocols import save_session
+from rehab_app.session_files import save_session
 from tests.dashboard_helpers import (
     QUICK,
     Tab,

@@ -37,7 +37,8 @@ from rehab_app.dashboard.view import ClientView
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import sanitize_name
-from rehab_app.protocols import Session, load_session, session_from_data, session_to_json_data
+from rehab_app.protocols import Session
+from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from rehab_app.recording import read_run
 from tests import dashboard_helpers
 from tests.dashboard_helpers import (

@@ -28,12 +28,8 @@ from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import MAX_JSON_BYTES, read_capped
-from rehab_app.protocols import (
-    Session,
-    load_session,
-    paper_reproduction,
-    session_to_json_data,
-)
+from rehab_app.protocols import paper_reproduction, Session
+from rehab_app.session_files import load_session, session_to_json_data
 from rehab_app.recording import list_runs, read_run
 from rehab_app.safety import loosening
 from tests.conftest import REPO, SESSIONS, short_session

@@ -32,7 +32,7 @@ import pytest
 
 from rehab_app.bench.controllers import fault_kind
 from rehab_app.engine.runner import SessionRunner
-from rehab_app.protocols import session_from_data
+from rehab_app.session_files import session_from_data
 from tests.conftest import REPO
 
 GOLDEN = REPO / "tests" / "golden"

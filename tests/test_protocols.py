@@ -10,15 +10,8 @@ import pytest
 
 from rehab_app import trajectory
 from rehab_app.errors import InvalidInputError
-from rehab_app.protocols import (
-    JointMotion,
-    Protocol,
-    list_sessions,
-    load_session,
-    paper_reproduction,
-    save_session,
-    session_to_json_data,
-)
+from rehab_app.protocols import JointMotion, paper_reproduction, Protocol
+from rehab_app.session_files import list_sessions, load_session, save_session, session_to_json_data
 from tests.conftest import SESSIONS
 
 DT = 0.001

@@ -19,15 +19,8 @@ from rehab_app.dashboard.text import loaded_note
 from rehab_app.engine.runner import run_session
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import sanitize_name
-from rehab_app.protocols import (
-    MAX_TITLE_LENGTH,
-    Session,
-    describe,
-    load_session,
-    paper_reproduction,
-    session_from_data,
-    session_to_json_data,
-)
+from rehab_app.protocols import describe, MAX_TITLE_LENGTH, paper_reproduction, Session
+from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from rehab_app.recording import read_run
 from rehab_app.report import write_report
 from tests import dashboard_helpers

@@ -91,7 +91,7 @@ def test_an_existing_sweep_is_not_overwritten_and_resume_refuses_another_plan(tm
 
 
 def test_rows_are_appended_once_and_a_half_written_line_is_dropped(tmp_path):
-    from rehab_app.protocols import load_session
+    from rehab_app.session_files import load_session
     from rehab_app.sweeps import generated_subjects
 
     runs = plan([load_session(PAPER)], generated_subjects(2, 0), duration_s=2.0)
@@ -152,7 +152,7 @@ def test_killing_a_dask_worker_mid_sweep_loses_no_row_and_repeats_none(tmp_path,
     every run's row is in sweep.csv exactly once, equal to the local sweep's."""
     distributed = pytest.importorskip("distributed")
     from rehab_app.engine.sweep import OUTCOME_COLUMNS, run_sweep
-    from rehab_app.protocols import load_session
+    from rehab_app.session_files import load_session
     from rehab_app.sweeps import generated_subjects
 
     runs = plan([load_session(PAPER)], generated_subjects(4, 0), controllers=["aitsmc", "itsm"],

@@ -11,7 +11,7 @@ import pytest
 from rehab_app.cli import main
 from rehab_app.engine.runner import Status, run_session
 from rehab_app.errors import InvalidInputError
-from rehab_app.protocols import load_session
+from rehab_app.session_files import load_session
 from rehab_app.tuning import SAMPLING_MARGIN_MAX, SPACES, Candidate, pareto, tune
 from tests.conftest import SESSIONS
 

@@ -19,7 +19,7 @@ from rehab_app.progress import TimeBar, progress_bar
 def _session_with_overrides(args: argparse.Namespace):
     from rehab_app.controllers import default_config
     from rehab_app.human import condition_from_kind
-    from rehab_app.protocols import load_session
+    from rehab_app.session_files import load_session
 
     session = load_session(args.session)
     changes = {}
@@ -97,7 +97,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         from rehab_app.engine.sweep import MAX_BATCH, OUTCOME_COLUMNS, run_sweep
         from rehab_app.executors import executor
         from rehab_app.machine import machine
-        from rehab_app.protocols import load_session
+        from rehab_app.session_files import load_session
 
     bases = [load_session(path) for path in args.session]
     if args.patients is not None:
@@ -148,7 +148,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         from rehab_app.clinic import Clinic
         from rehab_app.files import atomic_write_text, dumps_json, write_json
         from rehab_app.patients import prepare
-        from rehab_app.protocols import load_session, session_to_json_data
+        from rehab_app.session_files import load_session, session_to_json_data
 
     session = load_session(args.session)
     if args.patient is not None:
@@ -199,7 +199,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from rehab_app.protocols import load_session
+    from rehab_app.session_files import load_session
 
     status = EXIT_OK
     for path in args.files:
@@ -216,8 +216,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from rehab_app.files import printable
-    from rehab_app.protocols import list_sessions
     from rehab_app.recording import list_runs
+    from rehab_app.session_files import list_sessions
 
     entries = list_sessions(args.sessions)
     print(f"Sessions in {args.sessions}/:" if entries else f"No sessions in {args.sessions}/")
@@ -243,8 +243,8 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_urdf(args: argparse.Namespace) -> int:
     from rehab_app.arm import Arm
-    from rehab_app.protocols import parse_model
     from rehab_app.subject import Subject
+    from rehab_app.validation import parse_model
 
     subject = parse_model(
         Subject,

@@ -39,7 +39,8 @@ from rehab_app.dashboard.fields import (
 from rehab_app.errors import InvalidInputError, Problem, UnknownNameError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.human import CONDITION_KINDS, condition_from_kind
-from rehab_app.protocols import Session, session_from_data, session_to_json_data
+from rehab_app.protocols import Session
+from rehab_app.session_files import session_from_data, session_to_json_data
 from rehab_app.subject import Subject
 
 TEXT_KINDS = (Kind.NUMBER, Kind.INTEGER, Kind.PER_JOINT, Kind.NUMBERS)

@@ -48,16 +48,8 @@ from rehab_app.files import (
     parse_json,
     sanitize_name,
 )
-from rehab_app.protocols import (
-    Session,
-    describe,
-    list_sessions,
-    load_session,
-    paper_reproduction,
-    save_session,
-    session_from_data,
-    session_to_json_data,
-)
+from rehab_app.protocols import describe, paper_reproduction, Session
+from rehab_app.session_files import list_sessions, load_session, save_session, session_from_data, session_to_json_data
 from rehab_app.recording import RunInfo
 from rehab_app.safety import torque_limits
 

@@ -30,7 +30,7 @@ from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.live import ring_capacity
 from rehab_app.engine.ring import SampleRing
 from rehab_app.engine.runner import SessionRunner
-from rehab_app.protocols import session_from_data
+from rehab_app.session_files import session_from_data
 
 STATE_EVERY_S = 0.05
 """How often the child sends its state up the pipe."""

@@ -40,7 +40,8 @@ from rehab_app.engine.live import RING_DECIMATION, ring_capacity
 from rehab_app.engine.results import SessionResult, Snapshot, Status
 from rehab_app.engine.ring import SampleRing
 from rehab_app.errors import SessionStateError
-from rehab_app.protocols import Session, session_to_json_data
+from rehab_app.protocols import Session
+from rehab_app.session_files import session_to_json_data
 from rehab_app.trajectory import repetition
 
 FIRST_STATE_TIMEOUT_S = 10.0

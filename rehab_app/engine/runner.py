@@ -44,7 +44,8 @@ from rehab_app.engine.plant import MAX_CHUNK, Plant, SimulatedArms
 from rehab_app.engine.results import SessionResult, Snapshot, Status
 from rehab_app.engine.ring import SampleRing
 from rehab_app.errors import InvalidInputError, SessionStateError
-from rehab_app.protocols import Session, check_session
+from rehab_app.protocols import Session
+from rehab_app.session_checks import check_session
 from rehab_app.recording import FLUSH_EVERY_S
 from rehab_app.timing import Pacer
 

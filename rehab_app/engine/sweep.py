@@ -23,7 +23,8 @@ from typing import Any
 
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.machine import usable_cores
-from rehab_app.protocols import Session, session_from_data, session_to_json_data
+from rehab_app.protocols import Session
+from rehab_app.session_files import session_from_data, session_to_json_data
 
 METRIC_KEYS: tuple[str, ...] = (
     "rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm", "rms_torque_nm",

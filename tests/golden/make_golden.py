@@ -16,7 +16,7 @@ from rehab_app import __version__
 from rehab_app.engine.runner import SessionRunner
 from rehab_app.human import Pulse, condition_from_kind
 from rehab_app.plant import Encoder, PlantOptions
-from rehab_app.protocols import load_session, session_to_json_data
+from rehab_app.session_files import load_session, session_to_json_data
 from rehab_app.subject import Subject
 
 OUT = pathlib.Path("tests/golden")

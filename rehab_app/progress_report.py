@@ -14,19 +14,19 @@ the patient's record, measured ranges of motion and run history) and writes into
   (code, name, profile, measured range history), the history table (one row per session:
   date, protocol, outcome and reason, repetitions, reached range, RMSE, resistance,
   emergency stops, time paused, the therapist's note) and the two figures. The figures are
-  linked beside the page as the session report's are
-  (:func:`rehab_app.report.self_contained_html` inlines them into one file).
+  linked beside the page as the session report's are (:func:`write_progress_download`
+  also returns the page as one file, the figures inlined).
 
 Sessions on the same day are separate points: the x axis is the full date and time, as
 recorded (the wall clock of the workstation that ran the session). A patient without
 sessions gets a page that says so, and no figures. It prints on A4 portrait like the
-session report (the same style sheet). Only matplotlib's object-oriented API is used.
+session report (the same page, :mod:`rehab_app.report_page`). Only matplotlib's
+object-oriented API is used.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import html
 import math
 import pathlib
 from collections.abc import Sequence
@@ -35,19 +35,26 @@ from typing import Any
 from rehab_app.clinic import Clinic, RunRecord
 from rehab_app.errors import RecordingError
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.files import atomic_write_bytes, atomic_write_text, display_name
+from rehab_app.files import display_name
 from rehab_app.patients import Patient, RangeOfMotion
-from rehab_app.report import PAGE_CSS, patient_rows, range_text, when_text
+from rehab_app.report_page import (
+    STATUS_TEXT,
+    Figure,
+    Figures,
+    Page,
+    escape,
+    finite,
+    number,
+    patient_rows,
+    png,
+    range_text,
+    row_table,
+    when_text,
+)
 
 PROGRESS_SUFFIX = "-progress.html"
 FIGURE_KINDS = ("range", "resistance")
 
-_STATUS_TEXT = {
-    "completed": "Completed",
-    "stopped": "Stopped",
-    "fault": "Fault",
-    "incomplete": "Incomplete (interrupted)",
-}
 _JOINT_COLOUR = {"shoulder": "#1f77b4", "elbow": "#d62728"}
 _EXTRA_CSS = """
 table.history{font-size:.85rem} table.history td div{white-space:nowrap}
@@ -57,19 +64,6 @@ table.rom td.num,table.history td.num{text-align:right}
 @media print{table.history{font-size:7.5pt}
 table.history th,table.history td{padding:.15rem .25rem}}
 """
-
-
-def _e(value: Any) -> str:
-    return html.escape(str(value), quote=True)
-
-
-def _finite(value: Any) -> bool:
-    return (isinstance(value, int | float) and not isinstance(value, bool)
-            and math.isfinite(value))
-
-
-def _num(value: Any, digits: int) -> str:
-    return f"{value:.{digits}f}" if _finite(value) else "–"
 
 
 def _when(run: RunRecord) -> _dt.datetime | None:
@@ -124,7 +118,7 @@ def _range_figure(patient: Patient, history: Sequence[RunRecord],
             if when is None or result is None:
                 continue
             lo, hi = result.range_deg
-            if _finite(lo) and _finite(hi):
+            if finite(lo) and finite(hi):
                 points.append((when, lo, hi))
         if points:
             series[joint] = points
@@ -161,7 +155,7 @@ def _resistance_figure(history: Sequence[RunRecord]):
         points = []
         for run in history:
             when, result = _when(run), run.joint(joint)
-            if when is not None and result is not None and _finite(result.resistance_nm):
+            if when is not None and result is not None and finite(result.resistance_nm):
                 points.append((when, result.resistance_nm))
         if points:
             series[joint] = points
@@ -196,20 +190,12 @@ def _figures(patient: Patient, history: Sequence[RunRecord],
     return out
 
 
-def _png(fig) -> bytes:
-    import io
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    return buffer.getvalue()
-
-
 # -- page ------------------------------------------------------------------------------------
 
 
 def _per_joint(run: RunRecord, text) -> str:
     """One line per joint (the lines of a row's joint cells align)."""
-    return "".join(f"<div>{_e(text(result))}</div>" for result in run.joints) or "–"
+    return "".join(f"<div>{escape(text(result))}</div>" for result in run.joints) or "–"
 
 
 def _reps(result) -> str:
@@ -220,7 +206,7 @@ def _reps(result) -> str:
 
 
 def _outcome(run: RunRecord) -> str:
-    text = _STATUS_TEXT.get(run.status, run.status.capitalize())
+    text = STATUS_TEXT.get(run.status, run.status.capitalize())
     return f"{text}: {run.reason}" if run.reason and run.status != "completed" else text
 
 
@@ -228,24 +214,24 @@ def history_table(history: Sequence[RunRecord]) -> str:
     """One row (``<tr class='run'>``) per session, oldest first."""
     rows = []
     for run in history:
-        duration = f", {_num(run.duration_s, 1)} s" if _finite(run.duration_s) else ""
-        note = (f"<span class='note'>{_e(run.note)}</span>" if run.note
+        duration = f", {number(run.duration_s, 1)} s" if finite(run.duration_s) else ""
+        note = (f"<span class='note'>{escape(run.note)}</span>" if run.note
                 else "<span class='muted'>No note</span>")
-        paused = f"{_num(run.paused_s, 1)} s" if _finite(run.paused_s) else "–"
+        paused = f"{number(run.paused_s, 1)} s" if finite(run.paused_s) else "–"
         day, _, clock = when_text(run.started_at).partition(" ")
         rows.append(
             "<tr class='run'>"
-            f"<td>{_e(day)}<br>{_e(clock)}</td>"
-            f"<td>{_e(run.session_name)}{_e(duration)}<br><small>{_e(run.protocol)}</small>"
-            f"<br><small><code>{_e(run.folder.name)}</code></small></td>"
-            f"<td>{_e(_outcome(run))}</td>"
+            f"<td>{escape(day)}<br>{escape(clock)}</td>"
+            f"<td>{escape(run.session_name)}{escape(duration)}<br><small>{escape(run.protocol)}</small>"
+            f"<br><small><code>{escape(run.folder.name)}</code></small></td>"
+            f"<td>{escape(_outcome(run))}</td>"
             f"<td>{_per_joint(run, lambda j: j.joint)}</td>"
             f"<td class='num'>{_per_joint(run, _reps)}</td>"
             f"<td class='num'>{_per_joint(run, lambda j: range_text(*j.range_deg))}</td>"
-            f"<td class='num'>{_per_joint(run, lambda j: _num(j.rmse_deg, 3))}</td>"
-            f"<td class='num'>{_per_joint(run, lambda j: _num(j.resistance_nm, 2))}</td>"
+            f"<td class='num'>{_per_joint(run, lambda j: number(j.rmse_deg, 3))}</td>"
+            f"<td class='num'>{_per_joint(run, lambda j: number(j.resistance_nm, 2))}</td>"
             f"<td class='num'>{run.emergency_stops}</td>"
-            f"<td class='num'>{_e(paused)}</td>"
+            f"<td class='num'>{escape(paused)}</td>"
             f"<td>{note}</td></tr>")
     return ("<table class='history'><thead><tr><th>date</th><th>session</th>"
             "<th>outcome</th><th>joint</th><th>reps done / planned</th><th>range reached</th>"
@@ -258,50 +244,41 @@ def _rom_table(rom_history: Sequence[tuple[str, str, float, float]]) -> str:
     if not rom_history:
         return "<p>No range of motion measured.</p>"
     rows = "".join(
-        f"<tr><td>{_e(day)}</td><td>{_e(joint)}</td><td class='num'>{lo:g}°</td>"
+        f"<tr><td>{escape(day)}</td><td>{escape(joint)}</td><td class='num'>{lo:g}°</td>"
         f"<td class='num'>{hi:g}°</td></tr>" for day, joint, lo, hi in rom_history)
     return ("<table class='rom'><thead><tr><th>measured on</th><th>joint</th><th>from</th>"
             f"<th>to</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
-def _page(patient: Patient, history: Sequence[RunRecord],
-          rom_history: Sequence[tuple[str, str, float, float]],
-          figures: Sequence[tuple[str, str]]) -> str:
-    profile = [("Code", patient.code)]
+def progress_page(patient: Patient, history: Sequence[RunRecord],
+                  rom_history: Sequence[tuple[str, str, float, float]],
+                  figures: Sequence[Figure]) -> Page:
+    """The page: the patient, the measured ranges, the sessions and their ``figures``."""
+    profile = [("Code", escape(patient.code))]
     if patient.display_name:
-        profile.append(("Name", patient.display_name))
-    profile += patient_rows(patient)
-    header = "".join(f"<tr><th scope='row'>{_e(k)}</th><td>{_e(v)}</td></tr>"
-                     for k, v in profile)
+        profile.append(("Name", escape(patient.display_name)))
+    profile += [(k, escape(v)) for k, v in patient_rows(patient)]
     if patient.notes:
-        header += (f"<tr><th scope='row'>Notes</th><td><span class='note'>"
-                   f"{_e(patient.notes)}</span></td></tr>")
+        profile.append(("Notes", f"<span class='note'>{escape(patient.notes)}</span>"))
+    sections: list[str | Figures] = [
+        f"<p class='muted'>Written {escape(when_text(_now()))}.</p>",
+        f"<h2>Patient</h2>{row_table(profile, 'clinical')}",
+        f"<h3>Measured passive range of motion</h3>{_rom_table(rom_history)}",
+    ]
     if history:
         first, last = when_text(history[0].started_at), when_text(history[-1].started_at)
         count = f"{len(history)} session{'' if len(history) == 1 else 's'}"
-        sessions = (f"<p>{_e(count)}, from {_e(first)} to {_e(last)}.</p>"
-                    f"{history_table(history)}")
-        figure_html = "".join(
-            f"<figure><img src='{_e(file)}' alt='{_e(caption)}'>"
-            f"<figcaption>{_e(caption)}</figcaption></figure>" for file, caption in figures
-        ) or "<p>No figures: the sessions recorded no range or resistance.</p>"
-        progress = f"<h2>Progress</h2>{figure_html}"
+        sections += [
+            f"<h2>Sessions</h2><p>{escape(count)}, from {escape(first)} to {escape(last)}.</p>"
+            f"{history_table(history)}",
+            "<h2>Progress</h2>",
+            Figures(tuple(figures),
+                    "<p>No figures: the sessions recorded no range or resistance.</p>"),
+        ]
     else:
-        sessions = "<p class='empty'>No sessions recorded for this patient yet.</p>"
-        progress = ""
-    return (
-        "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
-        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
-        f"<title>Progress report: {_e(patient.label)}</title>"
-        f"<style>{PAGE_CSS}{_EXTRA_CSS}</style></head><body>"
-        f"<h1>Progress report: {_e(patient.label)}</h1>"
-        f"<p class='muted'>Written {_e(when_text(_now()))}.</p>"
-        f"<h2>Patient</h2><table class='clinical'>{header}</table>"
-        f"<h3>Measured passive range of motion</h3>{_rom_table(rom_history)}"
-        f"<h2>Sessions</h2>{sessions}"
-        f"{progress}"
-        "</body></html>\n"
-    )
+        sections.append("<h2>Sessions</h2>"
+                        "<p class='empty'>No sessions recorded for this patient yet.</p>")
+    return Page(f"Progress report: {patient.label}", tuple(sections), extra_css=_EXTRA_CSS)
 
 
 def _now() -> str:
@@ -314,37 +291,53 @@ def progress_file_names(code: str) -> tuple[str, dict[str, str]]:
             {kind: f"{code}-progress-{kind}.png" for kind in FIGURE_KINDS})
 
 
-def write_progress_report(clinic: Clinic, code: str,
-                          out_dir: pathlib.Path | str) -> pathlib.Path:
-    """Write the progress report of patient ``code`` into ``out_dir`` (created if
-    needed); returns the page's path, ``out_dir/<code>-progress.html``.
-
-    Raises:
-        UnknownNameError: the clinic has no patient ``code``.
-        RecordingError: the files cannot be written.
-    """
+def _write(clinic: Clinic, code: str, out_dir: pathlib.Path | str) -> tuple[pathlib.Path, Page]:
     patient = clinic.patient(code)
     history = clinic.history(code)
     rom_history = clinic.rom_history(code)
     out = pathlib.Path(out_dir)
     page_name, png_names = progress_file_names(patient.code)
-    written: list[tuple[str, str]] = []
     try:
         out.mkdir(parents=True, exist_ok=True)
-        figures = _figures(patient, history, rom_history) if history else []
-        for kind, caption, fig in figures:
-            atomic_write_bytes(out / png_names[kind], _png(fig))
-            written.append((png_names[kind], caption))
-        shown = {name for name, _ in written}
+        drawn = _figures(patient, history, rom_history) if history else []
+        figures = [Figure(png_names[kind], caption, png(fig)) for kind, caption, fig in drawn]
+        shown = {figure.file for figure in figures}
         for name in png_names.values():  # figures of an earlier report that has more
             if name not in shown:
                 (out / name).unlink(missing_ok=True)
-        path = out / page_name
-        atomic_write_text(path, _page(patient, history, rom_history, written))
+        page = progress_page(patient, history, rom_history, figures)
+        return page.write(out / page_name), page
     except OSError as exc:
         raise RecordingError(f"cannot write the progress report into "
                              f"{display_name(str(out))}: {exc.strerror or exc}") from None
-    return path
 
 
-__all__ = ["PROGRESS_SUFFIX", "latest_rom", "progress_file_names", "write_progress_report"]
+def write_progress_report(clinic: Clinic, code: str,
+                          out_dir: pathlib.Path | str) -> pathlib.Path:
+    """Write the progress report of patient ``code`` into ``out_dir`` (created if
+    needed): its figures, then the page that links them; returns the page's path,
+    ``out_dir/<code>-progress.html``.
+
+    Raises:
+        UnknownNameError: the clinic has no patient ``code``.
+        RecordingError: the files cannot be written.
+    """
+    return _write(clinic, code, out_dir)[0]
+
+
+def write_progress_download(clinic: Clinic, code: str,
+                            out_dir: pathlib.Path | str) -> tuple[pathlib.Path, str]:
+    """:func:`write_progress_report`, and the same page as one file (its figures inlined
+    as ``data:`` URIs) to download or mail on its own: ``(path written, page)``."""
+    path, page = _write(clinic, code, out_dir)
+    return path, page.html(inline=True)
+
+
+__all__ = [
+    "PROGRESS_SUFFIX",
+    "latest_rom",
+    "progress_file_names",
+    "progress_page",
+    "write_progress_download",
+    "write_progress_report",
+]

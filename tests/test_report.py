@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 import pathlib
@@ -16,7 +17,14 @@ from rehab_app.engine.runner import SessionRunner, Status, run_session
 from rehab_app.errors import InvalidInputError
 from rehab_app.human import Pulse
 from rehab_app.plant import PlantOptions
-from rehab_app.report import REPORT_FILE, envelope, read_run_record, write_report
+from rehab_app.report import (
+    REPORT_FILE,
+    self_contained_html,
+    write_report,
+    write_report_download,
+)
+from rehab_app.report_data import read_run_record
+from rehab_app.report_figures import envelope
 from tests.conftest import SESSIONS, short_session
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -58,6 +66,17 @@ def test_report_of_a_completed_run_shows_the_figures_and_the_metrics(completed_r
             assert f"<td>{value:.{digits}f}</td>" in page, key
     assert "Completed" in page and "incomplete" not in page.lower()
     assert "<link" not in page and "<script" not in page, "the page needs no other resource"
+
+
+def test_the_downloaded_report_is_the_page_with_its_figures_inside(completed_run):
+    path, one_file = write_report_download(completed_run)
+    linked = images_of(path.read_text(encoding="utf-8"))
+    inlined = re.findall(r"<img src='data:image/png;base64,([^']+)'", one_file)
+    assert len(inlined) == len(linked) == 5 and images_of(one_file) == [
+        f"data:image/png;base64,{data}" for data in inlined]
+    for data, name in zip(inlined, linked, strict=True):
+        assert base64.b64decode(data) == (completed_run / name).read_bytes()
+    assert one_file == self_contained_html(path), "the page on disk inlines to the same file"
 
 
 def test_report_escapes_the_text_of_the_session_file(completed_run):

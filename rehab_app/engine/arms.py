@@ -21,9 +21,9 @@ from rehab_app.engine.model import first_cycle_s
 from rehab_app.engine.results import Event, SessionResult, Status
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
-from rehab_app.session_files import session_to_json_data
 from rehab_app.recording import RunRecorder, metrics_summary, new_run_dir
 from rehab_app.safety import fault_message
+from rehab_app.session_files import session_to_json_data
 
 _ASKED_FOR = frozenset({fault_codes.STOP_REQUESTED, fault_codes.EMERGENCY_STOP_REQUESTED,
                         fault_codes.EXTERNAL_FAULT})

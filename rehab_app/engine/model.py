@@ -40,8 +40,8 @@ from rehab_app.human import (
     Spastic,
 )
 from rehab_app.protocols import Session
-from rehab_app.session_checks import soft_limits_rad
 from rehab_app.safety import torque_limits
+from rehab_app.session_checks import soft_limits_rad
 from rehab_app.trajectory import reference_record
 
 _ESTIMATOR = {"low-pass": pk.LOW_PASS, "kalman": pk.KALMAN, "levant": pk.LEVANT}

@@ -45,8 +45,8 @@ from rehab_app.engine.results import SessionResult, Snapshot, Status
 from rehab_app.engine.ring import SampleRing
 from rehab_app.errors import InvalidInputError, SessionStateError
 from rehab_app.protocols import Session
-from rehab_app.session_checks import check_session
 from rehab_app.recording import FLUSH_EVERY_S
+from rehab_app.session_checks import check_session
 from rehab_app.timing import Pacer
 
 BRING_TO_REST_LIMIT_S = 60.0

@@ -15,8 +15,8 @@ from rehab_app import load_session
 from rehab_app.controllers import default_config
 from rehab_app.human import Pulse, condition_from_kind
 from rehab_app.plant import Encoder, PlantOptions
-from rehab_app.session_files import session_to_json_data
 from rehab_app.recording import SAMPLE_COLUMNS
+from rehab_app.session_files import session_to_json_data
 from rehab_app.subject import Subject
 
 OUT = pathlib.Path("tests/golden")

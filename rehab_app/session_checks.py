@@ -29,58 +29,37 @@ def check_session(session: Session) -> None:
     problems: list[Problem] = loosening(device.safety, session.safety)
     if problems:
         raise InvalidInputError(problems)
-    limits = DEFAULT_EXOSKELETON.joints
     protocol = session.protocol
-    posture = protocol.start_posture_deg
-    for name, joint in zip(JOINT_NAMES, limits, strict=True):
-        value = getattr(posture, name)
-        if not joint.lower_deg <= value <= joint.upper_deg:
-            problems.append(
-                Problem(
-                    f"protocol.start_posture_deg.{name}", value,
-                    f"must be within the {name} joint limits [{joint.lower_deg:g}, "
-                    f"{joint.upper_deg:g}] deg",
-                )
-            )
-    for name, joint, motion in zip(JOINT_NAMES, limits, protocol.motions(), strict=True):
-        if motion is None:
-            continue
-        for k, value in enumerate(motion.range_deg):
-            if not joint.lower_deg <= value <= joint.upper_deg:
-                problems.append(
-                    Problem(
-                        f"protocol.{name}.range_deg[{k}]", value,
-                        f"must be within the {name} joint limits [{joint.lower_deg:g}, "
-                        f"{joint.upper_deg:g}] deg",
-                    )
-                )
+    for name, joint, motion in zip(JOINT_NAMES, DEFAULT_EXOSKELETON.joints,
+                                   protocol.motions(), strict=True):
+        angles = {f"protocol.start_posture_deg.{name}": getattr(protocol.start_posture_deg, name)}
+        if motion is not None:
+            angles |= {f"protocol.{name}.range_deg[{k}]": v for k, v in enumerate(motion.range_deg)}
+        problems += [
+            Problem(field, value, f"must be within the {name} joint limits "
+                    f"[{joint.lower_deg:g}, {joint.upper_deg:g}] deg")
+            for field, value in angles.items() if not joint.lower_deg <= value <= joint.upper_deg
+        ]
     if problems:
         raise InvalidInputError(problems)
 
     safety = over(device.safety, session.safety)
     peak = peaks(protocol)
-    peak_speed = np.degrees(peak.speed_rad_s)
-    peak_accel = np.degrees(peak.acceleration_rad_s2)
+    checks = (  # (peak, limit, its field, what it is, unit, how to lower it), per joint
+        (np.degrees(peak.speed_rad_s), safety.max_reference_speed_deg_s,
+         "max_reference_speed_deg_s", "speed", "°/s",
+         "use a longer period, a smaller range or a longer ramp"),
+        (np.degrees(peak.acceleration_rad_s2), safety.max_reference_accel_deg_s2,
+         "max_reference_accel_deg_s2", "acceleration", "°/s²", "use a longer period or ramp"),
+    )
     for i, name in enumerate(JOINT_NAMES):
-        if peak_speed[i] > safety.max_reference_speed_deg_s:
-            problems.append(
-                Problem(
+        for values, limit, field, what, unit, advice in checks:
+            if values[i] > limit:  # the first limit exceeded: both have the same remedy
+                problems.append(Problem(
                     f"protocol.{name}.period_s", getattr(protocol, name).period_s,
-                    f"gives a peak speed of {peak_speed[i]:.1f}°/s; the limit "
-                    f"(safety.max_reference_speed_deg_s) is "
-                    f"{safety.max_reference_speed_deg_s:g}°/s: use a longer period, a "
-                    "smaller range or a longer ramp",
-                )
-            )
-        elif peak_accel[i] > safety.max_reference_accel_deg_s2:
-            problems.append(
-                Problem(
-                    f"protocol.{name}.period_s", getattr(protocol, name).period_s,
-                    f"gives a peak acceleration of {peak_accel[i]:.1f}°/s²; the limit "
-                    f"(safety.max_reference_accel_deg_s2) is "
-                    f"{safety.max_reference_accel_deg_s2:g}°/s²: use a longer period or ramp",
-                )
-            )
+                    f"gives a peak {what} of {values[i]:.1f}{unit}; the limit "
+                    f"(safety.{field}) is {limit:g}{unit}: {advice}"))
+                break
     if problems:
         raise InvalidInputError(problems)
 

@@ -40,8 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--report", action="store_true",
                      help="also write the HTML/PNG report into the run folder")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--device", type=pathlib.Path, metavar="FILE",
-                       help="device profile (safety limits) instead of the shipped one")
+    device_option(run)
     run.add_argument("--patient", metavar="CODE",
                      help="run for this patient: their body and measured range of motion "
                      "(refused if the protocol leaves it), added to their history")
@@ -86,8 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "runs not in its sweep.csv")
     sweep.add_argument("--out", type=options.folder, required=True, help="output folder")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
-    sweep.add_argument("--device", type=pathlib.Path, metavar="FILE",
-                       help="device profile (safety limits) instead of the shipped one")
+    device_option(sweep)
     sweep.set_defaults(func=commands.cmd_sweep, controller=None, condition=None)
 
     tune = sub.add_parser("tune", help="search a controller's gains for a patient",
@@ -117,16 +115,14 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--out", type=options.folder, default=pathlib.Path("tune-out"),
                       help="folder for tune.json and tune.png (default tune-out)")
     tune.add_argument("--quiet", action="store_true", help="no progress bar")
-    tune.add_argument("--device", type=pathlib.Path, metavar="FILE",
-                      help="device profile (safety limits) instead of the shipped one")
+    device_option(tune)
     tune.set_defaults(func=commands.cmd_tune)
 
     validate = sub.add_parser("validate", help="check session files",
                               description="Validate session files; exit code 2 if any is "
                               "invalid, with one line per problem.")
     validate.add_argument("files", nargs="+", type=pathlib.Path, metavar="FILE")
-    validate.add_argument("--device", type=pathlib.Path, metavar="FILE",
-                       help="device profile (safety limits) instead of the shipped one")
+    device_option(validate)
     validate.set_defaults(func=commands.cmd_validate)
 
     lst = sub.add_parser("list", help="list saved sessions and recent runs",
@@ -147,8 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--port", type=options.port, default=8080, help="port (default 8080)")
     serve.add_argument("--sessions", type=options.folder, default=DEFAULT_SESSIONS)
     serve.add_argument("--runs", type=options.folder, default=DEFAULT_RUNS)
-    serve.add_argument("--device", type=pathlib.Path, metavar="FILE",
-                       help="device profile (safety limits) instead of the shipped one")
+    device_option(serve)
     serve.add_argument("--token", metavar="TOKEN",
                        help="access token to use instead of a random one (16–256 letters, "
                        "digits, . _ ~ -); REHAB_APP_TOKEN in the environment does the same "
@@ -224,6 +219,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 
+
+
+def device_option(parser: argparse.ArgumentParser) -> None:
+    """``--device FILE``: another device profile than the shipped one."""
+    parser.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                        help="device profile (safety limits) instead of the shipped one")
 
 
 def data_option(parser: argparse.ArgumentParser) -> None:

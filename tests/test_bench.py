@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from rehab_app.bench.common import csv_text, markdown_table
-from rehab_app.bench.controllers import CSV_COLUMNS, ControllersParams, fault_kind, make_runs
+from rehab_app.bench.controller_summary import fault_kind
+from rehab_app.bench.controllers import CSV_COLUMNS, ControllersParams, make_runs
 from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min
 from rehab_app.bench.precision import PrecisionParams
 from rehab_app.bench.speed import SpeedParams, make_targets, measure_headless

@@ -15,20 +15,19 @@ from each run's metrics.
 
 Outputs in ``--out``: ``controllers.md`` (also printed), ``controllers.csv`` (one row per
 run), ``controllers.json`` (machine, configuration, summaries and every row) and box
-plots ``controllers-tracking.png`` and ``controllers-effort.png``.
+plots ``controllers-tracking.png`` and ``controllers-effort.png``. The summaries of the
+rows are :mod:`rehab_app.bench.controller_summary`'s.
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
 import concurrent.futures
 import dataclasses
 import pathlib
-import re
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -41,6 +40,7 @@ from rehab_app.bench.common import (
     save_figure,
     write_outputs,
 )
+from rehab_app.bench.controller_summary import METRIC, fault_kind, summaries, values
 from rehab_app.controllers import CONTROLLER_NAMES, default_config
 from rehab_app.engine.sweep import OUTCOME_COLUMNS, SweepRun, run_sweep
 from rehab_app.errors import InvalidInputError
@@ -54,40 +54,12 @@ from rehab_app.session_files import list_sessions
 EXIT_OK = 0
 EXIT_FAILED = 1
 
-
-@dataclasses.dataclass(frozen=True)
-class Metric:
-    """One per-joint metric of ``metrics.json`` and how the benchmark shows it."""
-
-    key: str  # in the run's metrics; the row column is <key>_<joint>
-    label: str
-    symbol: str  # unit for people
-
-    def column(self, joint: str) -> str:
-        return f"{self.key}_{joint}"
-
-
-METRICS: tuple[Metric, ...] = (
-    Metric("rmse_deg", "RMSE", "°"),
-    Metric("rmse_steady_deg", "steady-state RMSE", "°"),
-    Metric("max_abs_error_deg", "max error", "°"),
-    Metric("peak_torque_nm", "peak torque", "N·m"),
-    Metric("rms_torque_nm", "RMS torque", "N·m"),
-    Metric("chattering_rms_nm", "chattering (RMS of u's alternating part)", "N·m"),
-    Metric("chattering_nm_per_s", "total variation of u", "N·m/s"),
-    Metric("energy_j", "energy ∫|u·q̇|dt", "J"),
-)
-METRIC = {m.key: m for m in METRICS}
-
 LABELS: tuple[str, ...] = (
     "controller", "protocol", "subject", "height_m", "mass_kg", "sex", "anthropometry",
     "condition", "seed", "planned_duration_s",
 )
 CSV_COLUMNS: tuple[str, ...] = (*LABELS, *OUTCOME_COLUMNS)
 """Columns of ``controllers.csv``, one row per run (angles in degrees, torques in N·m)."""
-
-STATUSES = ("completed", "stopped", "fault", "error")
-"""Outcomes of a run; ``error`` is an exception in the engine (a bug), not a fault."""
 
 
 def make_runs(
@@ -121,72 +93,7 @@ def make_runs(
     return runs
 
 
-# -- summaries -------------------------------------------------------------------------------
-
-
-def fault_kind(reason: str | None) -> str:
-    """The kind of a fault reason, without its numbers and details ("tracking error",
-    "torque chattering on elbow"…), to count faults by kind."""
-    if not reason:
-        return "unknown"
-    return re.split(r"[\d(:]", reason, maxsplit=1)[0].strip(" ,;") or reason
-
-
-def _values(rows: Iterable[dict[str, Any]], column: str) -> np.ndarray:
-    out = [r[column] for r in rows if r.get(column) is not None]
-    return np.asarray(out, dtype=float)
-
-
-def _median(rows: Sequence[dict[str, Any]], column: str) -> float | None:
-    v = _values(rows, column)
-    v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else None
-
-
-def _max(rows: Sequence[dict[str, Any]], column: str) -> float | None:
-    v = _values(rows, column)
-    v = v[np.isfinite(v)]
-    return float(v.max()) if v.size else None
-
-
-def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Counts by outcome over all runs; medians (and worst max error) over completed runs."""
-    completed = [r for r in rows if r["status"] == "completed"]
-    counts = collections.Counter(r["status"] for r in rows)
-    kinds = collections.Counter(
-        fault_kind(r["fault_reason"]) for r in rows if r["status"] in ("fault", "error")
-    )
-    summary: dict[str, Any] = {
-        "runs": len(rows),
-        **{status: counts.get(status, 0) for status in STATUSES},
-        "fault_kinds": dict(kinds.most_common()),
-    }
-    for metric in METRICS:
-        for joint in JOINT_NAMES:
-            col = metric.column(joint)
-            summary[f"median_{col}"] = _median(completed, col)
-            summary[f"max_{col}"] = _max(completed, col)
-    energy = [sum(r[METRIC["energy_j"].column(j)] or 0.0 for j in JOINT_NAMES) for r in completed]
-    summary["median_energy_total_j"] = float(np.median(energy)) if energy else None
-    return summary
-
-
-def summaries(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Summaries per controller and per controller × protocol (names in first-seen order)."""
-    by_controller: dict[str, list] = collections.defaultdict(list)
-    by_pair: dict[tuple[str, str], list] = collections.defaultdict(list)
-    for r in rows:
-        by_controller[r["controller"]].append(r)
-        by_pair[(r["controller"], r["protocol"])].append(r)
-    return {
-        "by_controller": {name: summarise(group) for name, group in by_controller.items()},
-        "by_controller_and_protocol": [
-            {"controller": c, "protocol": p, **summarise(group)}
-            for (c, p), group in sorted(
-                by_pair.items(), key=lambda item: (list(by_controller).index(item[0][0]),
-                                                   item[0][1]))
-        ],
-    }
+# -- Markdown --------------------------------------------------------------------------------
 
 
 def _pair(summary: dict[str, Any], stat: str, key: str, digits: int = 3) -> str:
@@ -285,7 +192,7 @@ def _box_axes(ax, rows: Sequence[dict[str, Any]], controllers: Sequence[str], co
     for name in controllers:
         group = [r for r in rows if r["controller"] == name]
         ok = [r for r in group if r["status"] == "completed"]
-        v = _values(ok, column)
+        v = values(ok, column)
         v = v[np.isfinite(v)]
         if log:
             v = v[v > 0]
@@ -447,3 +354,15 @@ def bench_controllers(
     for path in [*paths, out / "controllers.csv", *(out / f for f in figures)]:
         print(f"wrote {path}", file=sys.stderr)
     return EXIT_FAILED if any(r["status"] == "error" for r in rows) else EXIT_OK
+
+
+__all__ = [
+    "CSV_COLUMNS",
+    "ControllersParams",
+    "bench_controllers",
+    "box_plots",
+    "fault_kind",  # the summaries' (rehab_app.bench.controller_summary), for the fault counts
+    "load_protocol_sessions",
+    "make_runs",
+    "markdown_report",
+]

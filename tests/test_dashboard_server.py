@@ -25,21 +25,20 @@ from typing import Any
 import numpy as np
 import pytest
 import viser
-from viser import _messages as viser_messages
 
 from rehab_app.dashboard import Dashboard
 from rehab_app.dashboard.access import is_loopback
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.plots import WINDOW_S
-from rehab_app.dashboard.server import check_bindable, url_of
+from rehab_app.dashboard.server import SHARE_REFUSED, check_bindable, url_of
 from rehab_app.dashboard.view import ClientView
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import sanitize_name
 from rehab_app.protocols import Session
-from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from rehab_app.recording import read_run
+from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from tests import dashboard_helpers
 from tests.dashboard_helpers import (
     QUICK,
@@ -469,13 +468,20 @@ def test_controls_follow_the_session_in_every_view(running):
     assert operator.notifications == []
 
 
-def test_every_input_is_locked_while_a_session_runs(running):
+def test_every_input_but_the_running_gains_is_locked_while_a_session_runs(running):
     dashboard, operator, viewer, _ = running
+    live = dashboard.state.live_gain_keys
+    assert live and all(key.startswith(dashboard.state.runner.session.controller.name + ".")
+                        for key in live)
     for view in (operator.view, viewer.view):
-        assert all(handle.disabled for handle in view.inputs.values())
+        locked = {key for key, handle in view.inputs.items() if handle.disabled}
+        assert locked == set(view.inputs) - (live if view is operator.view else set())
         assert view.session_panel.choice.disabled and view.session_panel.upload.disabled
         assert all(b.disabled for b in view.gains_panel.reset.values())
+    assert not operator.view.gains_panel.apply_live.disabled
+    assert viewer.view.gains_panel.apply_live.disabled
     end(dashboard, operator)
+    assert operator.view.gains_panel.apply_live.disabled, "nothing runs: nothing to apply"
     for key in EDITORS:
         assert not operator.view.inputs[key].disabled, key
         assert viewer.view.inputs[key].disabled, key
@@ -915,9 +921,14 @@ def test_the_server_binds_loopback_only_by_default(bare):
             s.connect((address, bare.port))
 
 
-def test_no_client_can_open_a_public_share_tunnel(bare):
-    handlers = bare.server._websock_server._incoming_handlers
-    assert viser_messages.ShareUrlRequest not in handlers
+def test_no_client_can_open_a_public_share_tunnel(bare, caplog):
+    tab = Tab(bare, wait_for_view=False)
+    try:
+        tab.send({"type": "ShareUrlRequest"})  # what viser's share button sends
+        wait_until(lambda: SHARE_REFUSED in caplog.text, what="the request to be refused")
+    finally:
+        tab.close()
+    assert bare.server.request_share_url() is None
 
 
 def test_an_address_that_cannot_be_bound_is_refused_at_once():

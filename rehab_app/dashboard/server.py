@@ -35,7 +35,6 @@ from typing import Any, Protocol
 
 import numpy as np
 import viser
-from viser import _messages as viser_messages
 
 from rehab_app.dashboard import history, page, text
 from rehab_app.dashboard.access import Access, Gate, guarded, is_loopback, new_token
@@ -51,6 +50,7 @@ from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import sanitize_name
 from rehab_app.protocols import Session
 from rehab_app.subject import Subject
+from rehab_app.timing import Pacer
 
 TICK_HZ = 30.0
 """Rate of the UI tick (plots, arm, status), Hz."""
@@ -99,6 +99,19 @@ def url_of(host: str, port: int) -> str:
     if ":" in shown:
         shown = f"[{shown}]"
     return f"http://{shown}:{port}"
+
+
+SHARE_REFUSED = "a screen asked for a public share link: refused"
+
+
+class _Server(viser.ViserServer):
+    """viser's server without its share tunnel: any client may ask for one with a
+    websocket message (button or not), and it would expose the arm's controls through an
+    outside server."""
+
+    def request_share_url(self, verbose: bool = True) -> None:
+        _log.warning(SHARE_REFUSED)
+        return None
 
 
 class Dashboard:
@@ -157,17 +170,13 @@ class Dashboard:
             # viser prints a banner with the address but not the token (whatever
             # ``verbose`` says): it would send people to a refusal, so it is dropped.
             with guarded(self.gate, page.serving), contextlib.redirect_stdout(io.StringIO()):
-                server = viser.ViserServer(host=host, port=port, label="rehab_app",
-                                           verbose=False)
+                server = _Server(host=host, port=port, label="rehab_app", verbose=False)
         except BaseException:
             if server is not None:
                 server.stop()
             self.state.close(SHUTDOWN_REASON, 0.0)
             raise
         self.server = server
-        # Any client may ask viser to open a public share tunnel (through an outside
-        # server) with a websocket message, button or not: refuse it.
-        self.server._websock_server.unregister_handler(viser_messages.ShareUrlRequest)
         gui = server.gui
         gui.configure_theme(show_share_button=False, control_width="medium")
         gui.main_panel.dock_right()
@@ -505,18 +514,17 @@ class Dashboard:
     # -- the UI tick --------------------------------------------------------------------------
 
     def _tick_loop(self, period_s: float) -> None:
-        next_t = time.perf_counter()
+        pacer = Pacer(period_s, paced=True)
+        ticks = 0
         while not self._stop.is_set():
             try:
                 self.tick()
             except Exception:  # the view must survive a bad frame; the run is unaffected
                 _log.exception("dashboard UI tick failed")
-            next_t += period_s
-            delay = next_t - time.perf_counter()
-            if delay < 0.0:
-                next_t = time.perf_counter()
-                delay = 0.0
-            self._stop.wait(delay)
+            # Ticks missed while late are skipped, not caught up: a screen needs the
+            # newest frame, once.
+            ticks += 1 + pacer.steps_due(ticks + 1)
+            pacer.sleep(ticks)
 
     def tick(self) -> None:
         """Supervise, then bring every tab and the 3D view up to date."""

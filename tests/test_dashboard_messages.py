@@ -13,26 +13,20 @@ import pytest
 
 from rehab_app.controllers import CONTROLLER_NAMES
 from rehab_app.dashboard.desk import DEMO
+from rehab_app.dashboard.endings import clinical_reason
 from rehab_app.dashboard.fields import FIELDS, JOINT_TITLES, Kind, field_for_problem
-from rehab_app.dashboard.messages import (
-    clinical_reason,
-    input_name,
-    joint_label,
-    number,
-    plain_problem,
-    quantity,
-    technical_problem,
-)
+from rehab_app.dashboard.messages import plain_problem, technical_problem
 from rehab_app.dashboard.server import SHUTDOWN_REASON
 from rehab_app.dashboard.state import ESTOP_REASON, STOP_REASON, DashboardState
+from rehab_app.dashboard.wording import input_name, joint_label, number, quantity
 from rehab_app.device import current
 from rehab_app.engine.kernels import safety as codes
 from rehab_app.engine.process import PARENT_GONE_REASON
 from rehab_app.engine.runner import SessionRunner, Status, record_incomplete
 from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
 from rehab_app.protocols import paper_reproduction
-from rehab_app.session_files import session_from_data, session_to_json_data
 from rehab_app.safety import SafetyConfig, fault_message
+from rehab_app.session_files import session_from_data, session_to_json_data
 from tests.conftest import short_session
 
 TECHNICAL = re.compile(

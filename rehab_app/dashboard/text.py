@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from rehab_app.dashboard.control import Latch, Takeover, client_name
+from rehab_app.dashboard.endings import clinical_reason
 from rehab_app.dashboard.fields import field_for_problem
-from rehab_app.dashboard.messages import clinical_reason, plain_problem
+from rehab_app.dashboard.messages import plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES

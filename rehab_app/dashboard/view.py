@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import viser
 
@@ -30,13 +30,11 @@ from rehab_app.dashboard.form import Validation, read_number
 from rehab_app.dashboard.history import ProgressPlots
 from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots, PlotFrame
 from rehab_app.dashboard.results import titled
+from rehab_app.dashboard.state import DashboardState
 from rehab_app.engine.runner import Snapshot
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.patients import SEXES, SIDES
 from rehab_app.recording import RunInfo
-
-if TYPE_CHECKING:
-    from rehab_app.dashboard.server import Dashboard
 
 _log = logging.getLogger(__name__)
 
@@ -100,10 +98,39 @@ class Frame:
     tuning_can_apply: bool = False
 
 
+class Commands(Protocol):
+    """What a view needs of the dashboard (:class:`rehab_app.dashboard.server.Dashboard`):
+    its state, and the commands a click gives, each taking the tab that clicked."""
+
+    state: DashboardState
+
+    def start(self, client: Any) -> bool: ...
+    def pause_or_resume(self, client: Any) -> None: ...
+    def stop(self, client: Any) -> None: ...
+    def emergency_stop(self, client: Any) -> None: ...
+    def acknowledge(self, client: Any) -> bool: ...
+    def load_choice(self, client: Any, label: str) -> bool: ...
+    def upload(self, client: Any, file: viser.UploadedFile) -> bool: ...
+    def download(self, client: Any) -> None: ...
+    def save_as(self, client: Any, name: str, overwrite: bool = False) -> Any: ...
+    def reset_gains(self, client: Any, controller: str) -> None: ...
+    def apply_live_gains(self, client: Any) -> bool: ...
+    def start_tuning(self, client: Any) -> bool: ...
+    def apply_tuning(self, client: Any) -> bool: ...
+    def discard_tuning(self, client: Any) -> None: ...
+    def select_patient(self, client: Any, option: str) -> bool: ...
+    def add_patient(self, client: Any, data: dict[str, Any]) -> list[str]: ...
+    def save_note(self, client: Any, run: str, note: str) -> bool: ...
+    def download_progress_report(self, client: Any) -> bool: ...
+    def refresh_runs(self, client: Any = None) -> None: ...
+    def download_run(self, client: Any, run: str, filename: str) -> bool: ...
+    def download_report(self, client: Any, run: str) -> bool: ...
+
+
 class ClientView:
     """The panels of one tab (see the module docstring)."""
 
-    def __init__(self, dashboard: Dashboard, client: viser.ClientHandle,
+    def __init__(self, dashboard: Commands, client: viser.ClientHandle,
                  frame: Frame) -> None:
         self.dashboard = dashboard
         self.client = client
@@ -539,5 +566,5 @@ def escape_name(client: int | None) -> str:
     return text.escape(client_name(client)).capitalize()
 
 
-__all__ = ["ClientView", "Frame"]
+__all__ = ["ClientView", "Commands", "Frame"]
 

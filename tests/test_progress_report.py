@@ -12,7 +12,12 @@ from rehab_app.clinic import Clinic
 from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.errors import UnknownNameError
 from rehab_app.patients import prepare
-from rehab_app.progress_report import _figures, latest_rom, write_progress_report
+from rehab_app.progress_report import (
+    _figures,
+    latest_rom,
+    write_progress_download,
+    write_progress_report,
+)
 from rehab_app.report import self_contained_html
 from tests.conftest import short_session
 
@@ -136,6 +141,16 @@ def test_the_progress_figures_are_beside_the_page_and_inline_on_request(page):
     one_file = self_contained_html(path)
     inlined = re.findall(r"<img src='data:image/png;base64,([^']+)'", one_file)
     assert len(inlined) == 2 and base64.b64decode(inlined[0]).startswith(PNG_MAGIC)
+
+
+def test_the_downloaded_progress_report_is_the_page_with_its_figures_inside(clinic, tmp_path):
+    path, one_file = write_progress_download(clinic, "P-0001", tmp_path)
+    linked = re.findall(r"<img src='([^']+)'", path.read_text(encoding="utf-8"))
+    inlined = re.findall(r"<img src='data:image/png;base64,([^']+)'", one_file)
+    assert len(inlined) == len(linked) == 2
+    for data, name in zip(inlined, linked, strict=True):
+        assert base64.b64decode(data) == (tmp_path / name).read_bytes()
+    assert "<h1>Progress report: P-0001 · Ann &lt;b&gt;Bold&lt;/b&gt;</h1>" in one_file
 
 
 def test_sessions_of_one_day_are_separate_points_over_the_latest_measured_range(clinic):

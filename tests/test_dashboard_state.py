@@ -23,8 +23,8 @@ from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError
 from rehab_app.files import MAX_JSON_BYTES
 from rehab_app.protocols import FORMAT_VERSION, paper_reproduction
-from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from rehab_app.recording import read_run
+from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from tests.dashboard_helpers import QUICK, SESSIONS, long_session, sessions_folder, wait_until
 
 

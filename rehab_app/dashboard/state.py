@@ -48,10 +48,16 @@ from rehab_app.files import (
     parse_json,
     sanitize_name,
 )
-from rehab_app.protocols import describe, paper_reproduction, Session
-from rehab_app.session_files import list_sessions, load_session, save_session, session_from_data, session_to_json_data
+from rehab_app.protocols import Session, describe, paper_reproduction
 from rehab_app.recording import RunInfo
 from rehab_app.safety import torque_limits
+from rehab_app.session_files import (
+    list_sessions,
+    load_session,
+    save_session,
+    session_from_data,
+    session_to_json_data,
+)
 
 BUILTIN_SESSION = "paper-reproduction (built-in)"
 """Dropdown entry of the embedded default session."""

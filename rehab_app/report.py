@@ -9,11 +9,12 @@ same folder,
 - ``report-error.png``: the tracking error ``e = q_d − q`` per joint;
 - ``report-gain.png``: the switching gain ``θ̂ᵀφ``, for controllers that have one;
 - ``report.html``: a page without external resources but those figures, laid out as a
-  clinic would file it: a clinical summary first (patient, date and time, session, the protocol in plain
-  words, what was achieved per joint, time paused, emergency stops and stops with their
-  reasons, the outcome, the therapist's note from ``therapist-note.json``), then the
-  figures above, then an appendix of engineering detail (gains, seed, software, the
-  metrics table, the events with who asked, loop timing). It prints on A4 portrait.
+  clinic would file it: a clinical summary first (patient, date and time, session, the
+  protocol in plain words, what was achieved per joint, time paused, emergency stops and
+  stops with their reasons, the outcome, the therapist's note from
+  ``therapist-note.json``), then the figures above, then an appendix of engineering
+  detail (gains, seed, software, the metrics table, the events with who asked, loop
+  timing). It prints on A4 portrait.
 
 The patient's details come from the caller (``write_report(run_dir, patient)``); the
 report reads nothing but the run folder, so without a record it shows the patient's code

@@ -276,20 +276,13 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     if args.bench == "controllers":
-        from rehab_app.bench.controllers import bench_controllers
+        from rehab_app.bench.controllers import ControllersParams, bench_controllers
 
-        return bench_controllers(subjects=args.subjects, seed=args.seed,
-                                 duration_s=args.duration, sessions_dir=args.sessions,
-                                 workers=args.workers, out=args.out)
+        return bench_controllers(ControllersParams.from_args(args))
     if args.bench == "precision":
-        from rehab_app.bench.precision import bench_precision
+        from rehab_app.bench.precision import PrecisionParams, bench_precision
 
-        return bench_precision(population=args.population, seed=args.seed,
-                               population_duration_s=args.population_duration,
-                               workers=args.workers, out=args.out)
-    from rehab_app.bench.speed import bench_speed
+        return bench_precision(PrecisionParams.from_args(args))
+    from rehab_app.bench.speed import SpeedParams, bench_speed
 
-    return bench_speed(duration_s=args.duration, repeats=args.repeats,
-                       live_seconds=args.live_seconds, clients=args.clients,
-                       browsers=args.browsers, out=args.out,
-                       population_subjects=args.population, cold=not args.warm_only)
+    return bench_speed(SpeedParams.from_args(args))

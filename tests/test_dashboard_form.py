@@ -14,15 +14,15 @@ from hypothesis import strategies as st
 
 from rehab_app.controllers import CONTROLLER_NAMES
 from rehab_app.dashboard.desk import DEMO
-from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, GAIN_FIELDS, SUBJECT_PRESETS, Kind
-from rehab_app.dashboard.form import (
+from rehab_app.dashboard.field_values import (
     TEXT_KINDS,
-    Form,
     read_number,
     read_numbers,
     show_number,
     show_numbers,
 )
+from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, GAIN_FIELDS, SUBJECT_PRESETS, Kind
+from rehab_app.dashboard.form import Form
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES

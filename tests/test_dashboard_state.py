@@ -16,8 +16,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rehab_app.dashboard.desk import DEMO
+from rehab_app.dashboard.field_values import read_number, read_numbers
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
-from rehab_app.dashboard.form import read_number, read_numbers
 from rehab_app.dashboard.state import BUILTIN_SESSION, STOP_REASON, DashboardState
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError

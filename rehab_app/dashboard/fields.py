@@ -10,8 +10,8 @@ The gains' inputs are made from the controllers' models (:func:`gain_fields`): a
 declared there, with its title, unit and description, is an input here.
 
 Angles are in degrees here, as in session files: this is the human edge. Number inputs
-are text boxes (:mod:`rehab_app.dashboard.form` reads them): a decimal comma is a decimal
-point, and several values are separated by ``;``.
+are text boxes (:mod:`rehab_app.dashboard.field_values` reads them): a decimal comma is a
+decimal point, and several values are separated by ``;``.
 """
 
 from __future__ import annotations

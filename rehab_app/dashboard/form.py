@@ -1,11 +1,10 @@
 """The session form: what the dashboard's inputs hold, and the session they describe.
 
 Every input has a value under its field's key (:mod:`rehab_app.dashboard.fields`).
-Numbers are kept as the **text the user typed**, never rounded or dropped: the form
-reads it when it builds the session (a decimal comma is a decimal point; lists are
-separated by ``;``, and a comma in a list, which could be either, is refused), and text
-that is not a number is a problem of that field. An input
-therefore never shows anything but what will be used, or nothing is used at all.
+Numbers are kept as the **text the user typed**, never rounded or dropped, and read when
+the session is built (:mod:`rehab_app.dashboard.field_values`): text that is not a
+number is a problem of that field. An input therefore never shows anything but what will
+be used, or nothing is used at all.
 
 :meth:`Form.validate` gives the :class:`~rehab_app.protocols.Session` the form describes
 (the same checks as a session file) or every problem, each naming its field path. The
@@ -21,11 +20,10 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
-import re
 from typing import Any
 
 from rehab_app.controllers import CONTROLLER_NAMES, default_config
+from rehab_app.dashboard.field_values import from_gui, reads_as, show_number, to_form, to_json
 from rehab_app.dashboard.fields import (
     CUSTOM_SUBJECT,
     DEFAULT_MOTION,
@@ -34,7 +32,6 @@ from rehab_app.dashboard.fields import (
     PROTOCOL_FIELDS,
     SUBJECT_PRESETS,
     Field,
-    Kind,
 )
 from rehab_app.errors import InvalidInputError, Problem, UnknownNameError
 from rehab_app.exoskeleton import JOINT_NAMES
@@ -42,12 +39,6 @@ from rehab_app.human import CONDITION_KINDS, condition_from_kind
 from rehab_app.protocols import Session
 from rehab_app.session_files import session_from_data, session_to_json_data
 from rehab_app.subject import Subject
-
-TEXT_KINDS = (Kind.NUMBER, Kind.INTEGER, Kind.PER_JOINT, Kind.NUMBERS)
-"""Kinds whose input is a text box read as number(s)."""
-
-_NUMBER = re.compile(r"[+\-−]?(\d+(?:\.\d*|,\d+)?|\.\d+)(?:[eE][+\-−]?\d+)?")
-_LIST_SPLIT = re.compile(r"[;\s]+")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,57 +51,6 @@ class Validation:
     @property
     def valid(self) -> bool:
         return self.session is not None
-
-
-# -- reading and showing numbers -----------------------------------------------------------------
-
-
-def read_number(text: str) -> float:
-    """The number in ``text``: digits with a decimal point or a decimal comma, an
-    optional exponent. Raises ``ValueError`` saying what is wrong (no thousands separators,
-    no ``inf`` or ``nan``)."""
-    stripped = str(text).strip()
-    if not stripped:
-        raise ValueError("is empty: type a number")
-    if "," in stripped and "." in stripped:
-        raise ValueError("is not a number: use a decimal point or a decimal comma, not both")
-    if not _NUMBER.fullmatch(stripped):
-        raise ValueError("is not a number")
-    value = float(stripped.replace(",", ".").replace("−", "-"))
-    if not math.isfinite(value):
-        raise ValueError("is too large a number")
-    if value == 0.0 and re.search(r"[1-9]", stripped.split("e")[0].split("E")[0]):
-        raise ValueError("is too small a number")
-    return value
-
-
-def read_numbers(text: str) -> list[float]:
-    """Numbers separated by ``;`` or spaces, each as :func:`read_number` reads it but
-    with a decimal point only: a comma in a list could be either, so it is refused."""
-    stripped = str(text).strip()
-    if "," in stripped:
-        raise ValueError("is ambiguous: in a list, separate the values with ';' and write "
-                         "decimals with a point (0.5; 2)")
-    tokens = [t for t in _LIST_SPLIT.split(stripped) if t]
-    if not tokens:
-        raise ValueError("is empty: type a number, or several separated by ';'")
-    try:
-        return [read_number(t) for t in tokens]
-    except ValueError:
-        raise ValueError("is not a list of numbers: separate them with ';'") from None
-
-
-def show_number(value: float) -> str:
-    """``value`` as text that reads back to exactly ``value`` (``170``, ``0.1``, ``1e-05``)."""
-    value = float(value)
-    if value.is_integer() and abs(value) < 1e15:
-        return str(int(value))
-    return repr(value)
-
-
-def show_numbers(values: Any) -> str:
-    values = values if isinstance(values, list | tuple) else [values]
-    return "; ".join(show_number(v) for v in values)
 
 
 # -- the form ------------------------------------------------------------------------------------
@@ -159,7 +99,7 @@ class Form:
         field = FIELDS.get(key)
         if field is None:
             raise UnknownNameError("input", key, FIELDS)
-        value = _coerce(field, value)
+        value = from_gui(field, value)
         if _same(self._values.get(key), value):
             return False
         self._values[key] = value
@@ -207,8 +147,8 @@ class Form:
         preset = CUSTOM_SUBJECT
         for name, subject in SUBJECT_PRESETS.items():
             if (
-                _reads_as(self._values.get("subject.height_m"), subject.height_m)
-                and _reads_as(self._values.get("subject.mass_kg"), subject.mass_kg)
+                reads_as(self._values.get("subject.height_m"), subject.height_m)
+                and reads_as(self._values.get("subject.mass_kg"), subject.mass_kg)
                 and self._values.get("subject.sex") == subject.sex
                 and self._values.get("subject.anthropometry") == subject.anthropometry
             ):
@@ -239,7 +179,7 @@ class Form:
     def _set_gains(self, controller: str) -> None:
         config = self._controllers[controller]
         for field in GAIN_FIELDS[controller]:
-            self._values[field.key] = _to_form(field, _get_path(config, _config_path(field)))
+            self._values[field.key] = to_form(field, _get_path(config, _config_path(field)))
 
     # -- loading ------------------------------------------------------------------------------
 
@@ -252,7 +192,7 @@ class Form:
             self._set_motion(joint, protocol.get(joint))
         subject = data["subject"]
         for key in ("height_m", "mass_kg", "sex", "anthropometry"):
-            self._values[f"subject.{key}"] = _to_form(FIELDS[f"subject.{key}"], subject[key])
+            self._values[f"subject.{key}"] = to_form(FIELDS[f"subject.{key}"], subject[key])
         self._match_preset()
         condition = data["condition"]
         self._conditions[condition["kind"]] = copy.deepcopy(condition)
@@ -271,7 +211,7 @@ class Form:
         session is run with the patient's, whatever these say)."""
         data = subject.model_dump(mode="json")
         for key in ("height_m", "mass_kg", "sex", "anthropometry"):
-            self._values[f"subject.{key}"] = _to_form(FIELDS[f"subject.{key}"], data[key])
+            self._values[f"subject.{key}"] = to_form(FIELDS[f"subject.{key}"], data[key])
         self._match_preset()
         self._changed()
 
@@ -329,7 +269,7 @@ class Form:
         data = copy.deepcopy(self._base)
 
         def number(key: str) -> Any:
-            return _json(FIELDS[key], form[key], problems)
+            return to_json(FIELDS[key], form[key], problems)
 
         protocol = data.setdefault("protocol", {})
         for joint in JOINT_NAMES:
@@ -354,7 +294,7 @@ class Form:
         name = form["controller.name"]
         controller = copy.deepcopy(self._controllers.get(name, {"name": name}))
         for field in GAIN_FIELDS.get(name, ()):
-            _set_path(controller, _config_path(field), _json(field, form[field.key], problems))
+            _set_path(controller, _config_path(field), to_json(field, form[field.key], problems))
         data["controller"] = controller
         return data, problems
 
@@ -370,72 +310,8 @@ def _config_path(field: Field) -> str:
     return field.path.removeprefix("controller.")
 
 
-def _coerce(field: Field, value: Any) -> Any:
-    """A GUI value in the form's type: text for number inputs (a number given by a
-    program is shown as text), a bool for a flag, a string for a choice."""
-    if field.kind in TEXT_KINDS:
-        if isinstance(value, bool):
-            return str(value)
-        if isinstance(value, int | float):
-            return show_number(value)
-        if isinstance(value, list | tuple):
-            try:
-                return show_numbers([float(v) for v in value])
-            except (TypeError, ValueError):
-                return str(value)
-        return str(value)
-    if field.kind is Kind.FLAG:
-        return bool(value)
-    return str(value)
-
-
 def _same(a: Any, b: Any) -> bool:
     return type(a) is type(b) and a == b
-
-
-def _reads_as(text: Any, value: float) -> bool:
-    try:
-        return read_number(text) == value
-    except ValueError:
-        return False
-
-
-def _to_form(field: Field, value: Any) -> Any:
-    """A session value shown in an input."""
-    if field.kind in (Kind.NUMBER, Kind.INTEGER):
-        return show_number(value)
-    if field.kind in (Kind.PER_JOINT, Kind.NUMBERS):
-        return show_numbers(value)
-    return value
-
-
-_UNREADABLE = "(unreadable)"
-
-
-def _json(field: Field, text: Any, problems: list[Problem]) -> Any:
-    """A form value as session JSON; text that is not a number becomes a problem (and
-    the value a placeholder the session cannot be built from)."""
-    if field.kind not in TEXT_KINDS:
-        return text
-    try:
-        if field.kind in (Kind.NUMBER, Kind.INTEGER):
-            value: Any = read_number(text)
-            if field.kind is Kind.INTEGER and value.is_integer():
-                value = int(value)
-            return value
-        numbers = read_numbers(text)
-    except ValueError as exc:
-        problems.append(Problem(field.path, text, str(exc)))
-        return _UNREADABLE
-    if field.kind is Kind.PER_JOINT:
-        if len(numbers) == 1:
-            return numbers[0]
-        if len(numbers) != len(JOINT_NAMES):
-            problems.append(Problem(field.path, text, "must be one value, or one per joint "
-                                    "(shoulder; elbow)"))
-            return _UNREADABLE
-        return numbers if numbers[0] != numbers[1] else numbers[0]
-    return numbers[0] if len(numbers) == 1 else numbers
 
 
 def _get_path(data: dict[str, Any], path: str) -> Any:
@@ -453,5 +329,4 @@ def _set_path(data: dict[str, Any], path: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-__all__ = ["TEXT_KINDS", "Form", "Validation", "read_number", "read_numbers", "show_number",
-           "show_numbers"]
+__all__ = ["Form", "Validation"]

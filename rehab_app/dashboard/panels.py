@@ -15,6 +15,7 @@ import numpy as np
 import viser
 
 from rehab_app.controllers import CONTROLLER_NAMES
+from rehab_app.dashboard.field_values import TEXT_KINDS
 from rehab_app.dashboard.fields import (
     CONDITION_FIELDS,
     CONTROLLER_FIELD,
@@ -25,7 +26,6 @@ from rehab_app.dashboard.fields import (
     Field,
     Kind,
 )
-from rehab_app.dashboard.form import TEXT_KINDS
 from rehab_app.dashboard.results import RUN_FILES
 from rehab_app.exoskeleton import JOINT_NAMES
 

@@ -32,8 +32,9 @@ from rehab_app.clinic import Clinic
 from rehab_app.controllers import Gains
 from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
 from rehab_app.dashboard.desk import REFRESH_S, Desk
+from rehab_app.dashboard.field_values import show_numbers
 from rehab_app.dashboard.fields import FIELDS, GAIN_FIELDS
-from rehab_app.dashboard.form import Form, Validation, show_numbers
+from rehab_app.dashboard.form import Form, Validation
 from rehab_app.dashboard.results import RUN_FILES, RunShelf, titled
 from rehab_app.dashboard.tune import BUDGET, DURATION_S, TuningJob
 from rehab_app.device import limits_of

@@ -25,8 +25,9 @@ import viser
 from rehab_app.clinic import read_note
 from rehab_app.dashboard import panels, text
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Latch, Takeover, client_name
+from rehab_app.dashboard.field_values import read_number
 from rehab_app.dashboard.fields import JOINT_TITLES, PROTOCOL_FIELDS, SUBJECT_FIELDS
-from rehab_app.dashboard.form import Validation, read_number
+from rehab_app.dashboard.form import Validation
 from rehab_app.dashboard.history import ProgressPlots
 from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots, PlotFrame
 from rehab_app.dashboard.results import titled

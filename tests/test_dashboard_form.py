@@ -420,16 +420,16 @@ def test_nothing_is_unsaved_after_save_as_or_loading_a_file(state):
 
 
 def test_an_edit_made_while_saving_stays_unsaved(state, monkeypatch):
-    import rehab_app.dashboard.state as state_module
+    import rehab_app.dashboard.library as library_module
 
-    real_save = state_module.save_session
+    real_save = library_module.save_session
 
     def save_session(session, *args, **kwargs):
         path = real_save(session, *args, **kwargs)
         state.set_value("elbow.repetitions", "5")  # another callback, during the save
         return path
 
-    monkeypatch.setattr(state_module, "save_session", save_session)
+    monkeypatch.setattr(library_module, "save_session", save_session)
     state.set_value("elbow.repetitions", "2")
     path = state.save_as("racing")
     assert state.value("elbow.repetitions") == "5"

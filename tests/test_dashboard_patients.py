@@ -506,7 +506,7 @@ def test_two_dashboards_and_a_command_line_run_for_one_patient_at_once(tmp_path)
 
     def supervise(state: DashboardState, runner) -> None:
         try:
-            while not runner.status.finished or state._indexed is not runner:
+            while not runner.status.finished or state.live.indexed is not runner:
                 state.supervise()  # what the UI tick does
                 done.wait(0.01)
             for _ in range(5):

@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.field_values import read_number, read_numbers
 from rehab_app.dashboard.fields import CUSTOM_SUBJECT, FIELDS, SUBJECT_PRESETS
-from rehab_app.dashboard.state import BUILTIN_SESSION, STOP_REASON, DashboardState
+from rehab_app.dashboard.library import BUILTIN_SESSION
+from rehab_app.dashboard.state import STOP_REASON, DashboardState
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError
 from rehab_app.files import MAX_JSON_BYTES
@@ -293,7 +294,7 @@ def test_a_50_mb_upload_is_rejected_by_size_before_parsing(state, monkeypatch):
     def parse_json(*args, **kwargs):
         raise AssertionError("a file over the size limit must not be parsed")
 
-    monkeypatch.setattr("rehab_app.dashboard.state.parse_json", parse_json)
+    monkeypatch.setattr("rehab_app.dashboard.library.parse_json", parse_json)
     content = b" " * (50 * 1024 * 1024)
     with pytest.raises(InvalidInputError) as info:
         state.load_upload("huge.json", content)

@@ -3,9 +3,10 @@
 Each tab gets its own panels (viser's per-client GUI), so that what a tab may do
 depends on who it is: the operator edits and runs; a viewer sees everything live,
 can press the emergency stop and can take control. Every tab shows the same
-:class:`Frame`, computed once per UI tick by the dashboard (:mod:`.server`): the view
-only copies what changed into its handles, and turns clicks into the dashboard's
-commands, which say why when they are refused.
+:class:`~rehab_app.dashboard.frame.Frame`, computed once per UI tick by the dashboard
+(:mod:`.server`): the view only copies what changed into its handles, and turns clicks
+into the dashboard's commands (:mod:`.commands`), which say why when they are refused;
+its dialogs are in :mod:`.dialogs`.
 
 Layout: a panel docked above the controls holds the emergency stop, the status, the
 progress, Start/Pause/Stop and who operates, so none of it scrolls away; the plots are
@@ -15,29 +16,21 @@ is too narrow for the 3D view between them (:meth:`ClientView.arrange`).
 
 from __future__ import annotations
 
-import dataclasses
-import datetime as _dt
-import logging
-from typing import Any, Protocol
+from typing import Any
 
 import viser
 
 from rehab_app.clinic import read_note
-from rehab_app.dashboard import panels, text
-from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Latch, Takeover, client_name
-from rehab_app.dashboard.field_values import read_number
-from rehab_app.dashboard.fields import JOINT_TITLES, PROTOCOL_FIELDS, SUBJECT_FIELDS
-from rehab_app.dashboard.form import Validation
+from rehab_app.dashboard import dialogs, panels, text
+from rehab_app.dashboard.commands import Commands
+from rehab_app.dashboard.control import Takeover
+from rehab_app.dashboard.fields import PROTOCOL_FIELDS, SUBJECT_FIELDS
+from rehab_app.dashboard.frame import Frame
 from rehab_app.dashboard.history import ProgressPlots
-from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots, PlotFrame
+from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots
 from rehab_app.dashboard.results import titled
-from rehab_app.dashboard.state import DashboardState
-from rehab_app.engine.runner import Snapshot
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.patients import SEXES, SIDES
 from rehab_app.recording import RunInfo
-
-_log = logging.getLogger(__name__)
 
 CONTROLS_WIDTH_PX = 320  # viser's "medium" control width (20 em)
 LAYOUTS = (  # (smallest window width, where the plots go, their width or height)
@@ -47,85 +40,6 @@ LAYOUTS = (  # (smallest window width, where the plots go, their width or height
 )
 """The plots beside the 3D view while it keeps about 400 px; narrower windows stack
 them under the safety panel."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Frame:
-    """What every screen shows at one UI tick (computed once, for every tab)."""
-
-    snapshot: Snapshot | None
-    validation: Validation
-    locked: bool
-    live_gain_keys: frozenset[str]  # editable while running: the controller's gains
-    values: dict[str, Any]
-    form_revision: int
-    edit_revision: int
-    edited_by: int | None
-    shown_revision: int
-    status: str
-    watchdog: str
-    progress: float
-    progress_text: str
-    start_allowed: bool
-    pause_allowed: bool
-    stop_allowed: bool
-    pausing: bool
-    plots: PlotFrame | None
-    metrics: str
-    loop: str
-    operator: int | None
-    takeover: Takeover | None
-    latch: Latch | None
-    choices: tuple[str, ...]
-    source: str
-    loaded_note: str
-    session_name: str
-    field_problems: dict[str, tuple[str, str]]
-    section_problems: dict[str, str]
-    protocol_summary: str
-    runs: tuple[RunInfo, ...] | None
-    patient_options: tuple[str, ...]
-    patient_option: str
-    patient_profile: str
-    patient_selected: bool
-    history_revision: int
-    history_table: str
-    progress_data: dict | None
-    tuning_revision: tuple[int, int] = (0, 0)  # (search, its revision)
-    tuning_running: bool = False
-    tuning_percent: float = 0.0
-    tuning_summary: str = ""
-    tuning_figure: Any = None
-    tuning_can_apply: bool = False
-
-
-class Commands(Protocol):
-    """What a view needs of the dashboard (:class:`rehab_app.dashboard.server.Dashboard`):
-    its state, and the commands a click gives, each taking the tab that clicked."""
-
-    state: DashboardState
-
-    def start(self, client: Any) -> bool: ...
-    def pause_or_resume(self, client: Any) -> None: ...
-    def stop(self, client: Any) -> None: ...
-    def emergency_stop(self, client: Any) -> None: ...
-    def acknowledge(self, client: Any) -> bool: ...
-    def load_choice(self, client: Any, label: str) -> bool: ...
-    def upload(self, client: Any, file: viser.UploadedFile) -> bool: ...
-    def download(self, client: Any) -> None: ...
-    def save_as(self, client: Any, name: str, overwrite: bool = False) -> Any: ...
-    def reset_gains(self, client: Any, controller: str) -> None: ...
-    def apply_live_gains(self, client: Any) -> bool: ...
-    def start_tuning(self, client: Any) -> bool: ...
-    def apply_tuning(self, client: Any) -> bool: ...
-    def discard_tuning(self, client: Any) -> None: ...
-    def select_patient(self, client: Any, option: str) -> bool: ...
-    def add_patient(self, client: Any, data: dict[str, Any]) -> list[str]: ...
-    def save_note(self, client: Any, run: str, note: str) -> bool: ...
-    def download_progress_report(self, client: Any) -> bool: ...
-    def refresh_runs(self, client: Any = None) -> None: ...
-    def download_run(self, client: Any, run: str, filename: str) -> bool: ...
-    def download_report(self, client: Any, run: str) -> bool: ...
 
 
 class ClientView:
@@ -229,23 +143,8 @@ class ClientView:
         state = self.dashboard.state
         if state.operator is None:
             state.take_control(self.id)
-            return
-        gui = client.gui
-        with gui.add_modal("Take control?") as modal:
-            gui.add_markdown(f"{escape_name(state.operator)} operates. It will be asked to "
-                             "hand over; without an answer within "
-                             f"{TAKEOVER_TIMEOUT_S:g} s, control passes to this screen.")
-            ask = gui.add_button("Ask for control", color="orange")
-            cancel = gui.add_button("Cancel")
-
-        @ask.on_click
-        def _(event: viser.GuiEvent) -> None:
-            modal.close()
-            state.take_control(self.id)
-
-        @cancel.on_click
-        def _(event: viser.GuiEvent) -> None:
-            modal.close()
+        else:
+            dialogs.ask_for_control(client.gui, state, self.id)
 
     def _show_takeover_question(self, takeover: Takeover | None, operator: bool) -> None:
         """The operator is asked, once per request; a request from another screen
@@ -259,85 +158,12 @@ class ClientView:
         self._takeover_asked = asked
         if asked is None:
             return
-        gui = self.client.gui
-        state = self.dashboard.state
-        with gui.add_modal(f"{client_name(takeover.by).capitalize()} asks to take control") \
-                as modal:
-            gui.add_markdown("Hand over, or keep control? Without an answer within "
-                             f"{TAKEOVER_TIMEOUT_S:g} s, control passes to it.")
-            hand_over = gui.add_button("Hand over", color="orange")
-            keep = gui.add_button("Keep control", color="green")
-        self._takeover_modal = modal
-
-        @hand_over.on_click
-        def _(event: viser.GuiEvent) -> None:
-            state.answer_takeover(self.id, hand_over=True, asked=takeover.by)
-
-        @keep.on_click
-        def _(event: viser.GuiEvent) -> None:
-            state.answer_takeover(self.id, hand_over=False, asked=takeover.by)
+        self._takeover_modal = dialogs.ask_to_hand_over(self.client.gui, self.dashboard.state,
+                                                        self.id, asked)
 
     def _new_patient(self, client: viser.ClientHandle) -> None:
-        """The New patient dialog: the record's fields; Create adds and selects it, or
-        lists what is wrong (nothing is added then)."""
-        gui = client.gui
-        clinic = self.dashboard.state.desk.clinic
-        with gui.add_modal("New patient") as modal:
-            code = gui.add_text("Code", clinic.next_code(),
-                                hint="Pseudonymous; no names here (e.g. P-0001)")
-            name = gui.add_text("Display name (optional)", "")
-            born = gui.add_text("Birth year (optional)", "")
-            sex = gui.add_dropdown("Sex", SEXES, initial_value="female")
-            height = gui.add_text("Height (m)", "1.70")
-            mass = gui.add_text("Mass (kg)", "70")
-            side = gui.add_dropdown("Affected side", SIDES, initial_value="right")
-            diagnosis = gui.add_text("Diagnosis (optional)", "")
-            rom = {joint: (gui.add_text(f"{JOINT_TITLES[joint]} passive range from (°)", ""),
-                           gui.add_text(f"{JOINT_TITLES[joint]} passive range to (°)", ""))
-                   for joint in JOINT_NAMES}
-            margin = gui.add_text("Margin inside the range (°)", "5")
-            notes = gui.add_text("Notes (optional)", "", multiline=True)
-            problems = gui.add_markdown("")
-            create = gui.add_button("Create", color="green", icon=viser.Icon.USER_PLUS)
-            cancel = gui.add_button("Cancel")
-
-        def number(handle: Any, optional: bool = False) -> Any:
-            text_value = str(handle.value).strip()
-            if optional and not text_value:
-                return None
-            try:
-                return read_number(text_value)
-            except ValueError:
-                return text_value  # the record's validation names it
-
-        @create.on_click
-        def _(event: viser.GuiEvent) -> None:
-            data: dict[str, Any] = {
-                "code": code.value.strip(), "display_name": name.value,
-                "sex": sex.value, "affected_side": side.value, "diagnosis": diagnosis.value,
-                "notes": notes.value, "height_m": number(height),
-                "mass_kg": number(mass),
-                "rom_margin_deg": number(margin),
-            }
-            year = number(born, optional=True)
-            if year is not None:
-                data["birth_year"] = int(year) if isinstance(year, float) and \
-                    year.is_integer() else year
-            today = _dt.date.today().isoformat()
-            for joint, (lo, hi) in rom.items():
-                a, b = number(lo, True), number(hi, True)
-                if a is not None or b is not None:
-                    data[f"rom_{joint}"] = {"from_deg": a, "to_deg": b, "measured_on": today}
-            found = self.dashboard.add_patient(self.client, data)
-            if found:
-                problems.content = text.colored(
-                    "  \n".join(f"⚠ {text.escape(line)}" for line in found), text.RED)
-            else:
-                modal.close()
-
-        @cancel.on_click
-        def _(event: viser.GuiEvent) -> None:
-            modal.close()
+        dialogs.new_patient(client.gui, self.dashboard.state.desk.clinic.next_code(),
+                            lambda data: self.dashboard.add_patient(self.client, data))
 
     def _toggle_engineer(self) -> None:
         on = bool(self.engineer_view.value)
@@ -563,9 +389,5 @@ _UNSET = object()
 SUBJECT_KEYS = frozenset(field.key for field in SUBJECT_FIELDS)
 
 
-def escape_name(client: int | None) -> str:
-    return text.escape(client_name(client)).capitalize()
-
-
-__all__ = ["ClientView", "Commands", "Frame"]
+__all__ = ["ClientView"]
 

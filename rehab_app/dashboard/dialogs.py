@@ -1,0 +1,133 @@
+"""The dialogs of a tab that are more than a notification: asking for control, the
+operator's answer to such a request, and the New patient form.
+
+Each function opens its dialog on one tab's GUI and wires its buttons to the state or
+the command they stand for; it returns what the view needs to close the dialog later,
+if anything (:mod:`rehab_app.dashboard.view` calls them).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Callable
+from typing import Any
+
+import viser
+
+from rehab_app.dashboard import text
+from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Takeover, client_name
+from rehab_app.dashboard.field_values import read_number
+from rehab_app.dashboard.fields import JOINT_TITLES
+from rehab_app.dashboard.state import DashboardState
+from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.patients import SEXES, SIDES
+
+
+def ask_for_control(gui: viser.GuiApi, state: DashboardState, client_id: int) -> None:
+    """"Take control?": asking makes the operator choose, or lets the time run out."""
+    with gui.add_modal("Take control?") as modal:
+        gui.add_markdown(f"{escape_name(state.operator)} operates. It will be asked to "
+                         "hand over; without an answer within "
+                         f"{TAKEOVER_TIMEOUT_S:g} s, control passes to this screen.")
+        ask = gui.add_button("Ask for control", color="orange")
+        cancel = gui.add_button("Cancel")
+
+    @ask.on_click
+    def _(event: viser.GuiEvent) -> None:
+        modal.close()
+        state.take_control(client_id)
+
+    @cancel.on_click
+    def _(event: viser.GuiEvent) -> None:
+        modal.close()
+
+
+def ask_to_hand_over(gui: viser.GuiApi, state: DashboardState, client_id: int,
+                     takeover: Takeover) -> viser.GuiModalHandle:
+    """The operator's question: hand over to the screen that asked, or keep control."""
+    with gui.add_modal(f"{client_name(takeover.by).capitalize()} asks to take control") \
+            as modal:
+        gui.add_markdown("Hand over, or keep control? Without an answer within "
+                         f"{TAKEOVER_TIMEOUT_S:g} s, control passes to it.")
+        hand_over = gui.add_button("Hand over", color="orange")
+        keep = gui.add_button("Keep control", color="green")
+
+    @hand_over.on_click
+    def _(event: viser.GuiEvent) -> None:
+        state.answer_takeover(client_id, hand_over=True, asked=takeover.by)
+
+    @keep.on_click
+    def _(event: viser.GuiEvent) -> None:
+        state.answer_takeover(client_id, hand_over=False, asked=takeover.by)
+
+    return modal
+
+
+def new_patient(gui: viser.GuiApi, code_offered: str,
+                add: Callable[[dict[str, Any]], list[str]]) -> None:
+    """The New patient dialog: the record's fields; Create gives them to ``add``, which
+    adds and selects the patient or returns what is wrong (then listed, and nothing is
+    added)."""
+    with gui.add_modal("New patient") as modal:
+        code = gui.add_text("Code", code_offered,
+                            hint="Pseudonymous; no names here (e.g. P-0001)")
+        name = gui.add_text("Display name (optional)", "")
+        born = gui.add_text("Birth year (optional)", "")
+        sex = gui.add_dropdown("Sex", SEXES, initial_value="female")
+        height = gui.add_text("Height (m)", "1.70")
+        mass = gui.add_text("Mass (kg)", "70")
+        side = gui.add_dropdown("Affected side", SIDES, initial_value="right")
+        diagnosis = gui.add_text("Diagnosis (optional)", "")
+        rom = {joint: (gui.add_text(f"{JOINT_TITLES[joint]} passive range from (°)", ""),
+                       gui.add_text(f"{JOINT_TITLES[joint]} passive range to (°)", ""))
+               for joint in JOINT_NAMES}
+        margin = gui.add_text("Margin inside the range (°)", "5")
+        notes = gui.add_text("Notes (optional)", "", multiline=True)
+        problems = gui.add_markdown("")
+        create = gui.add_button("Create", color="green", icon=viser.Icon.USER_PLUS)
+        cancel = gui.add_button("Cancel")
+
+    def number(handle: Any, optional: bool = False) -> Any:
+        text_value = str(handle.value).strip()
+        if optional and not text_value:
+            return None
+        try:
+            return read_number(text_value)
+        except ValueError:
+            return text_value  # the record's validation names it
+
+    @create.on_click
+    def _(event: viser.GuiEvent) -> None:
+        data: dict[str, Any] = {
+            "code": code.value.strip(), "display_name": name.value,
+            "sex": sex.value, "affected_side": side.value, "diagnosis": diagnosis.value,
+            "notes": notes.value, "height_m": number(height),
+            "mass_kg": number(mass),
+            "rom_margin_deg": number(margin),
+        }
+        year = number(born, optional=True)
+        if year is not None:
+            data["birth_year"] = int(year) if isinstance(year, float) and \
+                year.is_integer() else year
+        today = _dt.date.today().isoformat()
+        for joint, (lo, hi) in rom.items():
+            a, b = number(lo, True), number(hi, True)
+            if a is not None or b is not None:
+                data[f"rom_{joint}"] = {"from_deg": a, "to_deg": b, "measured_on": today}
+        found = add(data)
+        if found:
+            problems.content = text.colored(
+                "  \n".join(f"⚠ {text.escape(line)}" for line in found), text.RED)
+        else:
+            modal.close()
+
+    @cancel.on_click
+    def _(event: viser.GuiEvent) -> None:
+        modal.close()
+
+
+def escape_name(client: int | None) -> str:
+    return text.escape(client_name(client)).capitalize()
+
+
+__all__ = ["ask_for_control", "ask_to_hand_over", "escape_name", "new_patient"]

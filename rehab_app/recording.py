@@ -38,6 +38,7 @@ from rehab_app.files import (
     sanitize_name,
     write_json,
 )
+from rehab_app.metrics import Metrics, MetricsError
 from rehab_app.version import VERSION
 
 FLUSH_EVERY_S = 0.25
@@ -164,7 +165,7 @@ class RunRecorder:
             self._pending_rows = 0
         self._csv.flush()
 
-    def finish(self, metrics: dict[str, Any]) -> None:
+    def finish(self, metrics: Metrics) -> None:
         """Close the samples (synced to disk) and replace ``metrics.json``."""
         if not self._csv.closed:
             try:
@@ -172,12 +173,7 @@ class RunRecorder:
                 os.fsync(self._csv.fileno())
             finally:
                 self._csv.close()
-        write_json(self.run_dir / "metrics.json", metrics)
-
-
-RUN_STATUSES = ("completed", "stopped", "fault", "incomplete")
-PER_JOINT_METRICS = ("rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm",
-                     "rms_torque_nm", "chattering_nm_per_s", "chattering_rms_nm", "energy_j")
+        write_json(self.run_dir / "metrics.json", metrics.to_json())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,7 +187,7 @@ class RunInfo:
             neither can be read).
         status: ``completed``, ``stopped``, ``fault``, ``incomplete`` (interrupted) or
             ``damaged`` (its ``metrics.json`` cannot be trusted: ``problem`` says why).
-        metrics: The metrics (empty if damaged).
+        metrics: The metrics (nothing set if damaged).
         problem: Why the run is damaged, or ``None``.
         patient: The code of the patient the run was for ("" for a demo run).
         started_at: When it started (ISO 8601), if recorded.
@@ -200,7 +196,7 @@ class RunInfo:
     path: pathlib.Path
     name: str
     status: str
-    metrics: dict[str, Any]
+    metrics: Metrics
     problem: str | None = None
     label: str = ""
     patient: str = ""
@@ -221,33 +217,6 @@ class RunInfo:
         return self.problem is not None
 
 
-def metrics_problem(metrics: Any) -> str | None:
-    """Why ``metrics`` (parsed ``metrics.json``) is not a run's metrics, or ``None``."""
-    if not isinstance(metrics, dict):
-        return f"metrics.json holds {type(metrics).__name__}, not an object"
-    status = metrics.get("status", "incomplete")
-    if status not in RUN_STATUSES:
-        return f"metrics.json: status {printable(repr(status))[:40]} is not one of " + \
-            ", ".join(RUN_STATUSES)
-    for key in PER_JOINT_METRICS:
-        value = metrics.get(key)
-        if value is None:
-            continue
-        if not (isinstance(value, list) and len(value) == len(JOINT_NAMES) and all(
-                v is None or (isinstance(v, int | float) and not isinstance(v, bool))
-                for v in value)):
-            return f"metrics.json: {key} is not one number (or null) per joint"
-    for key in ("fault_reason", "stop_reason"):
-        if metrics.get(key) is not None and not isinstance(metrics[key], str):
-            return f"metrics.json: {key} is not text"
-    for key in ("duration_s", "steps", "wall_time_s", "stopped_at_s", "paused_s", "pauses"):
-        value = metrics.get(key)
-        if value is not None and (isinstance(value, bool)
-                                  or not isinstance(value, int | float)):
-            return f"metrics.json: {key} is not a number"
-    return None
-
-
 def read_run(path: pathlib.Path) -> RunInfo:
     """Read a run folder's metrics: ``incomplete`` if it was interrupted, ``damaged``
     (with why) if they cannot be trusted. Never raises."""
@@ -255,13 +224,14 @@ def read_run(path: pathlib.Path) -> RunInfo:
     label = display_name(path.name)
     metrics_path = path / "metrics.json"
     problem = None
-    metrics: Any = {"status": "incomplete"}
+    metrics = Metrics()
     if metrics_path.exists():
         try:
-            metrics = read_json_file(metrics_path)
+            metrics = Metrics.from_json(read_json_file(metrics_path))
         except InvalidInputError as exc:
             problem = f"metrics.json: {exc.problems[0]}"
-    problem = problem or metrics_problem(metrics)
+        except MetricsError as exc:
+            problem = printable(str(exc))
     name = label
     about: dict[str, str] = {}
     with contextlib.suppress(InvalidInputError, KeyError, TypeError, AttributeError):
@@ -275,9 +245,8 @@ def read_run(path: pathlib.Path) -> RunInfo:
         if isinstance(session_name, str):
             name = printable(session_name)
     if problem is not None:
-        return RunInfo(path, name, "damaged", {}, problem=problem, label=label, **about)
-    return RunInfo(path, name, str(metrics.get("status", "incomplete")), metrics, label=label,
-                   **about)
+        return RunInfo(path, name, "damaged", Metrics(), problem=problem, label=label, **about)
+    return RunInfo(path, name, metrics.status, metrics, label=label, **about)
 
 
 def list_runs(runs_dir: pathlib.Path, limit: int | None = None) -> list[RunInfo]:

@@ -104,7 +104,7 @@ def protocol_words(protocol: Any) -> str:
 
 def _repetitions(run: RunRecord) -> list[int | None] | None:
     """Repetitions completed per joint (``None``: cannot be told)."""
-    t = run.metrics.get("protocol_t_s")
+    t = run.metrics.protocol_t_s
     if isinstance(t, bool) or not isinstance(t, int | float):
         return None
     try:
@@ -115,12 +115,12 @@ def _repetitions(run: RunRecord) -> list[int | None] | None:
 
 
 def _pair(values: Any, i: int) -> tuple[Any, Any]:
-    pair = values[i] if isinstance(values, list) and i < len(values) else None
+    pair = values[i] if isinstance(values, list | tuple) and i < len(values) else None
     return (pair[0], pair[1]) if isinstance(pair, list | tuple) and len(pair) == 2 else (None, None)
 
 
 def _at(values: Any, i: int) -> Any:
-    return values[i] if isinstance(values, list) and i < len(values) else None
+    return values[i] if isinstance(values, list | tuple) and i < len(values) else None
 
 
 def _achieved_table(run: RunRecord) -> str:
@@ -137,9 +137,9 @@ def _achieved_table(run: RunRecord) -> str:
             reps = f"{'–' if done is None or done[i] is None else done[i]} / {planned}"
         rows.append(
             f"<tr><th scope='row'>{escape(joint)}</th><td class='num'>{escape(reps)}</td>"
-            f"<td class='num'>{escape(range_text(*_pair(m.get('range_reached_deg'), i)))}</td>"
-            f"<td class='num'>{number(_at(m.get('rmse_deg'), i), 3)}</td>"
-            f"<td class='num'>{number(_at(m.get('resistance_nm'), i), 2)}</td></tr>")
+            f"<td class='num'>{escape(range_text(*_pair(m.range_reached_deg, i)))}</td>"
+            f"<td class='num'>{number(_at(m.rmse_deg, i), 3)}</td>"
+            f"<td class='num'>{number(_at(m.resistance_nm, i), 2)}</td></tr>")
     return ("<table class='achieved'><thead><tr><th>joint</th><th>repetitions done / "
             "planned</th><th>achieved range (min–max)</th><th>RMSE (°)</th><th>resistance, "
             "mean |patient torque| (N·m)</th></tr></thead>"
@@ -149,9 +149,9 @@ def _achieved_table(run: RunRecord) -> str:
 def _stops(run: RunRecord) -> tuple[int, str]:
     """The number of emergency stops, and the stops (HTML list, or ``None``) from the
     events."""
-    events = run.metrics.get("events")
+    events = run.metrics.events
     items, emergency = [], 0
-    for event in events if isinstance(events, list) else []:
+    for event in events:
         if not isinstance(event, dict) or event.get("kind") not in _STOP_KINDS:
             continue
         emergency += event["kind"] == "emergency stop"
@@ -190,7 +190,7 @@ def _clinical_summary(run: RunRecord, patient: Patient | None) -> str:
     rows.append(("Session", escape(s.get("title") or s.get("name", run.path.name))))
     rows.append(("Protocol", escape(protocol_words(s.get("protocol")))))
     rows.append(("Outcome", escape(_outcome(run))))
-    paused, pauses = m.get("paused_s"), m.get("pauses")
+    paused, pauses = m.paused_s, m.pauses
     if number(paused) == "–":
         rows.append(("Time paused", "–"))
     else:

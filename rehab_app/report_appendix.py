@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.metrics import Metrics
 from rehab_app.report_data import RunRecord
 from rehab_app.report_page import escape, number, row_table
 
@@ -28,20 +29,20 @@ _SESSION_METRIC_ROWS = (
 """Metrics of the whole session (one value, not one per joint)."""
 
 
-def _metrics_table(metrics: dict[str, Any]) -> str:
-    joints = metrics.get("joints") or list(JOINT_NAMES)
+def _metrics_table(metrics: Metrics) -> str:
+    joints = metrics.joints
     head = "".join(f"<th>{escape(j)}</th>" for j in joints)
     rows = []
     for key, label, unit, digits in _METRIC_ROWS:
-        values = metrics.get(key)
-        if not isinstance(values, list):
+        values = getattr(metrics, key)
+        if values is None:
             continue
         cells = "".join(f"<td>{number(v, digits)}</td>" for v in values)
         rows.append(f"<tr><th scope='row'>{escape(label)}</th><td>{escape(unit)}</td>{cells}</tr>")
     for key, label, unit, digits in _SESSION_METRIC_ROWS:
-        if key in metrics:
+        if (value := getattr(metrics, key)) is not None:
             rows.append(f"<tr><th scope='row'>{escape(label)}</th><td>{escape(unit)}</td>"
-                        f"<td colspan='{len(joints)}'>{number(metrics[key], digits)}</td></tr>")
+                        f"<td colspan='{len(joints)}'>{number(value, digits)}</td></tr>")
     if not rows:
         return "<p>No metrics: no samples were recorded.</p>"
     return (f"<table class='metrics'><thead><tr><th>metric</th><th>unit</th>{head}</tr>"
@@ -50,7 +51,7 @@ def _metrics_table(metrics: dict[str, Any]) -> str:
 
 def _events_table(events: Any) -> str:
     """The session's events (``metrics.json``'s ``events``) as a table, or nothing."""
-    if not isinstance(events, list):
+    if not isinstance(events, list | tuple):
         return ""
     rows = "".join(
         f"<tr><td>{number(e.get('t_s'), 3)}</td><td>{escape(e.get('kind', ''))}</td>"
@@ -97,13 +98,13 @@ def _summary_rows(run: RunRecord) -> list[tuple[str, str]]:
                  if isinstance(mismatch, int | float) else "")
         rows.append(("Controller", f"{controller.get('name', '?')} ({text}){extra}"))
     rows.append(("Seed", str(s.get("seed", run.record.get("seed", "?")))))
-    planned = m.get("protocol_duration_s")
-    rows.append(("Duration", f"{number(m.get('duration_s'), 2)} s simulated"
+    planned = m.protocol_duration_s
+    rows.append(("Duration", f"{number(m.duration_s, 2)} s simulated"
                  + (f" of {number(planned, 2)} s planned" if planned is not None else "")
                  + f", {run.n_samples} samples"))
-    if m.get("wall_time_s") is not None:
-        rows.append(("Computation", f"{number(m['wall_time_s'], 2)} s wall time "
-                     f"({number(m.get('realtime_factor'), 1)}× real time)"))
+    if m.wall_time_s is not None:
+        rows.append(("Computation", f"{number(m.wall_time_s, 2)} s wall time "
+                     f"({number(m.realtime_factor, 1)}× real time)"))
     if run.record.get("started_at"):
         rows.append(("Started", str(run.record["started_at"])))
     software = run.record.get("software", {})
@@ -117,10 +118,10 @@ def appendix(run: RunRecord) -> str:
     m = run.metrics
     summary = [(k, escape(v)) for k, v in _summary_rows(run)]
     warning_html = ""
-    if m.get("warnings"):
+    if m.warnings:
         items = "".join(
             f"<li>t = {number(w.get('t_s'), 3)} s: {escape(w.get('message', ''))}</li>"
-            for w in m["warnings"] if isinstance(w, dict))
+            for w in m.warnings if isinstance(w, dict))
         warning_html = f"<h3>Warnings</h3><ul>{items}</ul>"
     return ("<section class='appendix'><h2>Appendix: engineering detail</h2>"
             f"<h3>Session</h3>{row_table(summary)}"
@@ -128,7 +129,7 @@ def appendix(run: RunRecord) -> str:
             "<p>Angles in degrees, torques in N·m; e = q_d − q. Tracking metrics cover the "
             "protocol while it moves (not while held paused, nor the safe stop); torque "
             "metrics cover every recorded step.</p>"
-            f"{warning_html}{_events_table(m.get('events'))}</section>")
+            f"{warning_html}{_events_table(m.events)}</section>")
 
 
 __all__ = ["appendix"]

@@ -22,6 +22,7 @@ from rehab_app.engine.layout import LAYOUT, MODE_SAFE_STOP
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file
+from rehab_app.metrics import Metrics
 from rehab_app.recording import load_samples, metrics_summary, read_run
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
@@ -44,7 +45,7 @@ class RunRecord:
 
     path: pathlib.Path
     record: dict[str, Any]
-    metrics: dict[str, Any]
+    metrics: Metrics
     samples: dict[str, np.ndarray]
 
     @property
@@ -53,7 +54,7 @@ class RunRecord:
 
     @property
     def status(self) -> str:
-        return str(self.metrics.get("status", "incomplete"))
+        return self.metrics.status
 
     @property
     def n_samples(self) -> int:
@@ -61,12 +62,11 @@ class RunRecord:
 
     @property
     def stop_time_s(self) -> float | None:
-        t = self.metrics.get("stopped_at_s")
-        return float(t) if isinstance(t, int | float) else None
+        return self.metrics.stopped_at_s
 
     @property
     def reason(self) -> str | None:
-        return self.metrics.get("fault_reason") or self.metrics.get("stop_reason")
+        return self.metrics.reason
 
     def joint(self, prefix: str) -> np.ndarray:
         """Per-joint columns ``<prefix>_<joint>``, shape ``(samples, n_joints)``."""
@@ -118,7 +118,7 @@ def read_run_record(run_dir: pathlib.Path | str) -> RunRecord:
     if run.damaged:
         raise _not_a_run(path, f"damaged: {run.problem}")
     metrics = run.metrics
-    if metrics.get("status", "incomplete") == "incomplete":
+    if metrics.status == "incomplete":
         metrics = _metrics_from_samples(samples, record)
     return RunRecord(path, record, metrics, samples)
 
@@ -137,7 +137,7 @@ def _first_cycle_s(session: dict[str, Any]) -> float:
     return max(cycles, default=0.0)
 
 
-def _metrics_from_samples(samples: dict[str, np.ndarray], record: dict[str, Any]) -> dict[str, Any]:
+def _metrics_from_samples(samples: dict[str, np.ndarray], record: dict[str, Any]) -> Metrics:
     """Metrics of an interrupted run, from the samples on disk (``status`` ``incomplete``)."""
     session = record.get("session", {})
     n = len(samples["t"])
@@ -145,19 +145,16 @@ def _metrics_from_samples(samples: dict[str, np.ndarray], record: dict[str, Any]
         dt = float(session.get("plant", {}).get("dt_s", 0.001))
     except (TypeError, ValueError):
         dt = 0.001
-    metrics: dict[str, Any] = {
-        "status": "incomplete",
-        "duration_s": round(float(samples["t"][-1]) + dt, 6) if n else 0.0,
-        "steps": n,
-        "joints": list(JOINT_NAMES),
-        "controller": session.get("controller", {}).get("name"),
-    }
+    controller = session.get("controller", {}).get("name")
+    metrics = Metrics(status="incomplete",
+                      duration_s=round(float(samples["t"][-1]) + dt, 6) if n else 0.0, steps=n,
+                      controller=controller if isinstance(controller, str) else None)
     if n:
         rows = np.column_stack([samples.get(c, np.zeros(n)) for c in LAYOUT.columns])
         sums = records(np.zeros(1, METRICS))
         steady_after = _first_cycle_s(session)
         add_rows(sums[0], rows, dt, steady_after)
-        metrics.update(metrics_summary(sums[0], dt, steady_after))
+        metrics = metrics.with_summary(metrics_summary(sums[0], dt, steady_after))
     return metrics
 
 

@@ -70,7 +70,7 @@ def note_text(note: str) -> str:
 
 
 def _number(values: Any, i: int) -> float | None:
-    if isinstance(values, list) and i < len(values):
+    if isinstance(values, tuple) and i < len(values):
         value = values[i]
         if isinstance(value, int | float) and not isinstance(value, bool) \
                 and math.isfinite(value):
@@ -100,29 +100,28 @@ def run_from_folder(folder: pathlib.Path) -> RunRecord | None:
     if started is None:
         started = _dt.datetime.fromtimestamp((folder / "session.json").stat().st_mtime) \
             .astimezone().isoformat(timespec="seconds")
-    reason = metrics.get("fault_reason") or metrics.get("stop_reason") or info.problem or ""
-    events = metrics.get("events") if isinstance(metrics.get("events"), list) else []
-    stops = sum(1 for e in events if isinstance(e, dict) and e.get("kind") == "emergency stop")
-    protocol_t = metrics.get("protocol_t_s")
+    reason = metrics.reason or info.problem or ""
+    stops = sum(1 for e in metrics.events if e.get("kind") == "emergency stop")
+    protocol_t = metrics.protocol_t_s
     done = (repetitions_done(session.protocol, float(protocol_t), session.plant.dt_s)
             if isinstance(protocol_t, int | float) else [None] * len(JOINT_NAMES))
-    reached = metrics.get("range_reached_deg")
+    reached = metrics.range_reached_deg
     joints = []
     for i, (joint, motion) in enumerate(zip(JOINT_NAMES, session.protocol.motions(),
                                             strict=True)):
-        pair = reached[i] if isinstance(reached, list) and i < len(reached) else None
+        pair = reached[i] if reached is not None and i < len(reached) else None
         joints.append(JointResult(
             joint=joint,
             repetitions=done[i],
             repetitions_planned=None if motion is None else motion.repetitions,
             range_deg=(_number(pair, 0), _number(pair, 1)),
-            rmse_deg=_number(metrics.get("rmse_deg"), i),
-            peak_torque_nm=_number(metrics.get("peak_torque_nm"), i),
-            resistance_nm=_number(metrics.get("resistance_nm"), i),
+            rmse_deg=_number(metrics.rmse_deg, i),
+            peak_torque_nm=_number(metrics.peak_torque_nm, i),
+            resistance_nm=_number(metrics.resistance_nm, i),
         ))
     note = read_note(folder)
-    paused = metrics.get("paused_s")
-    duration = metrics.get("duration_s")
+    paused = metrics.paused_s
+    duration = metrics.duration_s
     return RunRecord(
         folder=folder,
         patient=session.patient or None,

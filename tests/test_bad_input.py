@@ -235,9 +235,9 @@ def test_ctrl_c_on_a_headless_run_finishes_the_record_as_stopped(tmp_path):
     assert proc.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr
     (run,) = runs.iterdir()
     info = read_run(run)
-    assert info.status == "stopped" and info.metrics["stop_reason"] == "interrupted (Ctrl-C)"
+    assert info.status == "stopped" and info.metrics.stop_reason == "interrupted (Ctrl-C)"
     samples = load_samples(run)
-    assert len(samples["t"]) == info.metrics["steps"]
+    assert len(samples["t"]) == info.metrics.steps
     assert samples["mode"][-1] == 1.0  # ended like Stop: through the safe stop
     assert np.degrees(np.abs([samples["dq_shoulder"][-1], samples["dq_elbow"][-1]])).max() < 2.0
 

@@ -45,13 +45,13 @@ def test_the_peer_loop_computes_what_the_engine_computes():
     session = speed_session(10.0).with_changes(condition=NO_PATIENT)
     peer = run_peer(session)
     ours = run_session(session, runs_dir=None)
-    assert peer.steps == ours.metrics["steps"] == 10_000
+    assert peer.steps == ours.metrics.steps == 10_000
     assert peer.samples.shape == (10_000, 10)
     np.testing.assert_allclose(np.degrees(peer.samples[:, 0:2]), np.degrees(ours.joint("q")),
                                rtol=0, atol=0.005)
     np.testing.assert_allclose(peer.samples[:, 8:10], ours.joint("u"), rtol=0, atol=0.01)
     # The RMSE is about 0.001° now, so the friction difference shows in it: 5 %, or 1e-4°.
-    np.testing.assert_allclose(peer.rmse_deg(), ours.metrics["rmse_deg"], rtol=0.05, atol=1e-4)
+    np.testing.assert_allclose(peer.rmse_deg(), ours.metrics.rmse_deg, rtol=0.05, atol=1e-4)
 
 
 def test_runs_are_self_contained_small_and_seeded_per_subject():
@@ -80,7 +80,7 @@ def test_a_sweep_runs_on_any_executor_and_its_rows_are_the_batch_rows():
     assert [r["controller"] for r in rows] == ["aitsmc", "pd-gravity"] * 2
     assert rows == run_batch(runs)  # batches of any size give the same rows
     alone = run_session(runs[1].session(), runs_dir=None)
-    assert rows[1]["rmse_deg_elbow"] == alone.metrics["rmse_deg"][1]
+    assert rows[1]["rmse_deg_elbow"] == alone.metrics.rmse_deg[1]
     assert set(rows[0]) == set(dict(runs[0].labels)) | set(OUTCOME_COLUMNS)
 
 

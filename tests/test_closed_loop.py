@@ -27,9 +27,9 @@ def test_robust_aitsmc_tracks_the_paper_reproduction(paper_session):
     result = run_session(paper_session, runs_dir=None, keep_samples=False)
     m = result.metrics
     assert result.status == Status.COMPLETED, result.reason
-    assert max(m["rmse_steady_deg"]) <= 0.005, m["rmse_steady_deg"]  # measured 0.0005°
-    assert max(m["max_abs_error_deg"]) < 0.5
-    assert m["peak_torque_nm"][0] < 20 and m["peak_torque_nm"][1] < 10
+    assert max(m.rmse_steady_deg) <= 0.005, m.rmse_steady_deg  # measured 0.0005°
+    assert max(m.max_abs_error_deg) < 0.5
+    assert m.peak_torque_nm[0] < 20 and m.peak_torque_nm[1] < 10
 
 
 @pytest.mark.slow
@@ -56,8 +56,8 @@ def test_paper_law_chatters_at_1_khz_and_the_supervisor_stops_it(paper_session):
     result = run_session(session, runs_dir=None)
     assert result.status == Status.FAULT
     assert "chattering" in result.reason
-    assert 12.0 < result.metrics["stopped_at_s"] < 25.0
-    assert max(result.metrics["rmse_steady_deg"] or [0.0]) < 0.1
+    assert 12.0 < result.metrics.stopped_at_s < 25.0
+    assert max(result.metrics.rmse_steady_deg or [0.0]) < 0.1
     gain = result.samples["switching_gain"]
     assert gain[int(5 / 0.001)] < gain[int(15 / 0.001)]  # still growing
 
@@ -70,7 +70,7 @@ def test_paper_literal_law_behaves_like_the_corrected_one_on_this_arm(paper_sess
     result = run_session(paper_session.with_changes(controller=literal), runs_dir=None,
                          keep_samples=False)
     assert result.status == Status.FAULT and "chattering" in result.reason
-    assert 12.0 < result.metrics["stopped_at_s"] < 25.0
+    assert 12.0 < result.metrics.stopped_at_s < 25.0
 
 
 @pytest.mark.parametrize(
@@ -82,7 +82,7 @@ def test_baselines_track_the_paper_reproduction_with_a_wrong_model(paper_session
     result = run_session(paper_session.with_changes(controller=default_config(name)),
                          runs_dir=None, keep_samples=False)
     assert result.status == Status.COMPLETED, result.reason
-    assert max(result.metrics["rmse_steady_deg"]) <= steady_rmse_deg
+    assert max(result.metrics.rmse_steady_deg) <= steady_rmse_deg
 
 
 def test_robust_aitsmc_copes_with_a_high_resolution_noisy_encoder(paper_session):
@@ -96,10 +96,10 @@ def test_robust_aitsmc_copes_with_a_high_resolution_noisy_encoder(paper_session)
     ideal = run_session(paper_session.with_changes(duration_s=21.0), runs_dir=None,
                         keep_samples=False)
     assert noisy.status == Status.COMPLETED, noisy.reason
-    assert max(noisy.metrics["rmse_steady_deg"]) <= 0.01
-    assert min(noisy.metrics["chattering_rms_nm"]) > 10 * max(
-        ideal.metrics["chattering_rms_nm"])
-    assert max(noisy.metrics["chattering_rms_nm"]) < 0.3
+    assert max(noisy.metrics.rmse_steady_deg) <= 0.01
+    assert min(noisy.metrics.chattering_rms_nm) > 10 * max(
+        ideal.metrics.chattering_rms_nm)
+    assert max(noisy.metrics.chattering_rms_nm) < 0.3
 
 
 def test_a_coarse_encoder_through_the_drives_low_pass_chatters_and_is_stopped(paper_session):
@@ -120,4 +120,4 @@ def test_shipped_sessions_complete(name):
     result = run_session(load_session(SESSIONS / f"{name}.json"), runs_dir=None,
                          keep_samples=False)
     assert result.status == Status.COMPLETED, result.reason
-    assert max(result.metrics["rmse_steady_deg"]) <= STEADY_RMSE_DEG
+    assert max(result.metrics.rmse_steady_deg) <= STEADY_RMSE_DEG

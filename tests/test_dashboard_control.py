@@ -56,7 +56,7 @@ def state(tmp_path, clock):
 def events(runner) -> list[tuple[str, str, str]]:
     """``(kind, source, detail)`` of the events in the run's record."""
     metrics = read_run(runner.run_dir).metrics
-    return [(e["kind"], e["source"], e["detail"]) for e in metrics["events"]]
+    return [(e["kind"], e["source"], e["detail"]) for e in metrics.events]
 
 
 def tight(seconds: float) -> Session:
@@ -375,8 +375,8 @@ def test_a_session_with_no_operator_screen_is_stopped_after_the_timeout(
         result = runner.wait(timeout=30)
         assert result is not None and result.status == Status.STOPPED
         metrics = read_run(runner.run_dir).metrics
-        assert metrics["status"] == "stopped"
-        assert metrics["stop_reason"] == reason
+        assert metrics.status == "stopped"
+        assert metrics.stop_reason == reason
         assert ("stop", "watchdog", reason) in events(runner)
         assert ("control", "screen 1", "screen 1 (the operator) disconnected") in events(runner)
         assert not state.locked and state.supervise() is None
@@ -416,7 +416,7 @@ def test_a_tab_taking_control_before_the_timeout_keeps_the_session_running(state
         assert state.stop(by=1) is True
         result = runner.wait(timeout=30)
         assert result is not None and result.status == Status.STOPPED
-        assert read_run(runner.run_dir).metrics["stop_reason"] == STOP_REASON
+        assert read_run(runner.run_dir).metrics.stop_reason == STOP_REASON
         recorded = events(runner)
         assert not [e for e in recorded if e[1] == "watchdog"], recorded
         assert ("control", "screen 2", "screen 2 took control") in recorded

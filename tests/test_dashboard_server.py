@@ -380,8 +380,8 @@ def test_a_viewers_emergency_stop_stops_the_run_and_latches_every_view(running):
     assert operator.view.safety.acknowledge.disabled is False
     assert viewer.view.safety.acknowledge.disabled is True
     metrics = read_run(runner.run_dir).metrics
-    assert metrics["status"] == "stopped"
-    assert metrics["stop_reason"] == "emergency stop pressed on the dashboard (screen 2)"
+    assert metrics.status == "stopped"
+    assert metrics.stop_reason == "emergency stop pressed on the dashboard (screen 2)"
     assert viewer.notifications == [], "the emergency stop is never refused"
 
 
@@ -860,8 +860,8 @@ def test_the_watchdog_stops_a_session_left_without_an_operator(two_tabs):
     reason = "no operator screen connected for 1 s"
     assert runner.result.status == Status.STOPPED and runner.result.reason == reason
     metrics = read_run(runner.run_dir).metrics
-    assert metrics["status"] == "stopped" and metrics["stop_reason"] == reason
-    events = json.dumps(metrics.get("events"))
+    assert metrics.status == "stopped" and metrics.stop_reason == reason
+    events = json.dumps(metrics.events)
     assert "screen 1 (the operator) disconnected" in events
     dashboard.tick()
     status = viewer.view.safety.status.content
@@ -894,8 +894,8 @@ def test_closing_stops_the_session_and_finishes_its_record(tmp_path):
         dashboard.close()
         assert runner.status == Status.STOPPED
         metrics = read_run(runner.run_dir).metrics
-        assert metrics["status"] == "stopped"
-        assert metrics["stop_reason"] == "the dashboard was shut down"
+        assert metrics.status == "stopped"
+        assert metrics.stop_reason == "the dashboard was shut down"
 
 
 # -- network ------------------------------------------------------------------------------------

@@ -503,7 +503,7 @@ def test_gains_applied_live_reach_the_running_controller_and_its_record(running)
     state.stop(by=0)
     result = runner.wait(timeout=30)
     assert result is not None
-    events = [e for e in read_run(runner.run_dir).metrics["events"] if e["kind"] == "gains"]
+    events = [e for e in read_run(runner.run_dir).metrics.events if e["kind"] == "gains"]
     assert [e["source"] for e in events] == ["screen 1", "screen 1"]
     assert events[0]["detail"] == (
         "changed live from screen 1: ε boundary layer (rad/s) 0.01 → 0.2")
@@ -518,8 +518,8 @@ def test_emergency_stop_records_stopped_and_the_reason(running):
     result = runner.wait(timeout=30)
     assert result is not None and result.status.value == "stopped"
     metrics = read_run(runner.run_dir).metrics
-    assert metrics["status"] == "stopped"
-    assert metrics["stop_reason"] == "the patient said stop (screen 1)"
+    assert metrics.status == "stopped"
+    assert metrics.stop_reason == "the patient said stop (screen 1)"
     assert not state.emergency_stop(by=1, reason="again"), "nothing left to stop"
     assert state.latch is not None and state.latch.by == 0
 
@@ -539,7 +539,7 @@ def test_run_files_are_looked_up_never_joined(running):
     state, runner = running
     state.stop(by=0)
     runner.wait(timeout=30)
-    assert read_run(runner.run_dir).metrics["stop_reason"] == STOP_REASON
+    assert read_run(runner.run_dir).metrics.stop_reason == STOP_REASON
     name = runner.run_dir.name
     assert state.run_file(name, "metrics.json") == (runner.run_dir / "metrics.json").read_bytes()
     samples = state.run_file(name, "samples.csv")

@@ -25,6 +25,7 @@ from rehab_app.dashboard.text import (
 from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
+from rehab_app.metrics import Metrics
 from rehab_app.protocols import paper_reproduction
 from rehab_app.recording import RunInfo
 
@@ -34,7 +35,7 @@ def snapshot(status: Status, reason: str | None = None, protocol_t_s: float = 12
     return Snapshot(
         status=status, reason=reason, t_s=12.5, protocol_t_s=protocol_t_s, duration_s=31.0,
         repetition=(2, 3), samples=np.zeros((0, LAYOUT.width)), sample_count=0,
-        metrics=metrics, lag_s=0.0004, steps_per_s=999.0, warnings=(),
+        metrics=Metrics.from_json(metrics), lag_s=0.0004, steps_per_s=999.0, warnings=(),
         run_dir=pathlib.Path("runs/20250101-120000-paper"),
     )
 
@@ -135,26 +136,28 @@ def test_metrics_tables_have_units_and_say_how_long_the_arm_was_paused():
                                  max_abs_error_deg=[0.5, None], peak_torque_nm=[3.0, 2.0]))
     assert "RMSE (°)" in live and "| 0.10 | 0.20 |" in live and "| 0.50 | – |" in live
     assert "peak torque (N·m)" in live and "Paused" not in live
-    final = final_metrics({"rmse_deg": [0.1, 0.2], "paused_s": 4.25})
+    final = final_metrics(Metrics.from_json({"rmse_deg": [0.1, 0.2], "paused_s": 4.25}))
     assert "Paused 4.2 s" in final or "Paused 4.3 s" in final
 
 
 def test_the_loops_timing_is_for_the_engineer():
     assert "lag behind wall clock 0.4 ms" in loop_text(snapshot(Status.RUNNING))
-    final = loop_text(None, {"duration_s": 31.0, "wall_time_s": 31.2, "steps": 31000,
-                             "lag": {"p50_s": 0.0, "p99_s": 0.0011, "max_s": 0.004},
-                             "warnings": [{"t_s": 1.0, "message": "loop is late"}]})
+    final = loop_text(None, Metrics.from_json({
+        "duration_s": 31.0, "wall_time_s": 31.2, "steps": 31000,
+        "lag": {"p50_s": 0.0, "p99_s": 0.0011, "max_s": 0.004},
+        "warnings": [{"t_s": 1.0, "message": "loop is late"}]}))
     assert "31.0 s simulated in 31.2 s wall time (994 steps/s)" in final
     assert "p99 1.1 ms" in final and "1 warning(s); last: loop is late" in final
 
 
 def test_a_run_summary_says_how_it_ended_in_plain_words():
     run = RunInfo(pathlib.Path("runs/x"), "gentle-elbow", "stopped",
-                  {"status": "stopped", "stop_reason": "emergency stop pressed on the "
-                   "dashboard (screen 1)", "rmse_deg": [0.1, 0.3]})
+                  Metrics.from_json({"status": "stopped", "stop_reason": "emergency stop "
+                                     "pressed on the dashboard (screen 1)",
+                                     "rmse_deg": [0.1, 0.3]}))
     text = run_summary(run)
     assert text.startswith("**gentle-elbow**: Emergency stop") and "| 0.10 | 0.30 |" in text
     assert "<details>" in text
-    damaged = run_summary(RunInfo(pathlib.Path("runs/y"), "y", "damaged", {},
+    damaged = run_summary(RunInfo(pathlib.Path("runs/y"), "y", "damaged", Metrics(),
                                   problem="metrics.json: <bad>", label="y"))
     assert "damaged" in damaged and "&lt;bad&gt;" in damaged

@@ -61,7 +61,7 @@ def test_a_failure_in_any_part_of_the_loop_brings_the_arm_to_rest(tmp_path, monk
     assert at_rest(result.samples), part
     assert len(result.samples["t"]) > FAIL_AT_STEP
     info = read_run(runner.run_dir)
-    assert info.status == "fault" and info.metrics["fault_reason"] == result.reason
+    assert info.status == "fault" and info.metrics.fault_reason == result.reason
 
 
 def test_a_recorder_that_fails_stops_recording_and_the_session_safely(tmp_path, monkeypatch):
@@ -73,7 +73,7 @@ def test_a_recorder_that_fails_stops_recording_and_the_session_safely(tmp_path, 
     assert result.status == Status.FAULT
     assert result.reason == "record incomplete: internal error: ValueError: injected failure"
     assert at_rest(result.samples) and len(result.samples["t"]) > FAIL_AT_STEP + 100
-    assert read_run(runner.run_dir).metrics["fault_reason"] == result.reason
+    assert read_run(runner.run_dir).metrics.fault_reason == result.reason
 
 
 @pytest.mark.parametrize("part", ["progress", "between", "a gains update"])
@@ -97,7 +97,7 @@ def test_a_failure_in_a_callback_or_a_command_brings_the_arm_to_rest(tmp_path, m
         runner.run(**callbacks)
     assert runner.result.status == Status.FAULT
     assert at_rest(load_samples(runner.run_dir)), part
-    assert read_run(runner.run_dir).metrics["fault_reason"] == runner.result.reason
+    assert read_run(runner.run_dir).metrics.fault_reason == runner.result.reason
 
 
 def test_a_live_session_on_a_full_disk_stops_safely_and_says_why(tmp_path):
@@ -160,9 +160,9 @@ def test_sigterm_and_sighup_end_a_headless_run_like_stop_with_the_reason(tmp_pat
     assert proc.returncode == 128 + signum and reason in stderr and "Traceback" not in stderr
     (run,) = (tmp_path / "runs").iterdir()
     info = read_run(run)
-    assert info.status == "stopped" and info.metrics["stop_reason"] == reason
+    assert info.status == "stopped" and info.metrics.stop_reason == reason
     samples = load_samples(run)
-    assert len(samples["t"]) == info.metrics["steps"] and at_rest(samples)
+    assert len(samples["t"]) == info.metrics.steps and at_rest(samples)
 
 
 def test_a_signal_the_run_was_started_ignoring_stays_ignored(tmp_path):
@@ -177,7 +177,7 @@ def test_a_signal_the_run_was_started_ignoring_stays_ignored(tmp_path):
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM, stderr
     (run,) = (tmp_path / "runs").iterdir()
-    assert read_run(run).metrics["stop_reason"] == "terminated (SIGTERM)"
+    assert read_run(run).metrics.stop_reason == "terminated (SIGTERM)"
 
 
 def test_a_second_ctrl_c_does_not_interrupt_the_final_write(tmp_path):
@@ -193,7 +193,7 @@ def test_a_second_ctrl_c_does_not_interrupt_the_final_write(tmp_path):
         (run,) = (folder / "runs").iterdir()
         info = read_run(run)
         assert info.status == "stopped" and not info.damaged, attempt
-        assert len(load_samples(run)["t"]) == info.metrics["steps"]
+        assert len(load_samples(run)["t"]) == info.metrics.steps
 
 
 def wait_until_importing(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:

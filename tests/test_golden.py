@@ -76,12 +76,12 @@ def test_the_engine_reproduces_the_golden_samples(name):
     rows = golden["rows"]
     until = CHAOTIC.get(name)
     if until is None:
-        extra = result.metrics["steps"] - case["steps"]
+        extra = result.metrics.steps - case["steps"]
         ended_by_a_safe_stop = case["status"] != "completed"
         assert extra == 0 or (v01 and ended_by_a_safe_stop and 0 < extra <= STOP_END_LATER_STEPS)
         keep = np.ones(len(rows), dtype=bool)  # up to v0.1's last step, every sample agrees
     else:
-        assert abs(result.metrics["stopped_at_s"] - case["metrics"]["stopped_at_s"]) < 0.1
+        assert abs(result.metrics.stopped_at_s - case["metrics"]["stopped_at_s"]) < 0.1
         keep = golden["samples"][:, columns.index("t")] <= until
         rows = rows[keep]
     theirs = golden["samples"][keep]
@@ -94,11 +94,11 @@ def test_the_engine_reproduces_the_golden_samples(name):
     np.testing.assert_array_equal(np.where(mode == 2.0, 0.0, mode) if v01 else mode,
                                   theirs[:, columns.index("mode")])
     assert (result.samples["mode"] == 2.0).any() == (name in PAUSED)
-    if until is None and result.metrics["steps"] == case["steps"]:
+    if until is None and result.metrics.steps == case["steps"]:
         for key in ("peak_torque_nm", "energy_j"):
-            np.testing.assert_allclose(result.metrics[key], case["metrics"][key],
+            np.testing.assert_allclose(getattr(result.metrics, key), case["metrics"][key],
                                        rtol=1e-5, atol=2e-6)
-        rmse = result.metrics["rmse_deg"]
+        rmse = result.metrics.rmse_deg
         if v01 and name in PAUSED:  # v0.1's rows of tracking: all but the safe stop's
             e = result.joint("q_d") - result.joint("q")
             v01_rows = result.samples["mode"] != 1.0

@@ -44,9 +44,9 @@ def test_a_live_session_runs_in_another_process_and_obeys_its_commands(live, tmp
     kinds = [(e.kind, e.source) for e in result.events]
     assert ("pause", "test") in kinds and ("resume", "test") in kinds and ("stop", "test") in kinds
     samples = load_samples(result.run_dir)
-    assert len(samples["t"]) == result.metrics["steps"]
-    assert result.metrics["lag"]["samples"] > 100
-    assert result.metrics["scheduling"] == session.scheduling
+    assert len(samples["t"]) == result.metrics.steps
+    assert result.metrics.lag["samples"] > 100
+    assert result.metrics.extra["scheduling"] == session.scheduling
     assert session.scheduling.startswith(("real-time", "raised priority", "normal"))
     snapshot = session.snapshot()
     assert snapshot.status == Status.STOPPED and len(snapshot.samples) > 0
@@ -63,7 +63,7 @@ def test_the_loop_keeps_time_while_the_dashboards_process_is_busy(live, tmp_path
         total += sum(range(1000))
     result = session.wait(timeout=30)
     assert result is not None and result.status == Status.COMPLETED
-    assert result.metrics["lag"]["max_s"] < 0.2  # measured: a few ms on a quiet machine
+    assert result.metrics.lag["max_s"] < 0.2  # measured: a few ms on a quiet machine
 
 
 def test_when_the_dashboards_process_dies_the_session_stops_safely(tmp_path):
@@ -91,8 +91,8 @@ def test_when_the_dashboards_process_dies_the_session_stops_safely(tmp_path):
     (run,) = tmp_path.iterdir()
     wait_until(lambda: read_run(run).status != "incomplete", 30)
     info = read_run(run)
-    assert info.status == "stopped" and info.metrics["stop_reason"] == PARENT_GONE_REASON
+    assert info.status == "stopped" and info.metrics.stop_reason == PARENT_GONE_REASON
     samples = load_samples(run)
-    assert len(samples["t"]) == info.metrics["steps"] and samples["mode"][-1] == 1.0
+    assert len(samples["t"]) == info.metrics.steps and samples["mode"][-1] == 1.0
     speed = np.degrees(np.abs([samples["dq_shoulder"][-1], samples["dq_elbow"][-1]]))
     assert speed.max() < 2.0  # at rest

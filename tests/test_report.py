@@ -92,7 +92,7 @@ def test_report_of_a_faulted_run_marks_the_stop_and_says_why(tmp_path):
     assert result.status == Status.FAULT
     page = write_report(result.run_dir).read_text(encoding="utf-8")
     assert_figures_exist(result.run_dir, page)
-    stopped_at = result.metrics["stopped_at_s"]
+    stopped_at = result.metrics.stopped_at_s
     assert ">Fault<" in page
     assert f"at t = {stopped_at:.3f} s" in page
     assert html.escape(result.reason) in page
@@ -131,10 +131,10 @@ def test_report_shows_the_events_and_the_time_held_paused(tmp_path):
         ("0.500", "pause", "", tablet),
         ("1.500", "resume", "", tablet),
         ("2.500", "stop", "arm &lt;b&gt;tired&lt;/b&gt; &amp; sore", "cli"),
-        (f"{result.metrics['duration_s']:.3f}", "end", "stopped", "–"),  # at rest
+        (f"{result.metrics.duration_s:.3f}", "end", "stopped", "–"),  # at rest
     ]
     assert "<b>tired" not in page and "<therapist" not in page
-    paused_s = result.metrics["paused_s"]
+    paused_s = result.metrics.paused_s
     assert paused_s == pytest.approx(0.5, abs=2e-3)  # 1.0 s to resume, less the 0.5 s ramp
     assert (f"<tr><th scope='row'>Time held paused</th><td>s</td><td colspan='2'>"
             f"{paused_s:.2f}</td></tr>") in page
@@ -152,13 +152,13 @@ def test_report_of_an_interrupted_run_uses_the_samples_on_disk(completed_run, tm
     run = read_run_record(run_dir)
     assert run.status == "incomplete" and run.n_samples == kept
     e = np.degrees(run.joint("q_d") - run.joint("q"))
-    np.testing.assert_allclose(run.metrics["rmse_deg"], np.sqrt(np.mean(e**2, axis=0)),
+    np.testing.assert_allclose(run.metrics.rmse_deg, np.sqrt(np.mean(e**2, axis=0)),
                                rtol=1e-5)
     page = write_report(run_dir).read_text(encoding="utf-8")
     assert_figures_exist(run_dir, page)
     assert "Incomplete (interrupted)" in page
     assert f"the {kept} samples that reached the disk" in page
-    assert f"<td>{run.metrics['rmse_deg'][0]:.3f}</td>" in page
+    assert f"<td>{run.metrics.rmse_deg[0]:.3f}</td>" in page
 
 
 def test_report_of_a_run_without_samples_says_so(completed_run, tmp_path):
@@ -345,7 +345,7 @@ def test_clinical_summary_lists_the_stops_with_their_reasons(tmp_path):
     assert rows["Emergency stops"] == "1"
     assert rows["Stops"] == ("<ul class='stops'><li>t = 2.00 s: Emergency stop: arm "
                              "&lt;b&gt;hurts&lt;/b&gt; (asked by tablet)</li></ul>")
-    assert rows["Time paused"] == f"{result.metrics['paused_s']:.1f} s (1 pause)"
+    assert rows["Time paused"] == f"{result.metrics.paused_s:.1f} s (1 pause)"
 
 
 def test_report_prints_on_a4_portrait(completed_run):

@@ -31,10 +31,10 @@ def test_headless_run_completes_and_returns_arrays_and_metrics(short):
     np.testing.assert_allclose(np.diff(result.t), 0.001, atol=1e-12)
     assert result.joint("q").shape == (3000, 2)
     m = result.metrics
-    assert m["steps"] == 3000 and m["duration_s"] == pytest.approx(3.0)
-    assert m["wall_time_s"] > 0 and m["realtime_factor"] == pytest.approx(
-        3.0 / m["wall_time_s"], rel=1e-2)
-    assert max(m["max_abs_error_deg"]) < 2.0
+    assert m.steps == 3000 and m.duration_s == pytest.approx(3.0)
+    assert m.wall_time_s > 0 and m.realtime_factor == pytest.approx(
+        3.0 / m.wall_time_s, rel=1e-2)
+    assert max(m.max_abs_error_deg) < 2.0
     assert result.run_dir is None
 
 
@@ -89,12 +89,12 @@ def test_stop_brings_the_arm_to_rest_and_ends_stopped():
     result = runner.run()
     assert result.status == Status.STOPPED
     assert result.reason == "therapist pressed Stop"
-    assert result.metrics["stop_reason"] == "therapist pressed Stop"
-    assert result.metrics["fault_reason"] is None
-    assert result.metrics["stopped_at_s"] == pytest.approx(1.5)
+    assert result.metrics.stop_reason == "therapist pressed Stop"
+    assert result.metrics.fault_reason is None
+    assert result.metrics.stopped_at_s == pytest.approx(1.5)
     mode = result.samples["mode"]
     assert mode[0] == 0 and mode[-1] == 1 and mode[1500] == 1 and mode[1499] == 0
-    assert result.metrics["duration_s"] < 5.0
+    assert result.metrics.duration_s < 5.0
     assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
     kinds = [(e.kind, e.source) for e in result.events]
     assert ("stop", "test") in kinds and kinds[-1] == ("end", "")
@@ -133,7 +133,7 @@ def test_pause_holds_the_arm_and_resume_continues_smoothly():
     # The reference stays continuous through both transitions.
     assert np.abs(np.diff(q_d, axis=0)).max() < 1e-3
     assert np.abs(np.diff(dq_d, axis=0)).max() < 5e-3
-    assert max(result.metrics["max_abs_error_deg"]) < 2.0
+    assert max(result.metrics.max_abs_error_deg) < 2.0
 
 
 def test_the_arm_is_paused_once_protocol_time_has_stopped():
@@ -188,7 +188,7 @@ def test_mode_is_2_only_while_the_arm_is_held_paused():
     # A pause resumed before it has come to a halt never holds the arm.
     brief = _paused_run([(1000, 1200)], runs_dir=None)
     assert set(np.unique(brief.samples["mode"])) == {0.0}
-    assert brief.metrics["paused_s"] == 0.0 and brief.metrics["pauses"] == 0
+    assert brief.metrics.paused_s == 0.0 and brief.metrics.pauses == 0
     # A Stop while held paused: the safe stop, never held paused again.
     runner = SessionRunner(short_session(duration_s=3.0), runs_dir=None)
     runner.call_at(1000, runner.pause)
@@ -207,24 +207,24 @@ def test_tracking_metrics_cover_the_moving_rows_and_the_time_held_paused_is_repo
     moving = mode == 0
     e = np.degrees(result.joint("q_d") - result.joint("q"))
     m = result.metrics  # kept to 6 decimals: atol 1e-6
-    np.testing.assert_allclose(m["rmse_deg"], np.sqrt(np.mean(e[moving] ** 2, axis=0)),
+    np.testing.assert_allclose(m.rmse_deg, np.sqrt(np.mean(e[moving] ** 2, axis=0)),
                                rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(m["max_abs_error_deg"], np.abs(e[moving]).max(axis=0),
+    np.testing.assert_allclose(m.max_abs_error_deg, np.abs(e[moving]).max(axis=0),
                                rtol=1e-5, atol=1e-6)
-    steady = moving & (result.t >= m["steady_after_s"])
-    np.testing.assert_allclose(m["rmse_steady_deg"], np.sqrt(np.mean(e[steady] ** 2, axis=0)),
+    steady = moving & (result.t >= m.steady_after_s)
+    np.testing.assert_allclose(m.rmse_steady_deg, np.sqrt(np.mean(e[steady] ** 2, axis=0)),
                                rtol=1e-5, atol=1e-6)
     # Held long enough for it to matter: counting the held rows would change the RMSE.
     everything = np.sqrt(np.mean(e[mode != 1] ** 2, axis=0))
-    assert (np.abs(everything - m["rmse_deg"]) / m["rmse_deg"]).max() > 0.05
+    assert (np.abs(everything - m.rmse_deg) / m.rmse_deg).max() > 0.05
     # Torque metrics still count every row.
     u = result.joint("u")
-    np.testing.assert_allclose(m["rms_torque_nm"], np.sqrt(np.mean(u**2, axis=0)), rtol=1e-5,
+    np.testing.assert_allclose(m.rms_torque_nm, np.sqrt(np.mean(u**2, axis=0)), rtol=1e-5,
                                atol=1e-6)
-    assert m["paused_s"] == pytest.approx(np.count_nonzero(mode == 2) * 0.001, abs=1e-9)
-    assert m["paused_s"] > 3.0 and m["pauses"] == 2
+    assert m.paused_s == pytest.approx(np.count_nonzero(mode == 2) * 0.001, abs=1e-9)
+    assert m.paused_s > 3.0 and m.pauses == 2
     on_disk = read_run(result.run_dir).metrics
-    assert on_disk["paused_s"] == m["paused_s"] and on_disk["pauses"] == 2
+    assert on_disk.paused_s == m.paused_s and on_disk.pauses == 2
 
 
 def test_gains_update_between_steps_reaches_the_controller(short):
@@ -257,13 +257,13 @@ def test_a_paced_run_follows_the_wall_clock_and_its_ring_grows():
         thread.join(0.2)
     result = runner.result
     assert result is not None and result.status == Status.COMPLETED
-    assert result.metrics["wall_time_s"] >= 1.4  # paced, not as fast as possible
+    assert result.metrics.wall_time_s >= 1.4  # paced, not as fast as possible
     last = runner.snapshot()
     assert last.sample_count == 150  # every 10th step of 1500
     assert counts[0] < last.sample_count
     assert last.samples.shape[1] == LAYOUT.width
     assert last.status == Status.COMPLETED
-    assert "lag" in result.metrics and result.metrics["lag"]["samples"] > 100
+    assert result.metrics.lag is not None and result.metrics.lag["samples"] > 100
 
 
 def test_the_same_loop_gives_the_same_numbers_paced_and_headless():
@@ -283,7 +283,7 @@ def test_a_batch_gives_each_arm_what_it_would_give_alone():
         alone = run_session(session, runs_dir=None)
         assert result.status == alone.status == Status.COMPLETED
         np.testing.assert_allclose(result.joint("q"), alone.joint("q"), rtol=0, atol=1e-12)
-        assert result.metrics["rmse_deg"] == alone.metrics["rmse_deg"]
+        assert result.metrics.rmse_deg == alone.metrics.rmse_deg
 
 
 def test_one_arms_fault_stops_that_arm_only(tmp_path, rig):
@@ -295,7 +295,7 @@ def test_one_arms_fault_stops_that_arm_only(tmp_path, rig):
     assert results[1].reason.startswith("tracking error ")
     assert len(results[1].t) < len(results[0].t) == len(results[2].t) == 3000
     for result in results:  # each arm's record has exactly its own rows
-        assert read_run(result.run_dir).metrics["steps"] == len(result.t) == len(
+        assert read_run(result.run_dir).metrics.steps == len(result.t) == len(
             load_samples(result.run_dir)["t"])
     np.testing.assert_array_equal(results[0].joint("q"), results[2].joint("q"))
 
@@ -312,9 +312,9 @@ def test_ctrl_c_in_a_caller_brings_the_arm_to_rest_and_keeps_every_step(tmp_path
     with pytest.raises(KeyboardInterrupt):
         runner.run()
     info = read_run(runner.run_dir)
-    assert info.status == "stopped" and info.metrics["stop_reason"] == "interrupted (Ctrl-C)"
+    assert info.status == "stopped" and info.metrics.stop_reason == "interrupted (Ctrl-C)"
     samples = load_samples(runner.run_dir)
-    assert info.metrics["steps"] == len(samples["t"]) > 1234
+    assert info.metrics.steps == len(samples["t"]) > 1234
     assert samples["mode"][1233] == 0 and samples["mode"][-1] == 1
     assert np.degrees(np.abs([samples["dq_shoulder"][-1], samples["dq_elbow"][-1]])).max() < 2
 
@@ -334,8 +334,8 @@ def test_an_error_in_the_loop_brings_the_arm_to_rest_before_it_is_raised(tmp_pat
     assert result.samples["mode"][-1] == 1  # a safe stop ran
     assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
     info = read_run(runner.run_dir)
-    assert info.metrics["fault_reason"] == result.reason
-    assert info.metrics["steps"] == len(load_samples(runner.run_dir)["t"])
+    assert info.metrics.fault_reason == result.reason
+    assert info.metrics.steps == len(load_samples(runner.run_dir)["t"])
 
 
 def test_a_record_that_cannot_be_written_stops_the_session_safely(tmp_path, monkeypatch):
@@ -359,7 +359,7 @@ def test_a_record_that_cannot_be_written_stops_the_session_safely(tmp_path, monk
     assert result.samples["mode"][-1] == 1
     assert np.degrees(np.abs(result.joint("dq")[-1])).max() < 2.0
     info = read_run(result.run_dir)
-    assert info.metrics["fault_reason"] == "record incomplete: disk full"
+    assert info.metrics.fault_reason == "record incomplete: disk full"
 
 
 def test_a_full_disk_for_real(tmp_path):

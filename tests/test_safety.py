@@ -36,7 +36,7 @@ def _check_safe_stop(result, status: Status, reason_part: str) -> None:
         run = read_run(result.run_dir)
         assert run.status == status.value
         key = "fault_reason" if status == Status.FAULT else "stop_reason"
-        assert reason_part in run.metrics[key]
+        assert reason_part in getattr(run.metrics, key)
         samples = load_samples(result.run_dir)
         assert len(samples["t"]) == len(result.t)  # every sample up to the end is on disk
 
@@ -47,7 +47,7 @@ def test_nan_torque_from_the_controller_is_a_fault_with_a_safe_stop(tmp_path):
     runner.call_at(1501, lambda: runner.arm_state()["controller"]["theta_hat"].fill(np.nan))
     result = runner.run()
     _check_safe_stop(result, Status.FAULT, "non-finite commanded torque")
-    assert result.metrics["stopped_at_s"] == pytest.approx(1.501, abs=1e-9)
+    assert result.metrics.stopped_at_s == pytest.approx(1.501, abs=1e-9)
     assert np.isfinite(result.joint("u")).all()
 
 
@@ -56,7 +56,7 @@ def test_a_non_finite_joint_state_ends_the_session_at_once(tmp_path):
     runner.call_at(1000, lambda: runner.plant.set_state(np.full((1, 2), np.nan)))
     result = runner.run()
     assert result.status == Status.FAULT and "non-finite value in the joint state" in result.reason
-    assert result.metrics["duration_s"] == pytest.approx(1.001)
+    assert result.metrics.duration_s == pytest.approx(1.001)
     assert read_run(result.run_dir).status == "fault"
     assert result.joint("u")[-1].tolist() == [0.0, 0.0]  # nothing to hold: no torque
 
@@ -69,7 +69,7 @@ def test_diverging_adaptation_is_caught_by_the_estimate_bound(paper_session):
     result = SessionRunner(session, runs_dir=None).run()
     _check_safe_stop(result, Status.FAULT, "adaptive estimates norm")
     assert "exceeds the bound 15" in result.reason
-    assert 8.0 < result.metrics["stopped_at_s"] < 18.0  # before it starts to chatter
+    assert 8.0 < result.metrics.stopped_at_s < 18.0  # before it starts to chatter
 
 
 def test_an_external_torque_pulse_that_saturates_the_actuators_is_a_fault(rig):
@@ -81,7 +81,7 @@ def test_an_external_torque_pulse_that_saturates_the_actuators_is_a_fault(rig):
         plant=PlantOptions(external=(push,)), safety=SafetyConfig(saturation_fault_s=0.3))
     result = SessionRunner(session, runs_dir=None).run()
     _check_safe_stop(result, Status.FAULT, "torque saturated on shoulder")
-    t_fault = result.metrics["stopped_at_s"]
+    t_fault = result.metrics.stopped_at_s
     assert 1.3 <= t_fault < 2.0  # 0.3 s of sustained saturation after the push starts
 
 
@@ -147,7 +147,7 @@ def test_a_real_time_plant_that_falls_behind_faults(tmp_path):
     result = runner.run(paced=True)
     _check_safe_stop(result, Status.FAULT, "loop overrun")
     assert "behind the wall clock (limit 0.5 s)" in result.reason
-    assert read_run(result.run_dir).metrics["fault_reason"] == result.reason
+    assert read_run(result.run_dir).metrics.fault_reason == result.reason
     assert [e.kind for e in result.events].count("fault") == 1
 
 
@@ -160,9 +160,9 @@ def test_a_simulated_plant_that_falls_behind_warns_and_goes_on(rig):
     plant = _StallingArms([session], stall_s=0.8)
     result = SessionRunner(session, runs_dir=None, plant=plant).run(paced=True)
     assert result.status == Status.COMPLETED
-    (warning,) = result.metrics["warnings"]
+    (warning,) = result.metrics.warnings
     assert "behind the wall clock" in warning["message"] and warning["t_s"] > 0.49
-    assert result.metrics["lag"]["max_s"] > 0.7
+    assert result.metrics.lag["max_s"] > 0.7
     assert len(result.t) == 2000 and np.allclose(np.diff(result.t), 0.001)
 
 
@@ -178,7 +178,7 @@ def test_emergency_stop_while_moving_fast_stays_within_the_torque_limits(tmp_pat
     _check_safe_stop(result, Status.STOPPED, "emergency stop (test)")
     dq = np.degrees(np.abs(result.joint("dq")))
     t = result.t
-    stopped_at = result.metrics["stopped_at_s"]
+    stopped_at = result.metrics.stopped_at_s
     assert dq[t < stopped_at].max() > 40.0  # it really was moving
     assert dq[t > stopped_at + 0.6].max() < 5.0  # and came to rest quickly
 
@@ -249,8 +249,8 @@ def test_a_safe_stop_that_cannot_bring_the_arm_to_rest_is_a_fault_that_says_so(r
     assert result.reason.startswith("not brought to rest: ")
     assert "after the safe stop's 5 s" in result.reason
     assert "safe stop after: " in result.reason  # and why the stop began
-    assert result.metrics["duration_s"] == pytest.approx(
-        result.metrics["stopped_at_s"] + 5.0, abs=0.01)
+    assert result.metrics.duration_s == pytest.approx(
+        result.metrics.stopped_at_s + 5.0, abs=0.01)
 
 
 def test_the_speed_check_sees_through_a_slow_velocity_filter():
@@ -264,7 +264,7 @@ def test_the_speed_check_sees_through_a_slow_velocity_filter():
     assert result.status == Status.FAULT and "speed" in result.reason
     speed = np.degrees(np.abs(result.joint("dq"))).max(axis=1)
     crossed = result.t[np.argmax(speed > 15.0)]
-    assert result.metrics["stopped_at_s"] - crossed < 0.03
+    assert result.metrics.stopped_at_s - crossed < 0.03
 
 
 def test_a_velocity_filter_that_would_blind_the_speed_check_is_refused():

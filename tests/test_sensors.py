@@ -152,16 +152,16 @@ def test_robust_aitsmc_tracks_with_the_realistic_encoder(paper_session):
     result = _run(paper_session, REALISTIC)
     m = result.metrics
     assert result.status == Status.COMPLETED, result.reason
-    assert m["rmse_steady_deg"][0] <= 0.01 and m["rmse_steady_deg"][1] <= 0.005, m
-    assert max(m["chattering_rms_nm"]) < 0.3
+    assert m.rmse_steady_deg[0] <= 0.01 and m.rmse_steady_deg[1] <= 0.005, m
+    assert max(m.chattering_rms_nm) < 0.3
 
 
 def test_robust_aitsmc_completes_with_a_coarse_encoder(paper_session):
     """0.01° steps: no fault (the first version stopped every setting for chattering)."""
     result = _run(paper_session, COARSE)
     assert result.status == Status.COMPLETED, result.reason
-    assert max(result.metrics["rmse_steady_deg"]) <= 0.02
-    assert max(result.metrics["chattering_rms_nm"]) < 0.5
+    assert max(result.metrics.rmse_steady_deg) <= 0.02
+    assert max(result.metrics.chattering_rms_nm) < 0.5
 
 
 def test_the_kalman_filter_buzzes_less_than_the_drive_low_pass_in_closed_loop(paper_session):
@@ -171,5 +171,5 @@ def test_the_kalman_filter_buzzes_less_than_the_drive_low_pass_in_closed_loop(pa
     drive = _run(paper_session, low_pass, duration_s=15.0)
     assert kalman.status == Status.COMPLETED, kalman.reason
     for joint in range(2):
-        assert (kalman.metrics["chattering_rms_nm"][joint]
-                < 0.7 * drive.metrics["chattering_rms_nm"][joint])
+        assert (kalman.metrics.chattering_rms_nm[joint]
+                < 0.7 * drive.metrics.chattering_rms_nm[joint])

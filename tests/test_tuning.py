@@ -43,7 +43,7 @@ def test_the_proposed_gains_do_not_fault_on_the_whole_session(spastic_result):
         "name": "aitsmc", "gains": spastic_result.best_gains().model_dump(mode="json")})
     result = run_session(tuned, runs_dir=None, keep_samples=False)
     assert result.status == Status.COMPLETED, result.reason
-    assert max(result.metrics["peak_torque_nm"]) < 0.8 * 25.0
+    assert max(result.metrics.peak_torque_nm) < 0.8 * 25.0
 
 
 def test_infeasible_candidates_are_never_the_best():

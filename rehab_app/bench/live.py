@@ -254,7 +254,7 @@ def _run_window(live, window_s: float, result: LiveResult) -> None:
     if final is None:
         result.error = "the session did not end after Stop"
         return
-    stats = final.metrics.get("lag") or {}
+    stats = final.metrics.lag or {}
     result.p50_ms = 1000.0 * stats.get("p50_s", math.nan)
     result.p99_ms = 1000.0 * stats.get("p99_s", math.nan)
     result.max_ms = 1000.0 * stats.get("max_s", math.nan)

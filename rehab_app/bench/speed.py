@@ -99,7 +99,7 @@ def time_engine(session: Session, runs_dir: pathlib.Path | None) -> HeadlessRun:
     if result.status.value != "completed":
         raise RuntimeError(f"the benchmark session did not complete: {result.reason}")
     return HeadlessRun("engine" if runs_dir is not None else "engine, unrecorded", wall,
-                       int(result.metrics["steps"]), tuple(result.metrics["rmse_deg"]))
+                       int(result.metrics.steps), tuple(result.metrics.rmse_deg))
 
 
 def time_peer(session: Session) -> HeadlessRun:

@@ -52,13 +52,13 @@ def cmd_run(args: argparse.Namespace) -> int:
             if bar is not None:
                 bar.close()
     m = result.metrics
-    joints = m["joints"]
-    rmse = ", ".join(f"{j} {v:.3f}°" for j, v in zip(joints, m["rmse_deg"], strict=True))
-    peak = ", ".join(f"{j} {v:.1f} N·m" for j, v in zip(joints, m["peak_torque_nm"], strict=True))
+    joints = m.joints
+    rmse = ", ".join(f"{j} {v:.3f}°" for j, v in zip(joints, m.rmse_deg, strict=True))
+    peak = ", ".join(f"{j} {v:.1f} N·m" for j, v in zip(joints, m.peak_torque_nm, strict=True))
     print(f"{session.name}: {result.status.value}"
           + (f" ({result.reason})" if result.reason else ""))
-    print(f"  {m['duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s "
-          f"({m['realtime_factor']}× real time), controller {m['controller']}")
+    print(f"  {m.duration_s:.1f} s simulated in {m.wall_time_s:.2f} s "
+          f"({m.realtime_factor}× real time), controller {m.controller}")
     print(f"  RMSE {rmse}; peak torque {peak}")
     if result.run_dir is not None:
         print(f"  recorded in {result.run_dir}")
@@ -234,9 +234,9 @@ def cmd_list(args: argparse.Namespace) -> int:
             if run.damaged:
                 print(f"  {run.label}  damaged: {run.problem}")
                 continue
-            rmse = [v for v in run.metrics.get("rmse_deg") or [] if v is not None]
+            rmse = [v for v in run.metrics.rmse_deg or [] if v is not None]
             detail = f"RMSE {', '.join(f'{v:.2f}' for v in rmse)}°" if rmse else ""
-            reason = run.metrics.get("fault_reason") or run.metrics.get("stop_reason") or ""
+            reason = run.metrics.fault_reason or run.metrics.stop_reason or ""
             print(f"  {run.label}  {run.status}  {detail}  {printable(reason)}".rstrip())
     return EXIT_OK
 

@@ -21,6 +21,7 @@ from rehab_app.dashboard.messages import plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.metrics import Metrics
 from rehab_app.protocols import Protocol, Session
 from rehab_app.recording import RunInfo
 
@@ -226,19 +227,19 @@ def _row(label: str, values: list[Any] | None, significant: bool = False) -> str
     return f"| {label} | " + " | ".join(cells) + " |"
 
 
-def joint_table(metrics: dict[str, Any]) -> list[str]:
+def joint_table(metrics: Metrics) -> list[str]:
     """RMSE and max error (deg) and peak torque (N·m) per joint, as table rows."""
     return [
         "| | " + " | ".join(JOINT_NAMES) + " |",
         "|:--|" + "--:|" * len(JOINT_NAMES),
-        _row("RMSE (°)", metrics.get("rmse_deg"), significant=True),
-        _row("largest error (°)", metrics.get("max_abs_error_deg"), significant=True),
-        _row("peak torque (N·m)", metrics.get("peak_torque_nm")),
+        _row("RMSE (°)", metrics.rmse_deg, significant=True),
+        _row("largest error (°)", metrics.max_abs_error_deg, significant=True),
+        _row("peak torque (N·m)", metrics.peak_torque_nm),
     ]
 
 
-def paused_line(metrics: dict[str, Any]) -> str:
-    paused = metrics.get("paused_s")
+def paused_line(metrics: Metrics) -> str:
+    paused = metrics.paused_s
     if not paused:
         return ""
     return (f"Paused {paused:.1f} s in all (tracking is measured while the arm moves "
@@ -254,7 +255,7 @@ def live_metrics(snapshot: Snapshot) -> str:
     return "\n".join(lines)
 
 
-def final_metrics(metrics: dict[str, Any]) -> str:
+def final_metrics(metrics: Metrics) -> str:
     """The record's metrics at the end."""
     lines = [*joint_table(metrics)]
     paused = paused_line(metrics)
@@ -263,19 +264,19 @@ def final_metrics(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def loop_text(snapshot: Snapshot | None, metrics: dict[str, Any] | None = None) -> str:
+def loop_text(snapshot: Snapshot | None, metrics: Metrics | None = None) -> str:
     """The 1 kHz loop's timing (the engineer's view), live or at the end."""
-    if metrics:
-        wall = metrics.get("wall_time_s") or 0.0
-        steps = metrics.get("steps", 0)
-        text = (f"Final: {metrics.get('duration_s', 0.0):.1f} s simulated in {wall:.1f} s "
+    if metrics is not None:
+        wall = metrics.wall_time_s or 0.0
+        steps = metrics.steps or 0
+        text = (f"Final: {metrics.duration_s or 0.0:.1f} s simulated in {wall:.1f} s "
                 f"wall time ({steps / wall if wall else 0.0:.0f} steps/s)")
-        lag = metrics.get("lag")
+        lag = metrics.lag
         if lag:
             text += (f"; lag p50 {1000.0 * lag.get('p50_s', 0.0):.1f} ms, "
                      f"p99 {1000.0 * lag.get('p99_s', 0.0):.1f} ms, "
                      f"max {1000.0 * lag.get('max_s', 0.0):.1f} ms")
-        warnings = metrics.get("warnings") or []
+        warnings = metrics.warnings or []
         if warnings:
             text += f"  \n{len(warnings)} warning(s); last: {escape(warnings[-1]['message'])}"
         return text
@@ -295,7 +296,7 @@ def run_summary(run: RunInfo) -> str:
     if run.damaged:
         return colored(f"**{escape(run.label)}**: damaged — {escape(run.problem)}", RED)
     m = run.metrics
-    reason = m.get("fault_reason") or m.get("stop_reason")
+    reason = m.fault_reason or m.stop_reason
     if run.status == "incomplete":
         headline = "Interrupted: the record has no end"
     else:
@@ -303,6 +304,6 @@ def run_summary(run: RunInfo) -> str:
     text = f"**{escape(run.name)}**: {escape(headline)}"
     if reason:
         text += "  \n" + details("Details", escape(reason))
-    if "rmse_deg" in m:
+    if m.rmse_deg is not None:
         text += "\n\n" + "\n".join(joint_table(m))
     return text

@@ -20,6 +20,7 @@ from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.model import first_cycle_s
 from rehab_app.engine.results import Event, SessionResult, Status
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.metrics import Metrics
 from rehab_app.protocols import Session
 from rehab_app.recording import RunRecorder, metrics_summary, new_run_dir
 from rehab_app.safety import fault_message
@@ -124,8 +125,7 @@ class ArmBook:
         finish its record (``metrics.json`` from ``record``, the kernel's metrics, with the
         fields of ``more``) and make its result (with the kept rows if ``keep``)."""
         self.events.append(Event(steps * self.dt_s, "end", status.value))
-        metrics = self._metrics(status, steps, wall_s, record)
-        metrics.update(more)
+        metrics = self._metrics(status, steps, wall_s, record, more)
         if self.recorder is not None:
             try:
                 self.recorder.finish(metrics)
@@ -142,24 +142,26 @@ class ArmBook:
                                     samples, tuple(self.events))
         return self.result
 
-    def _metrics(self, status: Status, steps: int, wall_s: float,
-                 record: np.void) -> dict[str, Any]:
+    def _metrics(self, status: Status, steps: int, wall_s: float, record: np.void,
+                 more: dict[str, Any]) -> Metrics:
         simulated = steps * self.dt_s
         session = self.session
-        metrics: dict[str, Any] = {
-            "status": status.value,
-            "fault_reason": self.reason if status == Status.FAULT else None,
-            "stop_reason": self.reason if status == Status.STOPPED else None,
-            "stopped_at_s": self.stopped_at_s,
-            "duration_s": round(simulated, 6),
-            "protocol_duration_s": session.run_duration_s,
-            "steps": steps,
-            "wall_time_s": round(wall_s, 6),
-            "realtime_factor": round(simulated / wall_s, 3) if wall_s > 0 else None,
-            "joints": list(JOINT_NAMES),
-            "controller": session.controller.name,
-            "warnings": [{"t_s": round(t, 3), "message": m} for t, m in self.warnings],
-            "events": [e.as_json() for e in self.events],
-        }
-        metrics.update(metrics_summary(record, self.dt_s, first_cycle_s(session)))
-        return metrics
+        more = dict(more)
+        metrics = Metrics(
+            status=status.value,
+            fault_reason=self.reason if status == Status.FAULT else None,
+            stop_reason=self.reason if status == Status.STOPPED else None,
+            stopped_at_s=self.stopped_at_s,
+            duration_s=round(simulated, 6),
+            protocol_duration_s=session.run_duration_s,
+            steps=steps,
+            wall_time_s=round(wall_s, 6),
+            realtime_factor=round(simulated / wall_s, 3) if wall_s > 0 else None,
+            joints=JOINT_NAMES,
+            controller=session.controller.name,
+            warnings=tuple({"t_s": round(t, 3), "message": m} for t, m in self.warnings),
+            events=tuple(e.as_json() for e in self.events),
+            lag=more.pop("lag", None),
+            extra=more,
+        )
+        return metrics.with_summary(metrics_summary(record, self.dt_s, first_cycle_s(session)))

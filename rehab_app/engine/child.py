@@ -215,6 +215,7 @@ class _ChildLink:
         snapshot = self.runner.snapshot(window_s=0.0)
         state = dataclasses.asdict(snapshot)
         state.pop("samples")
+        state["metrics"] = snapshot.metrics  # the typed value (asdict made it a dict)
         with contextlib.suppress(OSError, EOFError):
             self.conn.send(("state", state))
 

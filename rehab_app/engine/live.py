@@ -12,6 +12,7 @@ from rehab_app.engine.layout import LAYOUT, T
 from rehab_app.engine.model import first_cycle_s
 from rehab_app.engine.results import Snapshot, Status
 from rehab_app.engine.ring import SampleRing
+from rehab_app.metrics import Metrics
 from rehab_app.recording import metrics_summary
 from rehab_app.safety import SafetyConfig
 from rehab_app.trajectory import repetition
@@ -49,8 +50,8 @@ def snapshot(book: ArmBook, state: np.void, ring: SampleRing | None, window_s: f
     n = int(window_s / (dt * RING_DECIMATION))
     samples = ring.latest(n) if ring is not None else np.empty((0, LAYOUT.width))
     record = state["metrics"]
-    metrics = (metrics_summary(record, dt, first_cycle_s(session)) if int(record["steps"])
-               else {})
+    metrics = (Metrics().with_summary(metrics_summary(record, dt, first_cycle_s(session)))
+               if int(record["steps"]) else Metrics())
     return Snapshot(
         status=Status.of(state["status"]),
         reason=book.reason,

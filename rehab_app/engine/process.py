@@ -40,6 +40,7 @@ from rehab_app.engine.live import RING_DECIMATION, ring_capacity
 from rehab_app.engine.results import SessionResult, Snapshot, Status
 from rehab_app.engine.ring import SampleRing
 from rehab_app.errors import SessionStateError
+from rehab_app.metrics import Metrics
 from rehab_app.protocols import Session
 from rehab_app.session_files import session_to_json_data
 from rehab_app.trajectory import repetition
@@ -104,7 +105,7 @@ class LiveSession:
         self._state: dict[str, Any] = {
             "status": Status.RUNNING, "reason": None, "t_s": 0.0, "protocol_t_s": 0.0,
             "duration_s": self.duration_s, "repetition": repetition(session.protocol, 0.0),
-            "sample_count": 0, "metrics": {}, "lag_s": 0.0, "steps_per_s": 0.0,
+            "sample_count": 0, "metrics": Metrics(), "lag_s": 0.0, "steps_per_s": 0.0,
             "warnings": (), "run_dir": None,
         }
         self._result: SessionResult | None = None

@@ -13,6 +13,7 @@ import numpy as np
 
 from rehab_app.engine.kernels import batch as codes
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.metrics import Metrics
 from rehab_app.protocols import Session
 
 
@@ -79,7 +80,7 @@ class SessionResult:
     session: Session
     status: Status
     reason: str | None
-    metrics: dict[str, Any]
+    metrics: Metrics
     run_dir: pathlib.Path | None
     samples: dict[str, np.ndarray] | None
     events: tuple[Event, ...] = ()
@@ -113,7 +114,7 @@ class Snapshot:
     repetition: tuple[int, int]
     samples: np.ndarray
     sample_count: int
-    metrics: dict[str, Any]
+    metrics: Metrics  # so far (status incomplete)
     lag_s: float  # largest simulated-time lag behind the wall clock over the last second
     steps_per_s: float
     warnings: tuple[tuple[float, str], ...]

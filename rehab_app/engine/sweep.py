@@ -23,6 +23,7 @@ from typing import Any
 
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.machine import usable_cores
+from rehab_app.metrics import Metrics
 from rehab_app.protocols import Session
 from rehab_app.session_files import session_from_data, session_to_json_data
 
@@ -70,14 +71,14 @@ class SweepRun:
 
 
 def result_row(labels: dict[str, Any], status: str, reason: str | None,
-               metrics: dict[str, Any]) -> dict[str, Any]:
+               metrics: Metrics) -> dict[str, Any]:
     """One flat row: labels, outcome and per-joint metrics."""
     row: dict[str, Any] = dict(labels)
-    warnings = sum(1 for e in metrics.get("events", ()) if e.get("kind") == "warning")
+    warnings = sum(1 for e in metrics.events if e.get("kind") == "warning")
     row.update(status=status, fault_reason=reason, warnings=warnings,
-               stopped_at_s=metrics.get("stopped_at_s"), duration_s=metrics.get("duration_s"))
+               stopped_at_s=metrics.stopped_at_s, duration_s=metrics.duration_s)
     for key in METRIC_KEYS:
-        values = metrics.get(key) or [None] * len(JOINT_NAMES)
+        values = getattr(metrics, key) or [None] * len(JOINT_NAMES)
         for joint, value in zip(JOINT_NAMES, values, strict=True):
             row[f"{key}_{joint}"] = value
     return row
@@ -94,7 +95,7 @@ def run_batch(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
         results = Runner(sessions).run()
     except Exception as exc:
         reason = f"{type(exc).__name__}: {exc}"
-        return [result_row(dict(run.labels), "error", reason, {}) for run in runs]
+        return [result_row(dict(run.labels), "error", reason, Metrics()) for run in runs]
     return [result_row(dict(run.labels), r.status.value, r.reason, r.metrics)
             for run, r in zip(runs, results, strict=True)]
 

@@ -69,7 +69,7 @@ def record(session, commands) -> tuple[dict, np.ndarray, np.ndarray]:
         "status": result.status.value,
         "reason": result.reason,
         "steps": result.metrics["steps"],
-        "metrics": {k: result.metrics[k] for k in METRICS},
+        "metrics": {k: getattr(result.metrics, k) for k in METRICS},
     }
     return entry, keep, data[keep]
 

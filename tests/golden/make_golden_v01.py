@@ -84,7 +84,7 @@ for name, (session, commands) in cases.items():
         "commands": commands,
         "status": result.status.value,
         "reason": result.reason,
-        "steps": m["steps"],
+        "steps": m.steps,
         "metrics": {
             k: m[k]
             for k in (

@@ -185,7 +185,7 @@ def decode_frame(frame: bytes) -> list[dict[str, Any]]:
 
 def uuid_of(handle: Any) -> str:
     """The uuid viser's client knows a GUI element by."""
-    return handle._impl.uuid
+    return handle._impl.uuid  # viser's handles do not expose it publicly
 
 
 class Tab:
@@ -242,11 +242,10 @@ class Tab:
             return
         view = wait_until(lambda: dashboard.views.get(self.client_id), timeout_s,
                           what=f"the view of tab {self.client_id}")
-        # The view is listed before it is first shown (under the tick lock): once it says
-        # who operates, that first show is under way, and taking the lock waits for it.
+        # The view is listed before it is first shown: once it says who operates, that
+        # first show is under way, and settling waits for it.
         wait_until(lambda: view.safety.role.content, timeout_s, what="the view to be shown")
-        with dashboard._tick_lock:
-            pass
+        dashboard.settle()
 
     def _record(self, handle: Any) -> None:
         notify, download = handle.add_notification, handle.send_file_download
@@ -365,7 +364,7 @@ class Tab:
     @property
     def open_dialogs(self) -> int:
         """How many dialogs the server holds open for this tab (no waiting for the wire)."""
-        return len(self.handle.gui._modal_handle_from_uuid)
+        return len(self.handle.gui._modal_handle_from_uuid)  # viser has no public list
 
     # -- what the tab does ----------------------------------------------------------------
 
@@ -389,23 +388,24 @@ class Tab:
         self._closed = True
         self._ws.close()
         self._reader.join(timeout=timeout_s)
-        if getattr(self.dashboard, "_closed", False):
+        if self.dashboard.closed:
             return  # its server is gone: nothing drops views any more
         wait_until(lambda: self.client_id not in self.dashboard.views, timeout_s,
                    what=f"the dashboard to drop tab {self.client_id}")
 
 
 @contextlib.contextmanager
-def dashboard_with_tabs(root: pathlib.Path, tabs: int = 2,
+def dashboard_with_tabs(root: pathlib.Path, tabs: int = 2, dashboard_type: Any = None,
                         **kwargs: Any) -> Iterator[tuple[Any, ...]]:
     """A dashboard (port 0, no UI tick: call ``dashboard.tick()``, a sessions folder from
     :func:`sessions_folder`, runs under ``root``) and ``tabs`` tabs connected to it in
-    order: the first operates, the others view. Yields ``(dashboard, *tabs)``."""
+    order: the first operates, the others view. Yields ``(dashboard, *tabs)``.
+    ``dashboard_type``: a subclass of ``Dashboard`` to make instead."""
     from rehab_app.dashboard import Dashboard
 
     options = {"port": 0, "sessions_dir": sessions_folder(root), "runs_dir": root / "runs",
                "tick_hz": 0, **kwargs}
-    dashboard = Dashboard(**options, patient=DEMO)
+    dashboard = (dashboard_type or Dashboard)(**options, patient=DEMO)
     opened: list[Tab] = []
     problem: Exception | None = None
     try:

@@ -372,7 +372,7 @@ def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
             (title,) = view.results.runs.options
             assert title.startswith("P-0001 · ") and title.endswith(f" · {QUICK}"), title
 
-        data = dashboard._frame.progress_data
+        data = dashboard.frame.progress_data
         x, *reach = data["reach"]
         started = _dt.datetime.fromisoformat(record.started_at).timestamp()
         (at,) = [i for i, t in enumerate(x) if t == pytest.approx(started)]  # one session

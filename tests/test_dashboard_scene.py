@@ -20,8 +20,8 @@ from rehab_app.dashboard.scene import (
     ARM_ROOT,
     GHOST_ROOT,
     ArmView,
-    _JointFrame,
-    _PosedUrdf,
+    JointFrame,
+    PosedUrdf,
     camera_pose,
 )
 from rehab_app.exoskeleton import JOINT_NAMES
@@ -68,8 +68,8 @@ def test_setting_a_joint_frame_rotation_matches_yourdfpy_kinematics(q):
     urdf.update_cfg(np.array([cfg[name] for name in urdf.actuated_joint_names]))
     for name in JOINT_NAMES:
         joint = urdf.joint_map[name]
-        frame = _JointFrame(_Frame(), tf.SO3.from_matrix(joint.origin[:3, :3]),
-                            np.asarray(joint.axis, dtype=float))
+        frame = JointFrame(_Frame(), tf.SO3.from_matrix(joint.origin[:3, :3]),
+                           np.asarray(joint.axis, dtype=float))
         frame.set_angle(cfg[name])
         expected = urdf.get_transform(joint.child, joint.parent)[:3, :3]
         assert np.allclose(tf.SO3(np.asarray(frame.handle.wxyz)).as_matrix(), expected,
@@ -83,8 +83,8 @@ def test_joints_are_matched_by_name_whatever_the_order_in_the_urdf(server):
     reordered = text.replace(elbow, "").replace(shoulder, elbow + shoulder)
     normal_urdf, reordered_urdf = load_urdf(text), load_urdf(reordered)
     assert list(reordered_urdf.actuated_joint_names) != list(normal_urdf.actuated_joint_names)
-    a = _PosedUrdf(server, normal_urdf, "/order_a")
-    b = _PosedUrdf(server, reordered_urdf, "/order_b")
+    a = PosedUrdf(server, normal_urdf, "/order_a")
+    b = PosedUrdf(server, reordered_urdf, "/order_b")
     q = np.array([0.7, 1.3])  # JOINT_NAMES order: shoulder, elbow
     a.set_q(q)
     b.set_q(q)
@@ -105,7 +105,7 @@ def test_the_arm_view_poses_the_arm_and_ghost_and_hides_the_ghost_on_request(ser
     assert frames["shoulder"].startswith(ARM_ROOT + "/") and frames["elbow"].endswith("forearm")
     q, q_d = np.array([0.3, 0.9]), np.array([0.35, 1.0])
     view.show(q, q_d)
-    arm, ghost = view._arm, view._ghost
+    arm, ghost = view.arm, view.ghost
     assert ghost.root.name == GHOST_ROOT and ghost.root.visible
     for joint, angle in zip(arm.joints, q, strict=True):
         assert np.isclose(2.0 * np.arccos(np.clip(joint.handle.wxyz[0], -1, 1)), angle)
@@ -113,11 +113,12 @@ def test_the_arm_view_poses_the_arm_and_ghost_and_hides_the_ghost_on_request(ser
         assert np.isclose(2.0 * np.arccos(np.clip(joint.handle.wxyz[0], -1, 1)), angle)
     view.show(q, q_d, ghost=False)
     assert not ghost.root.visible
-    view._arm.remove()
-    view._ghost.remove()
+    view.arm.remove()
+    view.ghost.remove()
 
 
 def test_a_new_subject_redraws_the_arm_and_reframes_the_camera(server):
+    # viser lists neither the scene's nodes nor whether a handle was removed publicly.
     nodes = server.scene._handle_from_node_name
 
     def arm_nodes() -> list[str]:
@@ -125,18 +126,18 @@ def test_a_new_subject_redraws_the_arm_and_reframes_the_camera(server):
                       if n.startswith(ARM_ROOT) and not h._impl.removed)
 
     view = ArmView(server, Subject())
-    first, before = view._arm, arm_nodes()
+    first, before = view.arm, arm_nodes()
     tall = Subject(height_m=1.95, mass_kg=90.0)
     view.build(tall)
-    assert view.subject == tall and view._arm is not first
+    assert view.subject == tall and view.arm is not first
     assert first.root._impl.removed
     assert arm_nodes() == before, "the old arm is gone, the new one has the same nodes"
     position, look_at = camera_pose(tall)
     assert np.allclose(server.initial_camera.position, position)
     assert np.allclose(server.initial_camera.look_at, look_at)
     view.build(tall)  # same subject: nothing redrawn
-    view._arm.remove()
-    view._ghost.remove()
+    view.arm.remove()
+    view.ghost.remove()
 
 
 VIEW_ASPECT = 0.75

@@ -228,29 +228,23 @@ def test_an_edit_by_the_operator_shows_on_the_viewers_screen(two_tabs):
 
 
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
-def test_a_tab_that_leaves_while_its_view_is_built_leaves_nothing_behind(tmp_path,
-                                                                         monkeypatch):
+def test_a_tab_that_leaves_while_its_view_is_built_leaves_nothing_behind(tmp_path):
     """A reload or a lost network during the ~1 s a view takes to build (made certain
     here by holding the build until the tab is gone)."""
-    from rehab_app.dashboard import server as server_module
-
     release, connected = threading.Event(), threading.Event()
 
-    class SlowView(ClientView):
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
+    class SlowToBuild(Dashboard):
+        def make_view(self, client: Any, frame: Any) -> ClientView:
             release.wait(60)
-            super().__init__(*args, **kwargs)
+            return super().make_view(client, frame)
 
-    def _connected(self, client):
-        try:
-            original(self, client)
-        finally:
-            connected.set()
+        def tab_connected(self, client: Any) -> None:
+            try:
+                super().tab_connected(client)
+            finally:
+                connected.set()
 
-    original = Dashboard._connected
-    monkeypatch.setattr(server_module, "ClientView", SlowView)
-    monkeypatch.setattr(Dashboard, "_connected", _connected)
-    with dashboard_with_tabs(tmp_path, tabs=0) as (dashboard,):
+    with dashboard_with_tabs(tmp_path, tabs=0, dashboard_type=SlowToBuild) as (dashboard,):
         tab = Tab(dashboard, wait_for_view=False)
         wait_until(lambda: tab.client_id in dashboard.state.control.clients, what="connect")
         tab.close()
@@ -770,10 +764,10 @@ def test_plots_arm_and_progress_follow_the_run(running):
     assert "Elbow 1/20" in view.safety.progress_text.content
     assert "s left" in view.safety.progress_text.content
     assert "RMSE (°)" in view.metrics.content
-    q = dashboard.arm_view._q.copy()
+    q = dashboard.arm_view.q_rad
     wait_until(lambda: runner.snapshot().t_s > 2.5, RUN_TIMEOUT_S, what="more run")
     dashboard.tick()
-    assert not np.array_equal(dashboard.arm_view._q, q), "the arm moves"
+    assert not np.array_equal(dashboard.arm_view.q_rad, q), "the arm moves"
 
 
 def test_the_engineer_view_is_for_one_screen_only(running):

@@ -108,6 +108,8 @@ def server_has(live, values: dict[str, str]) -> bool:
     """The operator screen's inputs labelled so hold these values on the server (what
     a button's callback reads: the browser sends what is typed a moment later)."""
     gui = live.view_of(live.state.operator).client.gui
+    # The dialog's inputs are its own (dialogs.new_patient) and viser lists a GUI's
+    # inputs only privately.
     handles = list(gui._gui_input_handle_from_uuid.values())
     return all(any(getattr(h, "label", None) == label and h.value == text for h in handles)
                for label, text in values.items())

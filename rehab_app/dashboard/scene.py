@@ -35,7 +35,7 @@ ARM_ROOT = "/arm"
 GHOST_ROOT = "/ghost"
 GHOST_RGBA = (0.30, 0.75, 1.00, 0.30)
 @dataclasses.dataclass
-class _JointFrame:
+class JointFrame:
     """A revolute joint's scene frame: ``origin ⊗ exp(q·axis)``."""
 
     handle: viser.SceneNodeHandle
@@ -47,7 +47,7 @@ class _JointFrame:
         self.handle.wxyz = (self.origin @ tf.SO3.exp(q_rad * self.axis)).wxyz
 
 
-class _PosedUrdf:
+class PosedUrdf:
     """One ViserUrdf whose actuated joints are set by name."""
 
     def __init__(self, server: viser.ViserServer, urdf: yourdfpy.URDF, root: str,
@@ -63,11 +63,11 @@ class _PosedUrdf:
         # ViserUrdf adds one frame per URDF joint (for its child link), in joint_map
         # order, and keeps them in ``_joint_frames`` (it has no public accessor).
         frames = dict(zip(urdf.joint_map, self.viser_urdf._joint_frames, strict=False))
-        self.joints: list[_JointFrame] = []
+        self.joints: list[JointFrame] = []
         for name in JOINT_NAMES:
             joint = urdf.joint_map[name]
             origin = np.eye(4) if joint.origin is None else joint.origin
-            self.joints.append(_JointFrame(
+            self.joints.append(JointFrame(
                 handle=frames[name],
                 origin=tf.SO3.from_matrix(origin[:3, :3]),
                 axis=np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis),
@@ -90,8 +90,10 @@ class ArmView:
     def __init__(self, server: viser.ViserServer, subject: Subject) -> None:
         self.server = server
         self.subject: Subject | None = None
-        self._arm: _PosedUrdf | None = None
-        self._ghost: _PosedUrdf | None = None
+        self.arm: PosedUrdf | None = None
+        """The arm in the exoskeleton, posed at ``q`` (``None`` until built)."""
+        self.ghost: PosedUrdf | None = None
+        """The translucent arm posed at ``q_d``."""
         self._q: np.ndarray | None = None
         self._q_d: np.ndarray | None = None
         self.build(subject)
@@ -102,12 +104,12 @@ class ArmView:
             return
         arm = load_yourdfpy(generate_urdf(subject))
         ghost = load_yourdfpy(generate_urdf(subject, ghost=True))
-        if self._arm is not None:
-            self._arm.remove()
-        if self._ghost is not None:
-            self._ghost.remove()
-        self._arm = _PosedUrdf(self.server, arm, ARM_ROOT)
-        self._ghost = _PosedUrdf(self.server, ghost, GHOST_ROOT, rgba=GHOST_RGBA)
+        if self.arm is not None:
+            self.arm.remove()
+        if self.ghost is not None:
+            self.ghost.remove()
+        self.arm = PosedUrdf(self.server, arm, ARM_ROOT)
+        self.ghost = PosedUrdf(self.server, ghost, GHOST_ROOT, rgba=GHOST_RGBA)
         self.subject = subject
         self._q = self._q_d = None
         frame_camera(self.server, subject)
@@ -115,19 +117,24 @@ class ArmView:
     def show(self, q_rad: np.ndarray, q_d_rad: np.ndarray, ghost: bool = True) -> None:
         """Pose the arm at ``q`` and the ghost at ``q_d`` (rad, JOINT_NAMES order); hide
         the ghost when there is no desired posture to show (a safe stop)."""
-        assert self._arm is not None and self._ghost is not None
-        self._ghost.root.visible = ghost
+        assert self.arm is not None and self.ghost is not None
+        self.ghost.root.visible = ghost
         if self._q is None or not np.array_equal(q_rad, self._q):
-            self._arm.set_q(q_rad)
+            self.arm.set_q(q_rad)
             self._q = np.array(q_rad, dtype=float)
         if self._q_d is None or not np.array_equal(q_d_rad, self._q_d):
-            self._ghost.set_q(q_d_rad)
+            self.ghost.set_q(q_d_rad)
             self._q_d = np.array(q_d_rad, dtype=float)
+
+    @property
+    def q_rad(self) -> np.ndarray | None:
+        """The arm's joint angles last shown (rad, JOINT_NAMES order; ``None`` before)."""
+        return None if self._q is None else self._q.copy()
 
     def joint_frame_names(self) -> dict[str, str]:
         """Scene-node name of each joint's frame on the arm (for tests and tools)."""
-        assert self._arm is not None
-        return {name: j.handle.name for name, j in zip(JOINT_NAMES, self._arm.joints,
+        assert self.arm is not None
+        return {name: j.handle.name for name, j in zip(JOINT_NAMES, self.arm.joints,
                                                      strict=True)}
 
 

@@ -162,8 +162,8 @@ class Dashboard(Commands):
         first = self.state.validate().session
         self.arm_view = ArmView(server, first.subject if first is not None else Subject())
         self._start_posture = np.zeros(len(JOINT_NAMES))
-        server.on_client_connect(self._connected)
-        server.on_client_disconnect(self._disconnected)
+        server.on_client_connect(self.tab_connected)
+        server.on_client_disconnect(self.tab_disconnected)
         self._closed = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -190,7 +190,8 @@ class Dashboard(Commands):
 
     # -- tabs ---------------------------------------------------------------------------------
 
-    def _connected(self, client: viser.ClientHandle) -> None:
+    def tab_connected(self, client: viser.ClientHandle) -> None:
+        """A tab connected: build its view (viser calls this, in its thread pool)."""
         # viser runs both callbacks in its thread pool: a tab may leave (a reload, a lost
         # network) before or while its view is built, and must then leave nothing behind.
         client_id = client.client_id
@@ -200,7 +201,7 @@ class Dashboard(Commands):
                 return
         self.state.connect(client_id)
         frame = self._frame or self.frames.make()
-        view = ClientView(self, client, frame)
+        view = self.make_view(client, frame)
         with self._views_lock:
             gone = client_id in self._gone
             self._gone.discard(client_id)
@@ -212,16 +213,34 @@ class Dashboard(Commands):
         with self._tick_lock:
             view.show(self.frames.make(runs=True))
 
-    def _disconnected(self, client: viser.ClientHandle) -> None:
+    def tab_disconnected(self, client: viser.ClientHandle) -> None:
+        """A tab left: drop its view (viser calls this, in its thread pool)."""
         with self._views_lock:
             if self.views.pop(client.client_id, None) is None:
                 self._gone.add(client.client_id)  # its view is not built yet
         self.state.disconnect(client.client_id)
 
+    def make_view(self, client: viser.ClientHandle, frame: Frame) -> ClientView:
+        """The view of a tab that just connected, showing ``frame`` (a subclass may build
+        it otherwise: tests hold it back to see a tab leave meanwhile)."""
+        return ClientView(self, client, frame)
+
     def view_of(self, client_id: int) -> ClientView:
         """The view of a connected tab (tests and tools)."""
         with self._views_lock:
             return self.views[client_id]
+
+    @property
+    def frame(self) -> Frame | None:
+        """The frame the last tick showed every tab (tests and tools)."""
+        return self._frame
+
+    def settle(self) -> None:
+        """Wait until what is being shown is shown: a tick, or a new tab's first frame
+        (both hold the tick lock). A tab listed in :attr:`views` whose role is already
+        set may still be being shown for the first time (tests)."""
+        with self._tick_lock:
+            pass
 
     # -- the UI tick --------------------------------------------------------------------------
 
@@ -271,6 +290,11 @@ class Dashboard(Commands):
                            ghost=LAYOUT.of(last, "mode") != MODE_SAFE_STOP)
 
     # -- closing ------------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        """:meth:`close` was called (the server is stopped or stopping)."""
+        return self._closed
 
     def close(self, reason: str = SHUTDOWN_REASON) -> None:
         """Stop the running session (its record is finished), the UI tick, the server."""

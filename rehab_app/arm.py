@@ -278,35 +278,32 @@ def generate_urdf(
            ("sphere", {"radius": _f(0.065 * h)}), _SKIN)
     device(torso, "shoulder_motor", (0.0, exo_y, shoulder_z), _cylinder(motor_r, motor_len),
            _MOTOR, rpy="1.570796 0 0")
-    # Shoulder joint and the exoskeleton upper-arm link.
-    _revolute(robot, "shoulder", "torso", "upper_arm", shoulder_z, exo_s)
-    robot.append(ET.Comment(" ASSUMED exoskeleton upper-arm link. "))
-    link = ET.SubElement(robot, "link", name="upper_arm")
-    _inertial(link, exo_s.link_mass_kg, -exo_s.link_com_fraction * upper.length_m,
-              bar_inertia(exo_s.link_mass_kg, upper.length_m), exo_s.link_mass_kg * w**2 / 6.0)
-    device(link, "upper_arm_bar", (0.0, exo_y, -0.5 * upper.length_m),
-           _box(w, w * 0.5, upper.length_m), _EXO)
-    device(link, "elbow_motor", (0.0, exo_y, -upper.length_m),
+    def segment(joint: str, parent: str, z: float, exo: ExoJoint, name: str, human,
+                skin_radius_m: float, about: str) -> ET.Element:
+        """The ``joint`` (``z`` from ``parent``'s origin), the exoskeleton link ``name``
+        it drives and the human segment strapped to it (merged by Pinocchio); returns the
+        exoskeleton link."""
+        _revolute(robot, joint, parent, name, z, exo)
+        robot.append(ET.Comment(f" ASSUMED exoskeleton {name.replace('_', '-')} link. "))
+        link = ET.SubElement(robot, "link", name=name)
+        _inertial(link, exo.link_mass_kg, -exo.link_com_fraction * human.length_m,
+                  bar_inertia(exo.link_mass_kg, human.length_m), exo.link_mass_kg * w**2 / 6.0)
+        device(link, f"{name}_bar", (0.0, exo_y, -0.5 * human.length_m),
+               _box(w, w * 0.5, human.length_m), _EXO)
+        _fixed(robot, f"{name}_human_mount", name, f"{name}_human")
+        robot.append(ET.Comment(f" {about} (anthropometric table). "))
+        flesh = ET.SubElement(robot, "link", name=f"{name}_human")
+        _inertial(flesh, human.mass_kg, -human.com_m, human.inertia_kgm2,
+                  human_long_inertia(human))
+        skin(flesh, f"{name}_skin", -0.5 * human.length_m, skin_radius_m, human.length_m)
+        return link
+
+    upper_arm = segment("shoulder", "torso", shoulder_z, exo_s, "upper_arm", upper,
+                        upper.radius_m, "Human upper arm")
+    device(upper_arm, "elbow_motor", (0.0, exo_y, -upper.length_m),
            _cylinder(motor_r * 0.8, motor_len), _MOTOR, rpy="1.570796 0 0")
-    _fixed(robot, "upper_arm_human_mount", "upper_arm", "upper_arm_human")
-    robot.append(ET.Comment(" Human upper arm (anthropometric table). "))
-    link = ET.SubElement(robot, "link", name="upper_arm_human")
-    _inertial(link, upper.mass_kg, -upper.com_m, upper.inertia_kgm2, human_long_inertia(upper))
-    skin(link, "upper_arm_skin", -0.5 * upper.length_m, upper.radius_m, upper.length_m)
-    # Elbow joint and the exoskeleton forearm link.
-    _revolute(robot, "elbow", "upper_arm", "forearm", -upper.length_m, exo_e)
-    robot.append(ET.Comment(" ASSUMED exoskeleton forearm link. "))
-    link = ET.SubElement(robot, "link", name="forearm")
-    _inertial(link, exo_e.link_mass_kg, -exo_e.link_com_fraction * fore.length_m,
-              bar_inertia(exo_e.link_mass_kg, fore.length_m), exo_e.link_mass_kg * w**2 / 6.0)
-    device(link, "forearm_bar", (0.0, exo_y, -0.5 * fore.length_m),
-           _box(w, w * 0.5, fore.length_m), _EXO)
-    _fixed(robot, "forearm_human_mount", "forearm", "forearm_human")
-    robot.append(ET.Comment(" Human forearm and hand as one rigid segment "
-                            "(anthropometric table). "))
-    link = ET.SubElement(robot, "link", name="forearm_human")
-    _inertial(link, fore.mass_kg, -fore.com_m, fore.inertia_kgm2, human_long_inertia(fore))
-    skin(link, "forearm_skin", -0.5 * fore.length_m, 0.85 * fore.radius_m, fore.length_m)
+    segment("elbow", "upper_arm", -upper.length_m, exo_e, "forearm", fore, 0.85 * fore.radius_m,
+            "Human forearm and hand as one rigid segment")
     _fixed(robot, "wrist", "forearm_human", "hand", -fore.length_m)
     robot.append(ET.Comment(" Hand: drawing only, its mass is part of forearm_human. "))
     link = ET.SubElement(robot, "link", name="hand")

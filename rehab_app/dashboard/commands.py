@@ -37,7 +37,6 @@ class Client(Protocol):
     def send_file_download(self, filename: str, content: bytes, **kwargs: Any) -> None: ...
 
 
-
 class Commands(abc.ABC):
     """The commands a tab gives (see the module docstring), on ``state``."""
 

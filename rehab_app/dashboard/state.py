@@ -331,7 +331,6 @@ class DashboardState(FormState, TuningState, ClinicState):
         self.live.note(kind, detail, by)
 
 
-
 __all__ = [
     "ESTOP_REASON",
     "STOP_REASON",

@@ -76,7 +76,8 @@ class ClinicState:
         return self.shelf.recent(limit)
 
     def run_file(self, run_name: str, filename: str) -> bytes:
-        """Content of ``filename`` (one of :data:`RUN_FILES`) of the listed run."""
+        """Content of ``filename`` (one of
+        :data:`~rehab_app.dashboard.results.RUN_FILES`) of the listed run."""
         return self.shelf.file(run_name, filename)
 
     def _listed_run(self, name: str) -> RunInfo:

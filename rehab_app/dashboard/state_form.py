@@ -19,7 +19,6 @@ from rehab_app.session_files import session_to_json_data
 
 if TYPE_CHECKING:
     from rehab_app.dashboard.control import Control
-    from rehab_app.dashboard.live import LiveRun
 
 
 class FormState:
@@ -32,7 +31,6 @@ class FormState:
     _lock: threading.RLock
     _form: Form
     control: Control
-    live: LiveRun
     library: SessionLibrary
     sessions_dir: pathlib.Path
     source: str

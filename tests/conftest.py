@@ -59,6 +59,15 @@ def rig(tmp_path, monkeypatch):
     return use
 
 
+def slow_except(fast: set[str], cases: list, ids: list[str]) -> list:
+    """``parametrize`` values: the cases named in ``fast`` run by default, the others are
+    marked slow (the full run takes them all)."""
+    unknown = fast - set(ids)
+    assert not unknown, f"no such case: {sorted(unknown)}"
+    return [pytest.param(*case, id=i, marks=() if i in fast else pytest.mark.slow)
+            for case, i in zip(cases, ids, strict=True)]
+
+
 def interactive_signals(ignored: tuple[int, ...] = ()):
     """``preexec_fn`` for a child started as from an interactive shell: SIGINT, SIGTERM
     and SIGHUP at their defaults (tests run in the background inherit SIGINT ignored,

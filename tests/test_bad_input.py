@@ -21,10 +21,10 @@ from hypothesis import strategies as st
 
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.errors import InvalidInputError
-from rehab_app.protocols import paper_reproduction, Session
-from rehab_app.session_files import session_from_data, session_to_json_data
+from rehab_app.protocols import Session, paper_reproduction
 from rehab_app.recording import load_samples, read_run
-from tests.conftest import REPO, SESSIONS, interactive_signals
+from rehab_app.session_files import session_from_data, session_to_json_data
+from tests.conftest import REPO, SESSIONS, interactive_signals, slow_except
 
 
 def _tree(folder: pathlib.Path) -> dict[str, str]:
@@ -103,8 +103,9 @@ CLI_CASES = [
 ]
 
 
-@pytest.mark.parametrize(("case", "content", "args", "expected"), CLI_CASES,
-                         ids=[c[0] for c in CLI_CASES])
+@pytest.mark.parametrize(("case", "content", "args", "expected"), slow_except(
+    {"session file: range past the shoulder limit"},
+    CLI_CASES, [c[0] for c in CLI_CASES]))
 def test_bad_input_on_the_command_line_is_one_line_exit_2_and_changes_nothing(
     tmp_path, case, content, args, expected
 ):
@@ -140,8 +141,8 @@ ACROSS_LAYERS = [
 ]
 
 
-@pytest.mark.parametrize(("path", "value", "key", "field"), ACROSS_LAYERS,
-                         ids=[c[0] for c in ACROSS_LAYERS])
+@pytest.mark.parametrize(("path", "value", "key", "field"), slow_except(
+    {"protocol.elbow.period_s"}, ACROSS_LAYERS, [c[0] for c in ACROSS_LAYERS]))
 def test_every_layer_names_the_same_field_for_the_same_bad_value(tmp_path, tmp_path_factory,
                                                                  path, value, key,
                                                                  field):
@@ -177,6 +178,7 @@ def test_every_layer_names_the_same_field_for_the_same_bad_value(tmp_path, tmp_p
 # -- crashes ---------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_kill_9_mid_run_leaves_earlier_runs_intact_and_the_partial_run_readable(tmp_path):
     runs = tmp_path / "runs"
     cli = [sys.executable, "-m", "rehab_app.cli", "run", "--out", str(runs), "--quiet"]
@@ -216,6 +218,7 @@ def test_kill_9_mid_run_leaves_earlier_runs_intact_and_the_partial_run_readable(
         "gentle-elbow"
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_a_headless_run_finishes_the_record_as_stopped(tmp_path):
     runs = tmp_path / "runs"
     proc = subprocess.Popen(
@@ -263,6 +266,7 @@ _motion = st.one_of(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     shoulder=_motion,

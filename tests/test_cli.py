@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from tests.conftest import REPO, SESSIONS
+from tests.conftest import REPO, SESSIONS, slow_except
 
 SCRIPT = pathlib.Path(sys.executable).with_name("rehab-app")
 
@@ -39,6 +39,7 @@ def test_run_writes_the_three_files_of_a_run(tmp_path):
     assert session["session"]["duration_s"] == 2.0
 
 
+@pytest.mark.slow
 def test_run_with_another_controller_and_duration(tmp_path):
     proc = rehab_app("run", str(SESSIONS / "gentle-elbow.json"), "--controller", "pd-gravity",
                      "--duration", "1.5", "--out", str(tmp_path))
@@ -54,6 +55,7 @@ def test_console_script_is_installed():
     assert proc.returncode == 0 and proc.stdout.startswith("rehab_app ")
 
 
+@pytest.mark.slow
 def test_validate_exit_codes(tmp_path):
     assert rehab_app("validate", *map(str, sorted(SESSIONS.glob("*.json")))).returncode == 0
     bad = tmp_path / "bad.json"
@@ -74,6 +76,7 @@ def test_validate_exit_codes(tmp_path):
     assert proc.returncode == 2 and "must be valid JSON" in proc.stderr
 
 
+@pytest.mark.slow
 def test_list_shows_sessions_with_summaries_and_recent_runs(tmp_path):
     rehab_app("run", str(SESSIONS / "gentle-elbow.json"), "--duration", "0.5", "--out",
               str(tmp_path))
@@ -89,31 +92,34 @@ def test_list_marks_invalid_files_without_failing(tmp_path):
     assert proc.returncode == 0 and "broken  INVALID" in proc.stdout
 
 
-@pytest.mark.parametrize(
-    "args",
-    [[], ["run"], ["validate"], ["list"], ["serve"], ["urdf"], ["report"], ["bench"],
-     ["bench", "controllers"], ["bench", "speed"]],
-)
+HELP = [[], ["run"], ["validate"], ["list"], ["serve"], ["urdf"], ["report"], ["bench"],
+        ["bench", "controllers"], ["bench", "speed"]]
+
+
+@pytest.mark.parametrize("args", slow_except({"run"}, [(a,) for a in HELP],
+                                             [" ".join(a) or "rehab-app" for a in HELP]))
 def test_every_command_has_help(args):
     proc = rehab_app(*args, "--help")
     assert proc.returncode == 0 and "usage: rehab-app" in proc.stdout
 
 
-@pytest.mark.parametrize(
-    ("args", "expected"),
-    [
-        (["run", "sessions/gentle-elbow.json", "--duration", "-5"], "--duration"),
-        (["run", "sessions/gentle-elbow.json", "--duration", "nan"], "--duration"),
-        (["run", "sessions/gentle-elbow.json", "--controller", "pid"], "unknown controller"),
-        (["run", "sessions/gentle-elbow.json", "--condition", "sleepy"], "unknown condition"),
-        (["run", "sessions/gentle-elbow.json", "--seed", "-1"], "--seed"),
-        (["run", "sessions/absent.json"], "no such file"),
-        (["serve", "--port", "70000"], "--port"),
-        (["urdf", "--height", "4"], "subject.height_m = 4.0"),
-        (["bench", "controllers", "--subjects", "0"], "--subjects"),
-        (["frobnicate"], "invalid choice"),
-    ],
-)
+BAD_ARGUMENTS = [
+    (["run", "sessions/gentle-elbow.json", "--duration", "-5"], "--duration"),
+    (["run", "sessions/gentle-elbow.json", "--duration", "nan"], "--duration"),
+    (["run", "sessions/gentle-elbow.json", "--controller", "pid"], "unknown controller"),
+    (["run", "sessions/gentle-elbow.json", "--condition", "sleepy"], "unknown condition"),
+    (["run", "sessions/gentle-elbow.json", "--seed", "-1"], "--seed"),
+    (["run", "sessions/absent.json"], "no such file"),
+    (["serve", "--port", "70000"], "--port"),
+    (["urdf", "--height", "4"], "subject.height_m = 4.0"),
+    (["bench", "controllers", "--subjects", "0"], "--subjects"),
+    (["frobnicate"], "invalid choice"),
+]
+
+
+@pytest.mark.slow  # the one-line errors of the command line: tests/test_bad_input.py
+@pytest.mark.parametrize(("args", "expected"), BAD_ARGUMENTS,
+                         ids=[" ".join(a) for a, _ in BAD_ARGUMENTS])
 def test_bad_arguments_exit_2_with_one_clear_line(args, expected):
     proc = rehab_app(*args)
     assert proc.returncode == 2
@@ -121,6 +127,7 @@ def test_bad_arguments_exit_2_with_one_clear_line(args, expected):
     assert expected in proc.stderr
 
 
+@pytest.mark.slow
 def test_urdf_command_writes_a_subjects_urdf(tmp_path):
     out = tmp_path / "tall.urdf"
     proc = rehab_app("urdf", "--height", "1.9", "--mass", "95", "--sex", "female",

@@ -33,6 +33,7 @@ def test_lists_of_numbers_stay_on_one_line_and_the_rest_is_indented():
                     '  ],\n  "empty": []\n}\n')
 
 
+@pytest.mark.slow
 @given(JSON)
 def test_any_json_value_round_trips(data):
     assert json.loads(dumps_json(data)) == data

@@ -28,11 +28,11 @@ from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import MAX_JSON_BYTES, read_capped
-from rehab_app.protocols import paper_reproduction, Session
-from rehab_app.session_files import load_session, session_to_json_data
+from rehab_app.protocols import Session, paper_reproduction
 from rehab_app.recording import list_runs, read_run
 from rehab_app.safety import loosening
-from tests.conftest import REPO, SESSIONS, short_session
+from rehab_app.session_files import load_session, session_to_json_data
+from tests.conftest import REPO, SESSIONS, short_session, slow_except
 
 RAW = "\u0000raw:"
 """Marks a value that is put into the JSON text as it is (what ``json.dumps`` cannot
@@ -138,7 +138,8 @@ DOCUMENTS = session_documents()
 # -- session files: every leaf × every mutation -----------------------------------------------
 
 
-@pytest.mark.parametrize("document", list(DOCUMENTS))
+@pytest.mark.parametrize("document", slow_except({"rigid-shoulder"},
+                                                [(d,) for d in DOCUMENTS], list(DOCUMENTS)))
 def test_every_leaf_of_a_session_file_takes_any_value_without_a_crash(tmp_path, document):
     """Each mutation gives a valid session or a refusal naming the field, and a session
     that loads never has looser limits than the device."""
@@ -253,6 +254,7 @@ _paper = session_to_json_data(paper_reproduction())
 _paper_leaves = leaves({**_paper, "safety": DOCUMENTS["paper with a safety block"]["safety"]})
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(changes=st.lists(st.tuples(st.sampled_from(_paper_leaves), _json_values),
@@ -289,6 +291,7 @@ def test_every_leaf_of_the_device_profile_takes_any_value_without_a_crash(tmp_pa
     assert not wrong, "\n".join(wrong[:20])
 
 
+@pytest.mark.slow
 def test_a_damaged_device_profile_stops_every_command_with_one_line(tmp_path):
     bad = tmp_path / "rig.device.json"
     data = json.loads(device.SHIPPED.read_text())
@@ -340,6 +343,7 @@ def cli(*args: str, env: dict[str, str] | None = None, timeout: float = 120.0,
                           env={**os.environ, **(env or {})})
 
 
+@pytest.mark.slow
 def test_special_files_never_hang_or_crash_a_command(tmp_path):
     sessions = tmp_path / "sessions"
     files = special_files(sessions)
@@ -456,6 +460,7 @@ def test_damaged_run_folders_are_listed_as_damaged_with_why(tmp_path):
     assert "\x1b" not in proc.stdout and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_report_of_a_damaged_run_is_one_line_never_a_traceback(tmp_path):
     runs = damaged_runs(tmp_path / "runs")
     for case, run in runs.items():
@@ -469,6 +474,7 @@ def test_report_of_a_damaged_run_is_one_line_never_a_traceback(tmp_path):
         assert "internal error" not in proc.stderr, (case, proc.stderr)
 
 
+@pytest.mark.slow
 def test_a_report_that_cannot_be_written_is_one_line(tmp_path):
     """Here the report's place is taken by a folder (a read-only folder would do, but
     not for root)."""

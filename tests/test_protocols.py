@@ -10,9 +10,9 @@ import pytest
 
 from rehab_app import trajectory
 from rehab_app.errors import InvalidInputError
-from rehab_app.protocols import JointMotion, paper_reproduction, Protocol
+from rehab_app.protocols import JointMotion, Protocol, paper_reproduction
 from rehab_app.session_files import list_sessions, load_session, save_session, session_to_json_data
-from tests.conftest import SESSIONS
+from tests.conftest import SESSIONS, slow_except
 
 DT = 0.001
 
@@ -252,7 +252,8 @@ PEAK_CASES = [
 ]
 
 
-@pytest.mark.parametrize("protocol", PEAK_CASES, ids=range(len(PEAK_CASES)))
+@pytest.mark.parametrize("protocol", slow_except({"0", "1", "2", "3"}, [(p,) for p in PEAK_CASES],
+                                                [str(i) for i in range(len(PEAK_CASES))]))
 def test_peak_speed_and_acceleration_match_a_dense_sampling_of_the_whole_protocol(protocol):
     """The validation's peaks come from the ramps (sampled) and one cycle (closed form);
     a 0.1 ms sampling of the whole protocol finds the same peaks."""

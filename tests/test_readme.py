@@ -69,6 +69,7 @@ def test_output_comments_are_compared_by_words_and_numbers():
     assert not _same_output("completed [0.003741]", "completed [0.003741, 0.014056]")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(_python_blocks())))
 def test_the_readmes_python_example_runs_and_prints_what_it_says(index, tmp_path):
     """Run in a folder of its own, where the shipped sessions are, as a user would in a

@@ -19,10 +19,10 @@ from rehab_app.dashboard.text import loaded_note
 from rehab_app.engine.runner import run_session
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import sanitize_name
-from rehab_app.protocols import describe, MAX_TITLE_LENGTH, paper_reproduction, Session
-from rehab_app.session_files import load_session, session_from_data, session_to_json_data
+from rehab_app.protocols import MAX_TITLE_LENGTH, Session, describe, paper_reproduction
 from rehab_app.recording import read_run
 from rehab_app.report import write_report
+from rehab_app.session_files import load_session, session_from_data, session_to_json_data
 from tests import dashboard_helpers
 from tests.conftest import short_session
 from tests.dashboard_helpers import SESSIONS, sessions_folder
@@ -182,6 +182,7 @@ def test_the_dashboard_shows_the_title_and_says_the_file_name(two_tabs):
         assert f"Loaded: **{TYPED}**" in panel.loaded.content
 
 
+@pytest.mark.slow
 def test_the_dashboard_refuses_a_title_with_a_control_character(two_tabs):
     dashboard, operator, _ = two_tabs
     files = sorted(dashboard.state.sessions_dir.iterdir())

@@ -76,6 +76,7 @@ def test_a_grid_value_the_gain_does_not_allow_names_the_gain(capsys):
     assert "sampling_margin" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_an_existing_sweep_is_not_overwritten_and_resume_refuses_another_plan(tmp_path, capsys):
     assert main(["sweep", *SMALL, "--out", str(tmp_path)]) == 0
     before = (tmp_path / "sweep.csv").read_text()
@@ -108,6 +109,7 @@ def test_rows_are_appended_once_and_a_half_written_line_is_dropped(tmp_path):
     assert [r["run"] for r in again.finish()] == ["0", "1"]
 
 
+@pytest.mark.slow
 def test_a_sweep_killed_halfway_resumes_to_the_same_table(tmp_path, local_rows):
     """SIGKILL once some rows are on the disk (no chance to clean up), then --resume: the
     table equals the sweep that was never interrupted, row for row."""

@@ -55,6 +55,7 @@ def test_infeasible_candidates_are_never_the_best():
     assert result.best is None and result.best_gains() is None
 
 
+@pytest.mark.slow
 def test_the_search_is_reproducible_with_its_seed(spastic_result):
     again = tune(load_session(SPASTIC), budget=24, duration_s=10.0, seed=0)
     assert [c.gains for c in again.candidates] == [c.gains for c in spastic_result.candidates]
@@ -85,6 +86,7 @@ def test_the_pareto_front_keeps_only_the_undominated_feasible_candidates():
     assert [c.index for c in pareto(cands)] == [0, 1, 4]
 
 
+@pytest.mark.slow
 def test_the_tune_command_prints_the_best_gains_and_writes_the_plot(tmp_path, capsys):
     save = tmp_path / "tuned.json"
     code = main(["tune", "--session", str(SPASTIC), "--budget", "8", "--duration", "4",

@@ -40,16 +40,18 @@ that explain them; :func:`fault_message` words them.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+from pydantic.fields import FieldInfo
 
 from rehab_app.engine.kernels import safety as codes
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
 
 Gain = Annotated[float, Field(gt=0.0, le=1e4)]
+T = TypeVar("T")
 
 AT_MOST, AT_LEAST, EQUAL = "at_most", "at_least", "equal"
 """How a session may set a limit the device profile fixes: no higher, no lower, or only
@@ -128,6 +130,25 @@ class SafetyConfig(_Frozen):
                       if getattr(self.safe_stop, name) is None]
 
 
+def required(value: T | None, name: str) -> T:
+    """The effective limit ``name`` (``safety.``-relative), which is set: the device
+    profile sets every field (:func:`rehab_app.device.parse`), and
+    :func:`rehab_app.device.limits_of` puts the session's on top of them."""
+    if value is None:
+        raise ValueError(f"safety.{name} is not set: the effective limits come from a device "
+                         "profile, which sets every field")
+    return value
+
+
+def _direction(name: str, info: FieldInfo) -> str:
+    """How a session may set the field (``tighten`` in its schema, from :func:`_limit`)."""
+    extra = info.json_schema_extra
+    direction = extra.get("tighten") if isinstance(extra, dict) else None
+    if not isinstance(direction, str) or direction not in (AT_MOST, AT_LEAST, EQUAL):
+        raise ValueError(f"safety field {name} declares no 'tighten' direction")
+    return direction
+
+
 def over(device: SafetyConfig, session: SafetyConfig) -> SafetyConfig:
     """The device's settings with the session's (tighter) values on top."""
     stop = device.safe_stop.model_copy(update={
@@ -140,9 +161,10 @@ def over(device: SafetyConfig, session: SafetyConfig) -> SafetyConfig:
 def loosening(device: SafetyConfig, session: SafetyConfig) -> list[Problem]:
     """Every value of ``session`` that loosens ``device`` (each naming the field, the value
     and the device's bound)."""
-    problems = []
-    pairs = [("safety", SafetyConfig, device, session),
-             ("safety.safe_stop", SafeStopConfig, device.safe_stop, session.safe_stop)]
+    problems: list[Problem] = []
+    pairs: list[tuple[str, type[_Frozen], _Frozen, _Frozen]] = [
+        ("safety", SafetyConfig, device, session),
+        ("safety.safe_stop", SafeStopConfig, device.safe_stop, session.safe_stop)]
     for prefix, model, limits, wanted in pairs:
         for name, info in model.model_fields.items():
             if name == "safe_stop":
@@ -150,7 +172,7 @@ def loosening(device: SafetyConfig, session: SafetyConfig) -> list[Problem]:
             value, bound = getattr(wanted, name), getattr(limits, name)
             if value is None or bound is None:
                 continue
-            direction = (info.json_schema_extra or {}).get("tighten")
+            direction = _direction(name, info)
             a, b = np.atleast_1d(np.asarray(value, float)), np.atleast_1d(np.asarray(bound, float))
             loose = {AT_MOST: (a > b).any(), AT_LEAST: (a < b).any(),
                      EQUAL: not np.array_equal(a, b)}[direction]

@@ -11,7 +11,7 @@ import numpy as np
 from rehab_app.device import current, limits_of
 from rehab_app.errors import InvalidInputError, Problem
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-from rehab_app.safety import loosening, over
+from rehab_app.safety import loosening, over, required
 from rehab_app.trajectory import peaks
 
 if TYPE_CHECKING:
@@ -66,7 +66,7 @@ def check_session(session: Session) -> None:
 
 def soft_limits_rad(session: Session) -> tuple[np.ndarray, np.ndarray]:
     """Range-of-motion window of a session: its range and start posture ± the margin."""
-    margin = limits_of(session).soft_limit_margin_deg
+    margin = required(limits_of(session).soft_limit_margin_deg, "soft_limit_margin_deg")
     protocol = session.protocol
     lower, upper = [], []
     for name, motion in zip(JOINT_NAMES, protocol.motions(), strict=True):

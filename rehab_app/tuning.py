@@ -171,11 +171,13 @@ def _current_values(session: Session, space: Sequence[Dimension]) -> dict[str, f
 def _problems(session: Session, row: dict[str, Any]) -> tuple[str, ...]:
     from rehab_app.device import limits_of
     from rehab_app.exoskeleton import DEFAULT_EXOSKELETON
-    from rehab_app.safety import torque_limits
+    from rehab_app.safety import required, torque_limits
 
     limits = limits_of(session)
     torque = torque_limits(limits, np.array([j.effort_limit_nm
                                              for j in DEFAULT_EXOSKELETON.joints]))
+    chattering_nm = required(limits.chattering_nm, "chattering_nm")
+    error_deg = required(limits.tracking_error_deg, "tracking_error_deg")
     out = []
     if row["status"] != "completed":
         out.append(f"{row['status']}: {row['fault_reason'] or ''}".strip(": "))
@@ -187,10 +189,10 @@ def _problems(session: Session, row: dict[str, Any]) -> tuple[str, ...]:
         if peak > TORQUE_SHARE * torque[j]:
             out.append(f"{joint} peak torque {peak:.1f} N·m > {TORQUE_SHARE:.0%} of the limit")
         buzz = row.get(f"chattering_rms_nm_{joint}") or 0.0
-        if buzz > CHATTERING_SHARE * limits.chattering_nm[j]:
+        if buzz > CHATTERING_SHARE * chattering_nm[j]:
             out.append(f"{joint} chattering {buzz:.2f} N·m > {CHATTERING_SHARE:.0%} of the limit")
         error = row.get(f"max_abs_error_deg_{joint}") or 0.0
-        if error > ERROR_SHARE * limits.tracking_error_deg:
+        if error > ERROR_SHARE * error_deg:
             out.append(f"{joint} error {error:.1f}° > {ERROR_SHARE:.0%} of the limit")
     return tuple(out)
 
@@ -207,9 +209,9 @@ def _evaluate(session: Session, points: Sequence[tuple[str, dict[str, float]]],
         for k, (_, values) in enumerate(points)]
     out = []
     for k, ((origin, values), row) in enumerate(zip(points, run(runs), strict=True)):
-        rmse = [row.get(f"{metric}_{j}") for j in JOINT_NAMES]
+        rmse = [v for j in JOINT_NAMES if (v := row.get(f"{metric}_{j}")) is not None]
         score = (math.sqrt(sum(v * v for v in rmse) / len(rmse))
-                 if all(v is not None for v in rmse) else math.inf)
+                 if len(rmse) == len(JOINT_NAMES) else math.inf)
         out.append(Candidate(
             start + k, origin, dict(values), row["status"], row["fault_reason"], score,
             tuple(row.get(f"peak_torque_nm_{j}") or 0.0 for j in JOINT_NAMES),

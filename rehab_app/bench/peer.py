@@ -19,6 +19,7 @@ import numpy as np
 
 from rehab_app.arm import Arm
 from rehab_app.bench.mujoco_plant import build_mujoco_model, import_mujoco
+from rehab_app.controllers.aitsmc import AitsmcGains
 from rehab_app.protocols import Session
 
 
@@ -43,6 +44,20 @@ def _smoothstep(x: float) -> tuple[float, float, float]:
             60 * x * (1 - x) * (1 - 2 * x))
 
 
+def _aitsmc_gains(session: Session) -> AitsmcGains:
+    gains = session.controller.gains
+    if not isinstance(gains, AitsmcGains):
+        raise ValueError(f"the peer runs the AITSMC, not {session.controller.name}")
+    return gains
+
+
+def _one_value(name: str, value: float | tuple[float, ...]) -> float:
+    """A gain the peer applies to both joints (its loop has no per-joint gains)."""
+    if isinstance(value, tuple):
+        raise ValueError(f"the peer takes one {name} for both joints, got {list(value)}")
+    return float(value)
+
+
 def run_peer(session: Session, arm: Arm | None = None) -> PeerRun:
     """Run ``session``'s protocol (sinusoids without holds) and default gains in the peer
     loop; returns the wall time of the loop and its samples."""
@@ -62,11 +77,12 @@ def run_peer(session: Session, arm: Arm | None = None) -> PeerRun:
         a, b = (math.radians(x) for x in motion.range_deg)
         motions.append((q0, a, b, 2 * math.pi / motion.period_s, motion.active_s,
                         motion.ramp_s))
-    g = session.controller.gains
-    alpha, beta, eps, delta = float(g.alpha), float(g.beta), g.epsilon, g.dead_zone
+    g = _aitsmc_gains(session)
+    alpha, beta = _one_value("alpha", g.alpha), _one_value("beta", g.beta)
+    eps, delta = g.epsilon, g.dead_zone
     a_de, a_e = g.q / g.p, g.q / (2 * g.p - g.q)
-    gm, gc, gh, gt = float(g.gamma_M) * dt, float(g.gamma_C) * dt, float(g.gamma_H) * dt, \
-        float(g.gamma_theta) * dt
+    gm, gc = _one_value("gamma_M", g.gamma_M) * dt, _one_value("gamma_C", g.gamma_C) * dt
+    gh, gt = _one_value("gamma_H", g.gamma_H) * dt, _one_value("gamma_theta", g.gamma_theta) * dt
     theta_max, est_max = g.theta_max, g.estimate_max
     layer_gain = dt / (g.sampling_margin * min(arm.model.armature))
     M = [[0.0, 0.0], [0.0, 0.0]]

@@ -13,10 +13,11 @@ are made from the models and a new gain needs no other declaration.
 from __future__ import annotations
 
 import dataclasses
-from typing import Annotated, Any
+from typing import Annotated, Any, TypedDict, Unpack
 
 from pydantic import BaseModel, ConfigDict, Field
 from pydantic.fields import FieldInfo
+from pydantic.json_schema import JsonDict
 
 PositiveGain = Annotated[float, Field(gt=0.0, le=1e6)]
 NonNegativeGain = Annotated[float, Field(ge=0.0, le=1e6)]
@@ -24,8 +25,17 @@ JointGain = PositiveGain | tuple[PositiveGain, PositiveGain]
 """One gain for both joints, or ``[shoulder, elbow]``."""
 
 
+class Bounds(TypedDict, total=False):
+    """The bounds of a gain that pydantic checks."""
+
+    ge: float
+    gt: float
+    le: float
+    lt: float
+
+
 def gain(title: str, *, unit: str | None = None, step: float | None = None,
-         description: str | None = None, **bounds: float) -> Any:
+         description: str | None = None, **bounds: Unpack[Bounds]) -> Any:
     """A gain's field without its default (``Annotated[float, gain(...)] = 0.1``, so that
     a subclass can change the default and keep the rest).
 
@@ -37,8 +47,8 @@ def gain(title: str, *, unit: str | None = None, step: float | None = None,
         description: One sentence on what it does (a tooltip).
         bounds: ``ge``, ``gt``, ``le``, ``lt``, checked by pydantic.
     """
-    extra = {key: value for key, value in (("unit", unit), ("step", step))
-             if value is not None}
+    extra: JsonDict = {key: value for key, value in (("unit", unit), ("step", step))
+                       if value is not None}
     return Field(title=title, description=description, json_schema_extra=extra or None,
                  **bounds)
 

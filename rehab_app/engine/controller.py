@@ -63,8 +63,10 @@ class ControlLaw:
 
     def compute(self, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """The commanded torque for one step; advances the law's state by one step."""
-        arrays = [np.ascontiguousarray(v, dtype=float) for v in (q, dq, q_d, dq_d, ddq_d)]
-        ck.control(self._model[0], self._state[0], self._nominal[0], *arrays, self._u)
+        q, dq, q_d, dq_d, ddq_d = (np.ascontiguousarray(v, dtype=float)
+                                   for v in (q, dq, q_d, dq_d, ddq_d))
+        ck.control(self._model[0], self._state[0], self._nominal[0], q, dq, q_d, dq_d, ddq_d,
+                   self._u)
         return self._u.copy()
 
     def set_gains(self, gains: Gains) -> None:

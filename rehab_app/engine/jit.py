@@ -38,7 +38,9 @@ KERNEL_SOURCES: tuple[pathlib.Path, ...] = (
 )
 """Every file whose code or constants end up in compiled kernels."""
 
-JIT_ENABLED: bool = not numba.config.DISABLE_JIT
+# numba.config sets its settings from the environment at run time (through globals()),
+# so its type information does not declare them.
+JIT_ENABLED: bool = not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
 """False when ``NUMBA_DISABLE_JIT=1``: kernels run as plain Python."""
 
 
@@ -64,7 +66,7 @@ def cache_dir() -> pathlib.Path:
 
 
 # Must happen before any kernel is decorated: numba picks the cache location then.
-numba.config.CACHE_DIR = str(cache_dir())
+numba.config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]  # set at run time
 
 
 def kernel(fn: F) -> F:

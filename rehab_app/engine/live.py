@@ -14,7 +14,7 @@ from rehab_app.engine.results import Snapshot, Status
 from rehab_app.engine.ring import SampleRing
 from rehab_app.metrics import Metrics
 from rehab_app.recording import metrics_summary
-from rehab_app.safety import SafetyConfig
+from rehab_app.safety import SafetyConfig, required
 from rehab_app.trajectory import repetition
 
 RING_DECIMATION = 10
@@ -78,23 +78,23 @@ class LagWatch:
     """
 
     def __init__(self, limits: SafetyConfig, realtime_critical: bool) -> None:
-        self.limits = limits
+        self.fault_s = required(limits.lag_fault_s, "lag_fault_s")
+        self.warning_s = required(limits.lag_warning_s, "lag_warning_s")
         self.realtime_critical = realtime_critical
         self._warned = False
         self._faulted = False
 
     def check(self, lag_s: float) -> tuple[str, str] | None:
         """``("fault", reason)``, ``("warning", message)`` or ``None`` for ``lag_s``."""
-        limits = self.limits
-        if self.realtime_critical and lag_s > limits.lag_fault_s:
+        if self.realtime_critical and lag_s > self.fault_s:
             if self._faulted:
                 return None
             self._faulted = True
             return "fault", (f"loop overrun: simulated time {lag_s:.2f} s behind the wall "
-                             f"clock (limit {limits.lag_fault_s:g} s)")
-        if lag_s > limits.lag_warning_s and not self._warned:
+                             f"clock (limit {self.fault_s:g} s)")
+        if lag_s > self.warning_s and not self._warned:
             self._warned = True
             return "warning", f"loop is {lag_s * 1000:.0f} ms behind the wall clock"
-        if lag_s < 0.5 * limits.lag_warning_s:
+        if lag_s < 0.5 * self.warning_s:
             self._warned = False
         return None

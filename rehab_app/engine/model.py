@@ -40,7 +40,7 @@ from rehab_app.human import (
     Spastic,
 )
 from rehab_app.protocols import Session
-from rehab_app.safety import torque_limits
+from rehab_app.safety import required, torque_limits
 from rehab_app.session_checks import soft_limits_rad
 from rehab_app.trajectory import reference_record
 
@@ -199,27 +199,33 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
     rec["soft_upper"] = upper
     rec["soft_centre"] = 0.5 * (lower + upper)
     rec["soft_half_width"] = 0.5 * (upper - lower)
-    rec["velocity_limit"] = np.minimum(
-        np.full(len(JOINT_NAMES), math.radians(config.velocity_limit_deg_s)),
-        limits.velocity_rad_s)
-    rec["acceleration_limit"] = math.radians(config.acceleration_limit_deg_s2)
-    rec["error_limit"] = math.radians(config.tracking_error_deg)
-    rec["saturation_steps"] = round(config.saturation_fault_s / dt)
-    rec["error_steps"] = round(config.tracking_error_window_s / dt)
-    rec["chattering_avg"] = min(1.0, dt / config.chattering_window_s)
-    rec["chattering_limit"] = np.asarray(config.chattering_nm, dtype=float)
-    rec["estimate_norm_max"] = config.estimate_norm_max
+    velocity_deg_s = required(config.velocity_limit_deg_s, "velocity_limit_deg_s")
+    rec["velocity_limit"] = np.minimum(np.full(len(JOINT_NAMES), math.radians(velocity_deg_s)),
+                                       limits.velocity_rad_s)
+    rec["acceleration_limit"] = math.radians(
+        required(config.acceleration_limit_deg_s2, "acceleration_limit_deg_s2"))
+    rec["error_limit"] = math.radians(required(config.tracking_error_deg, "tracking_error_deg"))
+    rec["saturation_steps"] = round(
+        required(config.saturation_fault_s, "saturation_fault_s") / dt)
+    rec["error_steps"] = round(
+        required(config.tracking_error_window_s, "tracking_error_window_s") / dt)
+    rec["chattering_avg"] = min(
+        1.0, dt / required(config.chattering_window_s, "chattering_window_s"))
+    rec["chattering_limit"] = np.asarray(required(config.chattering_nm, "chattering_nm"),
+                                         dtype=float)
+    rec["estimate_norm_max"] = required(config.estimate_norm_max, "estimate_norm_max")
 
 
 def _safe_stop(rec: np.void, session: Session, arm: Arm) -> None:
     config = limits_of(session).safe_stop
-    rec["decel_s"] = config.decel_s
-    rec["emergency_decel_s"] = config.emergency_decel_s
-    rec["hold_s"] = config.hold_s
-    rec["kp"] = np.asarray(config.kp_nm_per_rad, dtype=float)
-    rec["kd"] = np.asarray(config.kd_nms_per_rad, dtype=float)
-    rec["rest_speed"] = math.radians(config.rest_speed_deg_s)
-    rec["max_duration_s"] = config.max_duration_s
+    rec["decel_s"] = required(config.decel_s, "safe_stop.decel_s")
+    rec["emergency_decel_s"] = required(config.emergency_decel_s, "safe_stop.emergency_decel_s")
+    rec["hold_s"] = required(config.hold_s, "safe_stop.hold_s")
+    rec["kp"] = np.asarray(required(config.kp_nm_per_rad, "safe_stop.kp_nm_per_rad"), dtype=float)
+    rec["kd"] = np.asarray(required(config.kd_nms_per_rad, "safe_stop.kd_nms_per_rad"), dtype=float)
+    rec["rest_speed"] = math.radians(
+        required(config.rest_speed_deg_s, "safe_stop.rest_speed_deg_s"))
+    rec["max_duration_s"] = required(config.max_duration_s, "safe_stop.max_duration_s")
     two_link(nominal_model(arm, SAFE_STOP_MISMATCH, seed=session.seed), rec["nominal"])
 
 

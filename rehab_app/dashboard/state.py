@@ -38,7 +38,7 @@ from rehab_app.clinic import Clinic
 from rehab_app.controllers import Gains
 from rehab_app.dashboard.control import Control, Latch, Takeover, client_name
 from rehab_app.dashboard.desk import REFRESH_S, Desk
-from rehab_app.dashboard.form import Form, Validation
+from rehab_app.dashboard.form import Form
 from rehab_app.dashboard.library import BUILTIN_SESSION, SessionLibrary
 from rehab_app.dashboard.live import LiveRun
 from rehab_app.dashboard.results import RunShelf
@@ -335,5 +335,4 @@ __all__ = [
     "ESTOP_REASON",
     "STOP_REASON",
     "DashboardState",
-    "Validation",
 ]

@@ -345,7 +345,11 @@ def _runs(db: sqlite3.Connection, where: str, args: tuple) -> list[RunRecord]:
                 "WHERE folder = ?", (row[0],)))
         order = {name: i for i, name in enumerate(JOINT_NAMES)}
         joints = tuple(sorted(joints, key=lambda j: order.get(j.joint, 99)))
-        out.append(RunRecord(pathlib.Path(row[0]), *row[1:], joints=joints))
+        (folder, patient, session_name, protocol, started_at, duration_s, status, reason,
+         emergency_stops, paused_s, note) = row
+        out.append(RunRecord(pathlib.Path(folder), patient, session_name, protocol, started_at,
+                             duration_s, status, reason, emergency_stops, paused_s, note,
+                             joints))
     return out
 
 

@@ -55,6 +55,13 @@ SIDES: tuple[str, ...] = ("right", "left", "both")
 SEXES: tuple[str, ...] = ("female", "male")
 
 
+def _field_name(info: ValidationInfo) -> str:
+    """The field a field validator is checking (pydantic gives it to field validators)."""
+    if info.field_name is None:
+        raise TypeError("a field validator called without its field's name")
+    return info.field_name
+
+
 def _text(value: str, limit: int, field: str) -> str:
     """Free text as typed (NFC), stripped; control characters other than line breaks and
     tabs are refused."""
@@ -135,7 +142,8 @@ class Patient(_Frozen):
     @field_validator(*TEXT_LIMITS)
     @classmethod
     def _free_text(cls, value: str, info: ValidationInfo) -> str:
-        return _text(value, TEXT_LIMITS[info.field_name], info.field_name)
+        name = _field_name(info)
+        return _text(value, TEXT_LIMITS[name], name)
 
     @field_validator("birth_year")
     @classmethod
@@ -148,7 +156,7 @@ class Patient(_Frozen):
     @classmethod
     def _rom_within_the_device(cls, rom: RangeOfMotion | None,
                                info: ValidationInfo) -> RangeOfMotion | None:
-        joint = info.field_name.removeprefix("rom_")
+        joint = _field_name(info).removeprefix("rom_")
         limits = DEFAULT_EXOSKELETON.joints[JOINT_NAMES.index(joint)]
         if rom is not None and (rom.from_deg < limits.lower_deg - 1e-9
                                 or rom.to_deg > limits.upper_deg + 1e-9):
@@ -213,11 +221,10 @@ def rom_problems(session: Session, patient: Patient) -> list[Problem]:
     problems: list[Problem] = []
     protocol = session.protocol
     for joint, motion in zip(JOINT_NAMES, protocol.motions(), strict=True):
-        allowed = patient.allowed_deg(joint)
-        if allowed is None:
+        rom, allowed = patient.rom(joint), patient.allowed_deg(joint)
+        if rom is None or allowed is None:  # not measured: the device's limits apply
             continue
         lo, hi = allowed
-        rom = patient.rom(joint)
         limit = (f"{patient.code}'s measured passive range of the {joint} is "
                  f"{rom.from_deg:g}–{rom.to_deg:g}° ({rom.measured_on}); with the "
                  f"{patient.rom_margin_deg:g}° margin a protocol must stay within "

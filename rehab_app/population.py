@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from rehab_app.human import CONDITION_KINDS, Condition, condition_from_kind
-from rehab_app.subject import Subject
+from rehab_app.subject import Sex, Subject
 
 HEIGHT_RANGE_M = (1.50, 1.95)
 MASS_RANGE_KG = (45.0, 110.0)
@@ -37,7 +37,7 @@ def subjects(n: int, seed: int = 0) -> list[Subject]:
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
-        sex = "male" if rng.random() < 0.5 else "female"
+        sex: Sex = "male" if rng.random() < 0.5 else "female"
         mean, sd = (1.76, 0.07) if sex == "male" else (1.63, 0.065)
         height = float(np.clip(rng.normal(mean, sd), *HEIGHT_RANGE_M))
         bmi = float(np.clip(rng.normal(25.0, 4.0), 17.0, 40.0))

@@ -164,7 +164,9 @@ def _resistance_figure(history: Sequence[RunRecord]):
     fig = Figure(figsize=(9.0, 3.4), layout="constrained")
     ax = fig.subplots()
     for joint, points in series.items():
-        ax.plot([p[0] for p in points], [p[1] for p in points], marker="o", lw=1.2,
+        dates, values = [p[0] for p in points], [p[1] for p in points]
+        # matplotlib plots datetimes through its date converter; its stubs take numbers only.
+        ax.plot(dates, values, marker="o", lw=1.2,  # type: ignore[arg-type]
                 color=_JOINT_COLOUR.get(joint), label=joint)
     ax.set_ylabel("mean |patient torque| (N·m)")
     ax.set_xlabel("session date and time")

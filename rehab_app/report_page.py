@@ -23,7 +23,7 @@ import pathlib
 import string
 from collections.abc import Sequence
 from html.parser import HTMLParser
-from typing import Any
+from typing import Any, TypeGuard
 
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_bytes, atomic_write_text
@@ -79,7 +79,7 @@ def escape(value: Any) -> str:
     return html.escape(str(value), quote=True)
 
 
-def finite(value: Any) -> bool:
+def finite(value: Any) -> TypeGuard[float]:
     """Whether ``value`` is a finite number (not a bool, not text)."""
     return (isinstance(value, int | float) and not isinstance(value, bool)
             and math.isfinite(value))

@@ -29,12 +29,15 @@ import os
 import pathlib
 import re
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rehab_app.errors import InvalidInputError, Problem
 from rehab_app.protocols import Session
+
+if TYPE_CHECKING:
+    from rehab_app.engine.sweep import SweepRun
 
 GRID_RANGE = re.compile(r"^\s*([^:,]+):([^:,]+):(\d+)\s*$")
 MAX_GRID_VALUES = 1000
@@ -145,7 +148,7 @@ def plan(
     controllers: Sequence[str] | None = None,
     grids: Sequence[GridAxis] = (),
     duration_s: float | None = None,
-) -> list:
+) -> list[SweepRun]:
     """Every protocol × subject × condition × controller × grid point, as
     :class:`rehab_app.engine.sweep.SweepRun` (labels: every swept value)."""
     from rehab_app.controllers import gains_type
@@ -155,7 +158,9 @@ def plan(
     names = [g.name for g in grids]
     if len(set(names)) != len(names):
         raise InvalidInputError.single("--grid", ", ".join(names), "each gain once")
-    controller_list = list(controllers) if controllers else [None]
+    subject_list: list[SweepSubject | None] = list(subjects) if subjects else [None]
+    condition_list: list[str | None] = list(conditions) if conditions else [None]
+    controller_list: list[str | None] = list(controllers) if controllers else [None]
     for name in names:
         owners = [c or bases[0].controller.name for c in controller_list]
         if not any(name in gains_type(c).model_fields for c in owners):
@@ -165,15 +170,15 @@ def plan(
     points = [dict(zip(names, values, strict=True))
               for values in (np.array(np.meshgrid(*[g.values for g in grids], indexing="ij"))
                              .reshape(len(grids), -1).T.tolist() if grids else [[]])]
-    total = (len(bases) * len(subjects or [None]) * len(conditions or [None])
-             * len(controller_list) * len(points))
+    total = (len(bases) * len(subject_list) * len(condition_list) * len(controller_list)
+             * len(points))
     if total > MAX_RUNS:
         raise InvalidInputError.single("sweep", total, f"at most {MAX_RUNS} runs")
-    runs = []
+    runs: list[SweepRun] = []
     for base in bases:
-        for subject in subjects or [None]:
+        for subject in subject_list:
             with_subject = subject.session_changes(base) if subject else base
-            for kind in conditions or [None]:
+            for kind in condition_list:
                 with_condition = (with_subject.with_changes(condition=condition_from_kind(kind))
                                   if kind else with_subject)
                 for controller in controller_list:

@@ -70,7 +70,7 @@ def make_runs(
     controllers: Sequence[str] = CONTROLLER_NAMES,
 ) -> list[SweepRun]:
     """Every controller × session × member (see the module docstring)."""
-    runs = []
+    runs: list[SweepRun] = []
     for base in sessions:
         for member in population:
             for name in controllers:

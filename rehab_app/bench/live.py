@@ -131,10 +131,10 @@ class ClientProcess:
 
     def wait_connected(self, timeout_s: float) -> str | None:
         """Block until the clients report they are open; an error message otherwise."""
-        assert self.proc.stdout is not None
+        stdout = self.proc.stdout
+        assert stdout is not None  # Popen(stdout=PIPE)
         result: list[str] = []
-        reader = threading.Thread(target=lambda: result.append(self.proc.stdout.readline()),
-                                  daemon=True)
+        reader = threading.Thread(target=lambda: result.append(stdout.readline()), daemon=True)
         reader.start()
         reader.join(timeout_s)
         line = result[0].strip() if result else ""

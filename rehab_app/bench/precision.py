@@ -142,7 +142,7 @@ def table_targets(rows: Sequence[dict[str, Any]]) -> list[Target]:
 
 def population_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     def worst(key: str) -> float | None:
-        v = [r.get(key) for r in rows if r.get(key) is not None]
+        v = [x for r in rows if (x := r.get(key)) is not None]
         return max(v) if v else None
 
     faults = [r for r in rows if r["status"] != "completed"]

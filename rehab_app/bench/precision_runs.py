@@ -50,7 +50,7 @@ def _base(encoder: Encoder) -> Session:
 
 def table_runs(controllers: Sequence[str] = CONTROLLER_NAMES) -> list[SweepRun]:
     """Every controller × sensor × subject of the table (see the module docstring)."""
-    runs = []
+    runs: list[SweepRun] = []
     for name in controllers:
         for sensor, encoder in SENSORS.items():
             base = _base(encoder)
@@ -74,7 +74,7 @@ ESTIMATORS: dict[str, dict[str, Any]] = {
 def estimator_runs() -> list[SweepRun]:
     """The default controller on the paper's subject with each estimator × the two real
     sensors of the table."""
-    runs = []
+    runs: list[SweepRun] = []
     for sensor in (REALISTIC, "0.01°"):
         for label, options in ESTIMATORS.items():
             session = _base(SENSORS[sensor].model_copy(update=options))
@@ -96,7 +96,7 @@ def repeated_protocol(duration_s: float) -> Session:
 
 def population_runs(n: int, seed: int, duration_s: float) -> list[SweepRun]:
     base = repeated_protocol(duration_s)
-    runs = []
+    runs: list[SweepRun] = []
     for i, subject in enumerate(subjects(n, seed)):
         for kind in CONDITION_KINDS:
             session = base.with_changes(subject=subject, condition=condition_from_kind(kind),

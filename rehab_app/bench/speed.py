@@ -98,8 +98,13 @@ def time_engine(session: Session, runs_dir: pathlib.Path | None) -> HeadlessRun:
     wall = time.perf_counter() - t0
     if result.status.value != "completed":
         raise RuntimeError(f"the benchmark session did not complete: {result.reason}")
+    steps = result.metrics.steps
+    rmse = tuple(v for v in result.metrics.rmse_deg or () if v is not None)
+    if steps is None or len(rmse) != len(JOINT_NAMES):
+        raise RuntimeError("the benchmark session's metrics have no step count or no RMSE "
+                           f"for every joint: {result.metrics.rmse_deg}")
     return HeadlessRun("engine" if runs_dir is not None else "engine, unrecorded", wall,
-                       int(result.metrics.steps), tuple(result.metrics.rmse_deg))
+                       int(steps), rmse)
 
 
 def time_peer(session: Session) -> HeadlessRun:

@@ -37,9 +37,10 @@ async def _client(url: str, subprotocol: str, stats: list[int], ready: asyncio.E
                   opened: list[int], total: int) -> None:
     import msgspec
     from websockets.asyncio.client import connect
+    from websockets.typing import Subprotocol
 
-    async with connect(url, subprotocols=[subprotocol], max_size=None, compression=None,
-                       open_timeout=30) as ws:
+    async with connect(url, subprotocols=[Subprotocol(subprotocol)], max_size=None,
+                       compression=None, open_timeout=30) as ws:
         await ws.send(msgspec.msgpack.encode(CAMERA_MESSAGE))
         opened[0] += 1
         if opened[0] == total:

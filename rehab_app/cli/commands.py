@@ -22,7 +22,7 @@ def _session_with_overrides(args: argparse.Namespace):
     from rehab_app.session_files import load_session
 
     session = load_session(args.session)
-    changes = {}
+    changes: dict[str, object] = {}
     if args.controller is not None:
         changes["controller"] = default_config(args.controller)
     if args.condition is not None:
@@ -52,9 +52,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             if bar is not None:
                 bar.close()
     m = result.metrics
-    joints = m.joints
-    rmse = ", ".join(f"{j} {v:.3f}°" for j, v in zip(joints, m.rmse_deg, strict=True))
-    peak = ", ".join(f"{j} {v:.1f} N·m" for j, v in zip(joints, m.peak_torque_nm, strict=True))
+    rmse = _per_joint(m.joints, m.rmse_deg, ".3f", "°")
+    peak = _per_joint(m.joints, m.peak_torque_nm, ".1f", " N·m")
     print(f"{session.name}: {result.status.value}"
           + (f" ({result.reason})" if result.reason else ""))
     print(f"  {m.duration_s:.1f} s simulated in {m.wall_time_s:.2f} s "
@@ -75,6 +74,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"rehab-app: {SIGNAL_REASONS[received[0]]}", file=sys.stderr)
         return 128 + int(received[0])
     return EXIT_OK if result.status.value == "completed" else EXIT_FAILED
+
+
+def _per_joint(joints: tuple[str, ...], values: tuple[float | None, ...] | None, spec: str,
+               unit: str) -> str:
+    """``shoulder 1.234°, elbow 0.567°``; a joint without a number (not finite) shows "—"."""
+    shown = values if values is not None else (None,) * len(joints)
+    return ", ".join(f"{j} " + ("—" if v is None else f"{v:{spec}}{unit}")
+                     for j, v in zip(joints, shown, strict=True))
 
 
 def _for_patient(session, args: argparse.Namespace):

@@ -172,7 +172,7 @@ def cmd_patient_show(args: argparse.Namespace) -> int:
         print("History: no sessions yet")
         return 0
     print(f"History ({len(history)} session{'s' if len(history) != 1 else ''}):")
-    rows = []
+    rows: list[list[str] | str] = []  # a text: a note under its run
     for run in history:
         status = run.status + (f" ({printable(run.reason)})" if run.reason else "")
         for k, j in enumerate(run.joints):

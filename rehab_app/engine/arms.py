@@ -80,16 +80,16 @@ class ArmBook:
         self.recorded = steps
         return rows
 
-    def hand_on(self, rows: np.ndarray, keep: bool) -> bool:
-        """Write ``rows`` to the record and, if ``keep``, keep them for the result;
-        whether the record failed just now (its reason is then :attr:`record_error`)."""
-        failed = False
+    def hand_on(self, rows: np.ndarray, keep: bool) -> str | None:
+        """Write ``rows`` to the record and, if ``keep``, keep them for the result; the
+        reason if the record failed just now (also kept as :attr:`record_error`), else
+        ``None``."""
+        failed: str | None = None
         if self.recorder is not None and self.record_error is None:
             try:
                 self.recorder.write(rows)
             except Exception as exc:  # stop recording; the runner stops the arm safely
-                self.record_error = record_incomplete(exc)
-                failed = True
+                failed = self.record_error = record_incomplete(exc)
         if keep:
             self.kept.append(rows.copy())
         return failed

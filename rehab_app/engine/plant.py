@@ -74,7 +74,7 @@ def batch_model(arms: Sequence[Arm]) -> pin.Model:
     """One Pinocchio model holding the chains of ``arms`` side by side on the universe."""
     model = pin.Model()
     model.gravity = arms[0].model.gravity
-    armature = []
+    armature: list[float] = []
     for index, arm in enumerate(arms):
         source = arm.model
         parent = 0
@@ -130,8 +130,8 @@ class SimulatedArms:
         self.pin_data = self.pin_model.createData()
         self._noisy = [i for i, s in enumerate(self.sessions)
                        if s.plant.encoder.noise_std_deg > 0.0]
-        self._resisting = [i for i, s in enumerate(self.sessions)
-                           if isinstance(s.condition, Resisting)]
+        self._resisting = {i: s.condition for i, s in enumerate(self.sessions)
+                           if isinstance(s.condition, Resisting)}  # arm: its condition
         self.reset()
 
     # -- random numbers -----------------------------------------------------------------------
@@ -139,7 +139,7 @@ class SimulatedArms:
     def _draw_bursts(self, i: int, start: int) -> None:
         """Fill arm ``i``'s burst buffer from slot ``start`` on, in the order NumPy would
         draw them one burst at a time (interval, length, one amplitude factor per joint)."""
-        condition = self.sessions[i].condition
+        condition = self._resisting[i]
         rng = self._human_rngs[i]
         low, high = condition.duration_s
         buffer = self.data["human"]["bursts"][i]

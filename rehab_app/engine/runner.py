@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from rehab_app.arm import Arm
-from rehab_app.controllers import CONFIGS, Gains
+from rehab_app.controllers import Gains, gains_type
 from rehab_app.engine import commands, live
 from rehab_app.engine.arms import ArmBook
 from rehab_app.engine.arms import record_incomplete as record_incomplete
@@ -135,7 +135,7 @@ class Runner:
 
     def update_gains(self, gains: Gains, arm: int = 0, source: str = "") -> None:
         """New gains for an arm's running controller, applied between two steps."""
-        expected = CONFIGS[self.sessions[arm].controller.name].model_fields["gains"].annotation
+        expected = gains_type(self.sessions[arm].controller.name)
         if not isinstance(gains, expected):
             raise InvalidInputError.single(
                 "gains", type(gains).__name__, f"must be {expected.__name__} for this controller"
@@ -296,8 +296,9 @@ class Runner:
             rows = arm.new_rows(self._block, int(k[arm.index]))
             if rows is None:
                 continue
-            if arm.hand_on(rows, self.keep_samples):  # keep controlling, stop safely
-                self.fault(arm.record_error, arm.index)
+            failed = arm.hand_on(rows, self.keep_samples)
+            if failed is not None:  # keep controlling, stop safely
+                self.fault(failed, arm.index)
             if self.ring is not None and arm.index == 0:
                 live.feed_ring(self.ring, rows, self.dt_s)
 

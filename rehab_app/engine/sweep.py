@@ -197,7 +197,7 @@ def population_runs(
 
     condition_list = list(conditions) if conditions else [None]
     controller_list = list(controllers) if controllers else [None]
-    runs = []
+    runs: list[SweepRun] = []
     for s, subject in enumerate(subjects):
         for kind in condition_list:
             for name in controller_list:

@@ -32,7 +32,12 @@ _HEIGHT_PX = 220
 MARGIN_S = 43_200.0
 _LEGEND = viser.uplot.Legend(show=True, live=False)
 _TIME = viser.uplot.Scale(time=True, auto=True)
-_POINTS = {"width": 2.0, "points": {"show": True, "size": 7}}
+_POINTS = viser.uplot.Series_Points(show=True, size=7)
+
+
+def _dots(label: str, color: str) -> viser.uplot.Series:
+    """A series of one value per session: a dot at each, joined by a line."""
+    return series(label, color, width=2.0, points=_POINTS)
 
 
 def profile_text(choice: str, patient: Patient | None) -> str:
@@ -156,14 +161,14 @@ class ProgressPlots:
         reach, bands, resistance = [], [], []
         for i, joint in enumerate(JOINT_NAMES):
             title = JOINT_TITLES[joint]
-            reach += [series(f"{title} least", ANGLE_COLORS[joint], **_POINTS),
-                      series(f"{title} greatest", ANGLE_COLORS[joint], **_POINTS),
+            reach += [_dots(f"{title} least", ANGLE_COLORS[joint]),
+                      _dots(f"{title} greatest", ANGLE_COLORS[joint]),
                       series(f"{title} passive from", TARGET_COLORS[joint], dash=True, width=1.0),
                       series(f"{title} passive to", TARGET_COLORS[joint], dash=True, width=1.0)]
             first = 1 + 4 * i
             bands.append(viser.uplot.Band(series=(first + 3, first + 2),
                                           fill=LIMIT_FILL[joint]))
-            resistance.append(series(title, ANGLE_COLORS[joint], **_POINTS))
+            resistance.append(_dots(title, ANGLE_COLORS[joint]))
         x = viser.uplot.Series(label="session")
         n = len(JOINT_NAMES)
         self.empty = gui.add_markdown("No sessions to plot yet.")

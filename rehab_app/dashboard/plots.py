@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TypedDict, Unpack
 
 import numpy as np
 import viser
@@ -138,8 +139,19 @@ def _empty(n: int) -> tuple[np.ndarray, ...]:
     return (t, *(np.full(2, np.nan) for _ in range(n - 1)))
 
 
+class SeriesOptions(TypedDict, total=False):
+    """The uPlot options that :func:`series` passes on, typed as :class:`viser.uplot.Series`
+    declares them."""
+
+    scale: str
+    show: bool
+    fill: str
+    fillTo: float
+    points: viser.uplot.Series_Points
+
+
 def series(label: str, color: str, dash: bool = False, width: float = 1.5,
-           **options) -> viser.uplot.Series:
+           **options: Unpack[SeriesOptions]) -> viser.uplot.Series:
     """A line of ``color``, dashed if ``dash``; ``options`` are uPlot's (points, fill…)."""
     line = viser.uplot.Series(label=label, stroke=color, width=width, **options)
     if dash:
@@ -153,7 +165,15 @@ def _axes(y_label: str) -> tuple[viser.uplot.Axis, viser.uplot.Axis]:
 
 
 _T = viser.uplot.Series(label="t (s)")
-_COMMON = {"legend": _LEGEND, "height": _HEIGHT_PX, "padding": _PADDING}
+
+
+def _add_plot(gui: viser.GuiApi, lines: tuple[viser.uplot.Series, ...], title: str,
+              y_label: str, **scales: viser.uplot.Scale) -> viser.GuiUplotHandle:
+    """A plot of ``lines`` (the first: time) against protocol time, empty until drawn;
+    ``scales``: the plot's own besides the time axis's."""
+    return gui.add_uplot(_empty(len(lines)), lines, title=title, axes=_axes(y_label),
+                         scales={"x": _X_SCALE, **scales}, legend=_LEGEND, height=_HEIGHT_PX,
+                         padding=_PADDING)
 
 
 class _Plots:
@@ -207,23 +227,17 @@ class ClinicalPlots(_Plots):
                         scale="limits", fill=LIMIT_FILL[joint], fillTo=-_BEYOND, show=True),
             ]
         pause = series("Paused", PAUSE_COLOR, width=6.0, scale="flag", fill=PAUSE_COLOR)
-        self.angles = gui.add_uplot(
-            _empty(6), (_T, *angle_series, pause), title="Joint angle and target (°)",
-            axes=_axes("angle (°)"),
-            scales={"x": _X_SCALE, "flag": viser.uplot.Scale(auto=False, range=(0.0, 1.0))},
-            **_COMMON,
+        self.angles = _add_plot(
+            gui, (_T, *angle_series, pause), "Joint angle and target (°)", "angle (°)",
+            flag=viser.uplot.Scale(auto=False, range=(0.0, 1.0)),
         )
-        self.error = gui.add_uplot(
-            _empty(3), (_T, *error_series), title="Tracking error: target − angle (°)",
-            axes=_axes("error (°)"), scales={"x": _X_SCALE}, **_COMMON,
-        )
+        self.error = _add_plot(gui, (_T, *error_series),
+                               "Tracking error: target − angle (°)", "error (°)")
         # The limits are on a scale derived from the torque's: they never stretch it.
-        self.torque = gui.add_uplot(
-            _empty(7), (_T, *torque_series, *limit_series),
-            title="Torque applied by the robot (N·m); beyond the limits: shaded",
-            axes=_axes("torque (N·m)"),
-            scales={"x": _X_SCALE, "limits": viser.uplot.Scale(**{"from": "y"})},
-            **_COMMON,
+        self.torque = _add_plot(
+            gui, (_T, *torque_series, *limit_series),
+            "Torque applied by the robot (N·m); beyond the limits: shaded", "torque (N·m)",
+            limits={"from": "y"},
         )
 
 
@@ -235,15 +249,10 @@ class EngineerPlots(_Plots):
     def __init__(self, gui: viser.GuiApi) -> None:
         super().__init__()
         s_series = [series(f"s {joint}", ANGLE_COLORS[joint]) for joint in JOINT_NAMES]
-        self.sliding = gui.add_uplot(
-            _empty(3), (_T, *s_series), title="Sliding variable s (rad/s)",
-            axes=_axes("s (rad/s)"), scales={"x": _X_SCALE}, **_COMMON,
-        )
-        self.gain = gui.add_uplot(
-            _empty(2), (_T, series("θ̂ᵀφ", GAIN_COLOR)),
-            title="Adaptive switching gain θ̂ᵀφ (N·m)", axes=_axes("θ̂ᵀφ (N·m)"),
-            scales={"x": _X_SCALE}, **_COMMON,
-        )
+        self.sliding = _add_plot(gui, (_T, *s_series), "Sliding variable s (rad/s)",
+                                 "s (rad/s)")
+        self.gain = _add_plot(gui, (_T, series("θ̂ᵀφ", GAIN_COLOR)),
+                              "Adaptive switching gain θ̂ᵀφ (N·m)", "θ̂ᵀφ (N·m)")
         self.note = gui.add_markdown(
             "The selected controller has no sliding variable or no switching gain: "
             "its plot is hidden.", visible=False)
@@ -259,4 +268,4 @@ class EngineerPlots(_Plots):
 
 
 __all__ = ["MAX_POINTS", "WINDOW_S", "ClinicalPlots", "EngineerPlots", "PlotFrame",
-           "decimate", "plot_frame", "series", "set_data"]
+           "SeriesOptions", "decimate", "plot_frame", "series", "set_data"]

@@ -123,6 +123,7 @@ def test_a_missing_fault_reason_is_of_unknown_kind():
     assert fault_kind(None) == fault_kind("") == "unknown"
 
 
+@pytest.mark.slow
 def test_bench_controllers_command_writes_table_csv_json_and_figures(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["bench", "controllers", "--subjects", "2", "--duration", "2",
@@ -181,6 +182,7 @@ def test_bench_controllers_rejects_a_folder_without_sessions(tmp_path, capsys):
     assert "must contain at least one valid session file" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_sweep_command_writes_one_row_per_run(tmp_path, capsys):
     out = tmp_path / "sweep"
     code = main(["sweep", "--session", str(SESSIONS / "gentle-elbow.json"), "--subjects", "3",
@@ -290,6 +292,7 @@ def test_lag_drift_ignores_isolated_spikes_but_sees_a_growing_lag():
     assert lag_drift_ms_per_min(t, growing) == pytest.approx(6.0, rel=0.05)
 
 
+@pytest.mark.slow
 def test_precision_benchmark_writes_the_table_the_estimators_and_the_population(tmp_path,
                                                                                  capsys):
     """A small `bench precision`: two controllers × 3 sensors × 3 subjects, the estimators,

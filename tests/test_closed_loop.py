@@ -15,7 +15,7 @@ from rehab_app.human import CONDITION_KINDS
 from rehab_app.plant import Encoder, PlantOptions
 from rehab_app.population import subjects
 from rehab_app.session_files import load_session
-from tests.conftest import SESSIONS
+from tests.conftest import SESSIONS, slow_except
 
 STEADY_RMSE_DEG = 0.05
 """The robust AITSMC's steady-state RMSE bound on any subject and condition (measured:
@@ -114,8 +114,11 @@ def test_a_coarse_encoder_through_the_drives_low_pass_chatters_and_is_stopped(pa
     assert result.status == Status.FAULT and "torque chattering" in result.reason
 
 
-@pytest.mark.parametrize("name", ["spastic-elbow", "rigid-shoulder", "resisting-elbow",
-                                  "shoulder-elbow"])
+SHIPPED = ["spastic-elbow", "rigid-shoulder", "resisting-elbow", "shoulder-elbow"]
+
+
+@pytest.mark.parametrize("name", slow_except({"rigid-shoulder", "resisting-elbow"},
+                                             [(n,) for n in SHIPPED], SHIPPED))
 def test_shipped_sessions_complete(name):
     result = run_session(load_session(SESSIONS / f"{name}.json"), runs_dir=None,
                          keep_samples=False)

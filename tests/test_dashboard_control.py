@@ -321,6 +321,7 @@ def test_a_session_cannot_loosen_the_watchdog():
 # -- live sessions --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_the_latch_holds_until_the_operator_acknowledges_with_the_arm_at_rest(state):
     state.load(long_session(), "test", by=0)
     runner = state.start(by=0)
@@ -350,6 +351,7 @@ def test_the_latch_holds_until_the_operator_acknowledges_with_the_arm_at_rest(st
         assert state.runner.wait(timeout=30) is not None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("session", "timeout_s"), [
     (None, 5.0),  # the device profile's
     (2.0, 2.0),  # a session's tighter setting
@@ -384,6 +386,7 @@ def test_a_session_with_no_operator_screen_is_stopped_after_the_timeout(
         state.close("test teardown", wait_s=30)
 
 
+@pytest.mark.slow
 def test_the_watchdog_stops_a_session_once(tmp_path, clock):
     state = make_state(tmp_path, clock, tight(2.0))
     state.connect(0)
@@ -401,6 +404,7 @@ def test_the_watchdog_stops_a_session_once(tmp_path, clock):
         state.close("test teardown", wait_s=30)
 
 
+@pytest.mark.slow
 def test_a_tab_taking_control_before_the_timeout_keeps_the_session_running(state, clock):
     state.load(long_session(), "test", by=0)
     runner = state.start(by=0)
@@ -425,6 +429,7 @@ def test_a_tab_taking_control_before_the_timeout_keeps_the_session_running(state
         state.close("test teardown", wait_s=30)
 
 
+@pytest.mark.slow
 def test_the_record_names_the_screen_of_every_command_and_change_of_control(state, clock):
     state.load(long_session(), "test", by=0)
     runner = state.start(by=0)

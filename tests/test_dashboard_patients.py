@@ -34,6 +34,7 @@ from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.errors import InvalidInputError
 from rehab_app.patients import prepare
 from rehab_app.session_files import save_session
+from tests.conftest import slow_except
 from tests.dashboard_helpers import (
     QUICK,
     Tab,
@@ -126,6 +127,7 @@ def patient_files(clinic: Clinic) -> list[str]:
 # -- nobody, or the demo ---------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_fresh_dashboard_asks_for_a_patient_before_anything_can_start(tmp_path):
     with patients_dashboard(tmp_path, tabs=2) as (dashboard, operator, viewer):
         state = dashboard.state
@@ -149,6 +151,7 @@ def test_a_fresh_dashboard_asks_for_a_patient_before_anything_can_start(tmp_path
         assert state.runner is None and not state.runs_dir.exists()
 
 
+@pytest.mark.slow
 def test_the_demo_is_chosen_explicitly_and_its_run_is_in_no_patients_history(tmp_path):
     Clinic(tmp_path / "clinic").add_patient(PATIENT)  # a patient exists: not chosen
     with patients_dashboard(tmp_path, tabs=2) as (dashboard, operator, viewer):
@@ -221,7 +224,7 @@ def test_a_new_patient_is_selected_and_sets_the_arm_model(tmp_path):
 ROM = {"measured_on": "2024-03-01"}
 
 
-@pytest.mark.parametrize(("changes", "label", "words"), [
+BAD_PATIENTS = [
     ({"height_m": 3.0}, "Height", ("3 m", "2.1 m")),
     ({"mass_kg": "heavy"}, "Mass", ("heavy",)),
     ({"birth_year": 1800}, "Birth year", ("1800", "1900")),
@@ -232,8 +235,13 @@ ROM = {"measured_on": "2024-03-01"}
     ({"rom_elbow": {**ROM, "from_deg": 0.0, "to_deg": 170.0}}, "Elbow passive range",
      ("170", "145")),
     ({"code": "P-0001"}, "Code", ("P-0001", "already")),
-], ids=["height-3", "mass-not-a-number", "born-1800", "rom-from-above-to", "rom-from-empty",
-        "rom-beyond-the-device", "duplicate-code"])
+]
+
+
+@pytest.mark.parametrize(("changes", "label", "words"), slow_except(
+    {"born-1800"}, BAD_PATIENTS,
+    ["height-3", "mass-not-a-number", "born-1800", "rom-from-above-to", "rom-from-empty",
+     "rom-beyond-the-device", "duplicate-code"]))
 def test_a_bad_new_patient_is_refused_in_plain_words_and_nothing_is_added(
         tmp_path, changes, label, words):
     """One problem, starting with the field as the New patient dialog labels it, with the
@@ -256,6 +264,7 @@ def test_a_bad_new_patient_is_refused_in_plain_words_and_nothing_is_added(
         assert operator.titles == ["Patient added"], "no notification for a refusal"
 
 
+@pytest.mark.slow
 def test_a_dashboard_started_for_a_patient_shows_their_body(tmp_path):
     Clinic(tmp_path / "clinic").add_patient(PATIENT)
     with patients_dashboard(tmp_path, tabs=1, patient="P-0001") as (dashboard, operator):
@@ -272,6 +281,7 @@ def test_a_dashboard_started_for_a_patient_shows_their_body(tmp_path):
 # -- the protocol against the patient's range ---------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("key", "typed", "other", "limit"), [
     ("elbow.to_deg", "118", "elbow.from_deg", "[5, 115]°"),
     ("elbow.from_deg", "2", "elbow.to_deg", "[5, 115]°"),
@@ -313,6 +323,7 @@ def test_a_protocol_beyond_the_patients_range_is_shown_at_its_field_and_blocks_s
         operator.wait_for_prop(operator.view.safety.start, "disabled", False)
 
 
+@pytest.mark.slow
 def test_the_status_says_not_ready_when_the_protocol_leaves_the_patients_range(tmp_path):
     with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
         assert dashboard.add_patient(operator.handle, PATIENT) == []
@@ -326,6 +337,7 @@ def test_the_status_says_not_ready_when_the_protocol_leaves_the_patients_range(t
 # -- a run for the patient: history, progress, note ---------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
         tmp_path, monkeypatch):
     with patients_dashboard(tmp_path, tabs=2) as (dashboard, operator, viewer):
@@ -408,6 +420,7 @@ def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
 # -- viewers ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_viewers_cannot_choose_or_add_patients_but_see_the_choice(tmp_path):
     with patients_dashboard(tmp_path, tabs=2) as (dashboard, operator, viewer):
         state = dashboard.state
@@ -441,6 +454,7 @@ def test_viewers_cannot_choose_or_add_patients_but_see_the_choice(tmp_path):
         assert operator.notifications == [("Patient added", f"{LABEL} is selected")]
 
 
+@pytest.mark.slow
 def test_the_patient_cannot_be_changed_while_a_session_runs(tmp_path):
     long = quick_session().with_changes(protocol={
         "elbow": {"range_deg": [20.0, 60.0], "period_s": 4.0, "repetitions": 10,
@@ -472,6 +486,7 @@ def test_the_patient_cannot_be_changed_while_a_session_runs(tmp_path):
 # -- several writers on one clinic -----------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_two_dashboards_and_a_command_line_run_for_one_patient_at_once(tmp_path):
     """Two dashboard states on one clinic run live sessions for the same patient while
     the command line runs one for them too and a third workstation adds patients: every
@@ -555,6 +570,7 @@ REFRESH_WITHIN_S = 15.0
 """How soon a change made elsewhere must show (a few UI ticks on a small machine)."""
 
 
+@pytest.mark.slow
 def test_a_patient_added_elsewhere_is_offered_within_seconds(tmp_path):
     with patients_dashboard(tmp_path, tabs=1) as (dashboard, operator):
         other = Clinic(tmp_path / "clinic").add_patient(PATIENT)  # another workstation
@@ -563,6 +579,7 @@ def test_a_patient_added_elsewhere_is_offered_within_seconds(tmp_path):
         assert dashboard.select_patient(operator.handle, other.label)
 
 
+@pytest.mark.slow
 def test_a_run_recorded_elsewhere_shows_in_the_history_within_seconds(tmp_path):
     data = tmp_path / "clinic"
     Clinic(data).add_patient(PATIENT)
@@ -580,6 +597,7 @@ def test_a_run_recorded_elsewhere_shows_in_the_history_within_seconds(tmp_path):
         assert view.progress.reach.visible
 
 
+@pytest.mark.slow
 def test_a_range_narrowed_elsewhere_is_enforced_at_once(tmp_path):
     """Start checks the record as it is now; the screens show it within seconds."""
     data = tmp_path / "clinic"
@@ -604,6 +622,7 @@ def test_a_range_narrowed_elsewhere_is_enforced_at_once(tmp_path):
         assert "0–50°" in view.patient_panel.profile.content
 
 
+@pytest.mark.slow
 def test_a_body_changed_elsewhere_shows_in_the_subject_inputs(tmp_path):
     """The subject inputs show the selected patient's record: changed on another
     workstation, they follow (the run uses the record's body either way)."""
@@ -638,6 +657,7 @@ def _with_one_run(root: pathlib.Path) -> pathlib.Path:
     return data
 
 
+@pytest.mark.slow
 def test_the_progress_report_is_downloaded_as_an_html_page(tmp_path):
     pytest.importorskip("rehab_app.progress_report",
                         reason="rehab_app/progress_report.py is not written yet")
@@ -663,6 +683,7 @@ def test_the_progress_report_is_downloaded_as_an_html_page(tmp_path):
         assert sent[0]["filename"] == name and sent[0]["size_bytes"] == len(content)
 
 
+@pytest.mark.slow
 def test_the_downloaded_progress_report_is_self_contained(tmp_path):
     pytest.importorskip("rehab_app.progress_report",
                         reason="rehab_app/progress_report.py is not written yet")

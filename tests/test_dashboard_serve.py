@@ -88,6 +88,7 @@ def folders(tmp_path) -> list[str]:
     return ["--sessions", str(sessions_folder(tmp_path)), "--runs", str(tmp_path / "runs")]
 
 
+@pytest.mark.slow
 def test_serve_prints_its_url_serves_the_page_and_stops_cleanly_on_ctrl_c(folders):
     port = free_port()
     served = Served("--port", str(port), *folders)
@@ -110,6 +111,7 @@ def test_serve_prints_its_url_serves_the_page_and_stops_cleanly_on_ctrl_c(folder
     assert "warning" not in stderr.lower()
 
 
+@pytest.mark.slow
 def test_serve_reports_the_port_it_really_got(folders):
     served = Served("--port", "0", *folders)
     try:
@@ -121,6 +123,7 @@ def test_serve_reports_the_port_it_really_got(folders):
     assert code == 0, stderr
 
 
+@pytest.mark.slow
 def test_a_busy_port_is_skipped_and_the_url_says_which_port_it_got(folders):
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
@@ -138,6 +141,7 @@ def test_a_busy_port_is_skipped_and_the_url_says_which_port_it_got(folders):
     assert code == 0, stderr
 
 
+@pytest.mark.slow
 def test_serving_on_all_interfaces_warns_and_still_wants_the_token(folders):
     served = Served("--host", "0.0.0.0", "--port", str(free_port()), *folders)
     try:
@@ -154,6 +158,7 @@ def test_serving_on_all_interfaces_warns_and_still_wants_the_token(folders):
     assert "warning: listening on 0.0.0.0" in stderr and "not encrypted" in stderr
 
 
+@pytest.mark.slow
 def test_the_token_can_be_chosen_in_the_environment_or_switched_off_on_loopback(folders):
     token = "a-token-chosen-by-the-clinic"
     served = Served("--port", "0", *folders, env={"REHAB_APP_TOKEN": token})
@@ -178,8 +183,10 @@ def test_the_token_can_be_chosen_in_the_environment_or_switched_off_on_loopback(
 
 @pytest.mark.parametrize(("args", "expected"), [
     (["--host", "0.0.0.0", "--no-token"], "--no-token = True: is only allowed with a loopback"),
-    (["--token", "short"], "--token: must be 16–256 characters"),
-    (["--token", "a-long-enough-token", "--no-token"], "--no-token = True: cannot go with"),
+    pytest.param(["--token", "short"], "--token: must be 16–256 characters",
+                 marks=pytest.mark.slow),
+    pytest.param(["--token", "a-long-enough-token", "--no-token"],
+                 "--no-token = True: cannot go with", marks=pytest.mark.slow),
 ])
 def test_unsafe_or_malformed_token_options_are_one_line_of_error(folders, args, expected):
     proc = subprocess.run([sys.executable, "-m", "rehab_app.cli", "serve", "--port", "0", *args,
@@ -189,6 +196,7 @@ def test_unsafe_or_malformed_token_options_are_one_line_of_error(folders, args, 
     assert proc.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_a_host_that_cannot_be_bound_is_one_line_of_error(folders):
     proc = subprocess.run(
         [sys.executable, "-m", "rehab_app.cli", "serve", "--host", "203.0.113.7",

@@ -173,6 +173,7 @@ def test_the_first_tab_operates_and_the_second_views(two_tabs):
     assert operator.prop(mine.safety.take_control, "visible") is False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("command", "title"), [
     (lambda d, tab: d.start(tab.handle), "Start refused"),
     (lambda d, tab: d.load_choice(tab.handle, "gentle-elbow"), "Not loaded"),
@@ -195,6 +196,7 @@ def test_a_viewers_commands_are_refused_with_a_notification(two_tabs, command, t
     assert state.runner is None and state.source != "gentle-elbow"
 
 
+@pytest.mark.slow
 def test_a_viewer_clicking_start_is_refused_over_its_websocket(two_tabs):
     """The button's callback, reached as a browser reaches it (a disabled button can
     still be sent a click by a client)."""
@@ -205,12 +207,14 @@ def test_a_viewer_clicking_start_is_refused_over_its_websocket(two_tabs):
     assert dashboard.state.runner is None and operator.notifications == []
 
 
+@pytest.mark.slow
 def test_an_edit_from_a_viewer_is_refused_and_put_back(two_tabs):
     dashboard, _, viewer = two_tabs
     handle, shown = enter_refused(dashboard, viewer, "elbow.period_s", "12")
     viewer.wait_for_prop(handle, "value", shown)  # its browser shows it again
 
 
+@pytest.mark.slow
 def test_a_user_edit_reaches_the_state(two_tabs):
     dashboard, operator, _ = two_tabs
     operator.enter(operator.view.inputs["aitsmc.epsilon"], "0.25")
@@ -218,6 +222,7 @@ def test_a_user_edit_reaches_the_state(two_tabs):
     assert dashboard.state.valid_session().controller.gains.epsilon == 0.25
 
 
+@pytest.mark.slow
 def test_an_edit_by_the_operator_shows_on_the_viewers_screen(two_tabs):
     dashboard, operator, viewer = two_tabs
     key = "elbow.period_s"
@@ -227,6 +232,7 @@ def test_an_edit_by_the_operator_shows_on_the_viewers_screen(two_tabs):
     assert viewer.view.inputs[key].value == "12"
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:Queued a .* on a closed connection")
 def test_a_tab_that_leaves_while_its_view_is_built_leaves_nothing_behind(tmp_path):
     """A reload or a lost network during the ~1 s a view takes to build (made certain
@@ -259,6 +265,7 @@ def test_a_tab_that_leaves_while_its_view_is_built_leaves_nothing_behind(tmp_pat
 # -- taking control -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_viewer_asks_for_control_and_the_operator_hands_over(two_tabs):
     """Take control → a dialog on the viewer → the operator is asked (a dialog) →
     Hand over: the tabs swap roles and the question goes away."""
@@ -287,6 +294,7 @@ def test_a_viewer_asks_for_control_and_the_operator_hands_over(two_tabs):
     assert all(handle.disabled for handle in operator.view.inputs.values())
 
 
+@pytest.mark.slow
 def test_hand_over_goes_to_the_screen_the_operator_was_asked_about(tmp_path):
     with dashboard_with_tabs(tmp_path, tabs=3) as (dashboard, operator, second, third):
         dashboard.state.take_control(second.client_id)
@@ -305,6 +313,7 @@ def test_hand_over_goes_to_the_screen_the_operator_was_asked_about(tmp_path):
             f"the operator agreed to {asked.title!r}; control went to screen {new + 1}")
 
 
+@pytest.mark.slow
 def test_the_operator_may_keep_control(two_tabs):
     dashboard, operator, viewer = two_tabs
     assert not dashboard.state.take_control(viewer.client_id)  # asked, not granted
@@ -318,6 +327,7 @@ def test_the_operator_may_keep_control(two_tabs):
     assert not viewer.view.safety.take_control.disabled, "it may ask again"
 
 
+@pytest.mark.slow
 def test_an_unanswered_request_hands_over_after_the_timeout(two_tabs):
     """An operator screen left unattended does not keep control (fake clock)."""
     dashboard, operator, viewer = two_tabs
@@ -336,6 +346,7 @@ def test_an_unanswered_request_hands_over_after_the_timeout(two_tabs):
     assert not viewer.view.safety.start.disabled
 
 
+@pytest.mark.slow
 def test_closing_the_operators_tab_leaves_nobody_operating_then_take_control_is_immediate(
         two_tabs):
     dashboard, operator, viewer = two_tabs
@@ -359,6 +370,7 @@ def test_closing_the_operators_tab_leaves_nobody_operating_then_take_control_is_
 # -- the emergency stop -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_viewers_emergency_stop_stops_the_run_and_latches_every_view(running):
     dashboard, operator, viewer, runner = running
     viewer.click(viewer.view.safety.emergency_stop)
@@ -379,6 +391,7 @@ def test_a_viewers_emergency_stop_stops_the_run_and_latches_every_view(running):
     assert viewer.notifications == [], "the emergency stop is never refused"
 
 
+@pytest.mark.slow
 def test_acknowledge_is_the_operators_once_the_arm_is_at_rest(two_tabs):
     """Refused while the arm is still being stopped (a session that holds 3 s after its
     stop), refused from the viewer, accepted from the operator; then Start is back."""
@@ -403,6 +416,7 @@ def test_acknowledge_is_the_operators_once_the_arm_is_at_rest(two_tabs):
     assert not operator.view.safety.start.disabled
 
 
+@pytest.mark.slow
 def test_an_emergency_stop_with_nothing_running_latches_and_blocks_start(two_tabs):
     dashboard, operator, viewer = two_tabs
     dashboard.emergency_stop(viewer.handle)
@@ -421,6 +435,7 @@ def test_an_emergency_stop_with_nothing_running_latches_and_blocks_start(two_tab
 # -- locking while a session runs ---------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_second_start_is_refused_while_one_runs(running):
     dashboard, operator, _, runner = running
     assert not dashboard.start(operator.handle)
@@ -430,6 +445,7 @@ def test_a_second_start_is_refused_while_one_runs(running):
     assert [p.name for p in dashboard.state.runs_dir.iterdir()] == [runner.run_dir.name]
 
 
+@pytest.mark.slow
 def test_a_viewer_can_neither_pause_nor_stop_the_run(running):
     dashboard, _, viewer, runner = running
     dashboard.pause_or_resume(viewer.handle)
@@ -440,6 +456,7 @@ def test_a_viewer_can_neither_pause_nor_stop_the_run(running):
     assert runner.status == Status.RUNNING
 
 
+@pytest.mark.slow
 def test_controls_follow_the_session_in_every_view(running):
     dashboard, operator, viewer, runner = running
     mine, theirs = operator.view.safety, viewer.view.safety
@@ -462,6 +479,7 @@ def test_controls_follow_the_session_in_every_view(running):
     assert operator.notifications == []
 
 
+@pytest.mark.slow
 def test_every_input_but_the_running_gains_is_locked_while_a_session_runs(running):
     dashboard, operator, viewer, _ = running
     live = dashboard.state.live_gain_keys
@@ -482,6 +500,7 @@ def test_every_input_but_the_running_gains_is_locked_while_a_session_runs(runnin
     assert not operator.view.session_panel.choice.disabled
 
 
+@pytest.mark.slow
 def test_an_edit_sent_while_locked_is_refused_and_put_back(running):
     dashboard, operator, _, _ = running
     enter_refused(dashboard, operator, "elbow.period_s", "99")
@@ -490,6 +509,7 @@ def test_an_edit_sent_while_locked_is_refused_and_put_back(running):
 # -- invalid input, shown at its field ----------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("key", "typed", "words", "technical"), [
     ("elbow.to_deg", "170", ("Elbow 'To' is 170°", "145°"),
      "protocol.elbow.range_deg[1] = 170.0: must be within the elbow joint limits"),
@@ -522,6 +542,7 @@ def test_an_invalid_value_is_shown_at_its_field(two_tabs, key, typed, words, tec
     assert "Ready" in operator.view.safety.status.content
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("key", "typed", "where", "text"), [
     ("aitsmc.p", "8", "aitsmc.p", "odd whole number"),
     ("aitsmc.epsilon", "-1", "aitsmc.epsilon", "more than 0 rad/s"),
@@ -553,6 +574,7 @@ def test_user_text_in_messages_cannot_inject_markup(two_tabs):
     assert "<img" not in content and "&lt;img" in content
 
 
+@pytest.mark.slow
 def test_a_decimal_comma_is_a_decimal_point(two_tabs):
     dashboard, operator, _ = two_tabs
     operator.enter(operator.view.inputs["elbow.period_s"], "7,5")
@@ -564,6 +586,7 @@ def test_a_decimal_comma_is_a_decimal_point(two_tabs):
     assert not operator.view.safety.start.disabled
 
 
+@pytest.mark.slow
 def test_only_the_selected_controllers_gains_are_shown(two_tabs):
     dashboard, operator, viewer = two_tabs
     dashboard.state.set_value("controller.name", "smc", by=operator.client_id)
@@ -573,6 +596,7 @@ def test_only_the_selected_controllers_gains_are_shown(two_tabs):
         assert visible == ["smc"]
 
 
+@pytest.mark.slow
 def test_severity_shows_for_the_pathological_conditions_only(two_tabs):
     dashboard, operator, _ = two_tabs
     dashboard.tick()
@@ -585,6 +609,7 @@ def test_severity_shows_for_the_pathological_conditions_only(two_tabs):
 # -- sessions -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_loading_a_session_file_fills_every_input_in_every_view(two_tabs):
     dashboard, operator, viewer = two_tabs
     assert dashboard.load_choice(operator.handle, "gentle-elbow")
@@ -600,6 +625,7 @@ def test_loading_a_session_file_fills_every_input_in_every_view(two_tabs):
     assert operator.titles == []
 
 
+@pytest.mark.slow
 def test_an_unknown_dropdown_entry_changes_nothing(two_tabs):
     dashboard, operator, _ = two_tabs
     before = dashboard.state.values()
@@ -607,6 +633,7 @@ def test_an_unknown_dropdown_entry_changes_nothing(two_tabs):
     assert operator.titles == ["Not loaded"] and dashboard.state.values() == before
 
 
+@pytest.mark.slow
 def test_loading_another_session_clears_the_last_runs_plots_and_metrics(running):
     dashboard, operator, viewer, runner = running
     wait_until(lambda: runner.snapshot().t_s > 0.5, RUN_TIMEOUT_S, what="some run")
@@ -625,6 +652,7 @@ def test_loading_another_session_clears_the_last_runs_plots_and_metrics(running)
             view.safety.status.content
 
 
+@pytest.mark.slow
 def test_an_invalid_upload_lists_every_problem_in_a_dialog_and_changes_nothing(two_tabs):
     dashboard, operator, viewer = two_tabs
     before = dashboard.state.values()
@@ -646,6 +674,7 @@ def test_an_invalid_upload_lists_every_problem_in_a_dialog_and_changes_nothing(t
     assert viewer.open_dialogs == 0 and operator.notifications == []
 
 
+@pytest.mark.slow
 def test_a_valid_upload_is_loaded(two_tabs):
     dashboard, operator, viewer = two_tabs
     content = (dashboard.state.sessions_dir / f"{QUICK}.json").read_bytes()
@@ -657,6 +686,7 @@ def test_a_valid_upload_is_loaded(two_tabs):
         assert "upload mine.json" in view.session_panel.loaded.content
 
 
+@pytest.mark.slow
 def test_download_sends_the_validated_session(two_tabs):
     dashboard, operator, _ = two_tabs
     dashboard.state.set_value("elbow.repetitions", "2", by=operator.client_id)
@@ -674,6 +704,7 @@ def test_download_sends_the_validated_session(two_tabs):
     assert len(operator.downloads) == 1
 
 
+@pytest.mark.slow
 def test_save_as_never_overwrites_without_confirmation(two_tabs):
     dashboard, operator, _ = two_tabs
     path = dashboard.state.sessions_dir / "gentle-elbow.json"
@@ -690,6 +721,7 @@ def test_save_as_never_overwrites_without_confirmation(two_tabs):
     assert saved.protocol == dashboard.state.valid_session().protocol
 
 
+@pytest.mark.slow
 def test_save_as_cancelled_writes_nothing(two_tabs):
     dashboard, operator, _ = two_tabs
     path = dashboard.state.sessions_dir / "gentle-elbow.json"
@@ -701,6 +733,7 @@ def test_save_as_cancelled_writes_nothing(two_tabs):
     assert path.read_bytes() == before and operator.titles == []
 
 
+@pytest.mark.slow
 def test_save_as_makes_names_safe_and_says_so(two_tabs):
     dashboard, operator, viewer = two_tabs
     path = dashboard.save_as(operator.handle, "../../outside")
@@ -720,6 +753,7 @@ def test_save_as_makes_names_safe_and_says_so(two_tabs):
     assert sorted(dashboard.state.sessions_dir.iterdir()) == files
 
 
+@pytest.mark.slow
 def test_after_save_as_the_dropdown_shows_the_saved_session(two_tabs):
     dashboard, operator, viewer = two_tabs
     assert dashboard.save_as(operator.handle, "brand-new") is not None
@@ -728,12 +762,14 @@ def test_after_save_as_the_dropdown_shows_the_saved_session(two_tabs):
     assert viewer.view.session_panel.choice.value == "brand-new"
 
 
+@pytest.mark.slow
 def test_a_viewer_saving_under_an_existing_name_is_refused_at_once(two_tabs):
     dashboard, _, viewer = two_tabs
     assert dashboard.save_as(viewer.handle, "gentle-elbow") is None
     assert viewer.titles == ["Not saved"]
 
 
+@pytest.mark.slow
 def test_invalid_files_in_the_sessions_folder_are_named(tmp_path):
     folder = sessions_folder(tmp_path)
     (folder / "broken.json").write_text('{"format_version": 99}')
@@ -753,6 +789,7 @@ def test_invalid_files_in_the_sessions_folder_are_named(tmp_path):
 # -- the run ------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_plots_arm_and_progress_follow_the_run(running):
     dashboard, _, viewer, runner = running
     wait_until(lambda: runner.snapshot().t_s > 1.0, RUN_TIMEOUT_S, what="a second of run")
@@ -770,6 +807,7 @@ def test_plots_arm_and_progress_follow_the_run(running):
     assert not np.array_equal(dashboard.arm_view.q_rad, q), "the arm moves"
 
 
+@pytest.mark.slow
 def test_the_engineer_view_is_for_one_screen_only(running):
     """The loop's timing and the engineer's plots appear on the tab that asked."""
     dashboard, operator, viewer, _ = running
@@ -781,6 +819,7 @@ def test_the_engineer_view_is_for_one_screen_only(running):
     assert operator.view.engineer is None and not operator.view.gains_panel.folder.visible
 
 
+@pytest.mark.slow
 def test_a_fault_is_shown_with_its_reason(two_tabs):
     dashboard, operator, viewer = two_tabs
     strict = with_safety(long_session(), tracking_error_deg=0.01,
@@ -799,6 +838,7 @@ def test_a_fault_is_shown_with_its_reason(two_tabs):
     assert not operator.view.safety.start.disabled, "no latch after a fault"
 
 
+@pytest.mark.slow
 def test_finished_runs_are_listed_and_their_files_downloadable_from_any_tab(running):
     dashboard, operator, viewer, runner = running
     end(dashboard, operator)
@@ -821,6 +861,7 @@ def test_finished_runs_are_listed_and_their_files_downloadable_from_any_tab(runn
     assert viewer.titles == ["Cannot download", "Cannot download"]
 
 
+@pytest.mark.slow
 def test_the_report_of_a_finished_run_is_one_self_contained_page(running):
     dashboard, operator, viewer, runner = running
     assert not dashboard.download_report(viewer.handle, runner.run_dir.name)
@@ -879,6 +920,7 @@ def test_taking_control_in_time_keeps_the_session_running(two_tabs):
     end(dashboard, viewer)
 
 
+@pytest.mark.slow
 def test_closing_stops_the_session_and_finishes_its_record(tmp_path):
     with dashboard_with_tabs(tmp_path, tabs=1, tick_hz=25.0) as (dashboard, operator):
         dashboard.state.load(long_session(), "test", by=operator.client_id)
@@ -915,6 +957,7 @@ def test_the_server_binds_loopback_only_by_default(bare):
             s.connect((address, bare.port))
 
 
+@pytest.mark.slow
 def test_no_client_can_open_a_public_share_tunnel(bare, caplog):
     tab = Tab(bare, wait_for_view=False)
     try:
@@ -925,6 +968,7 @@ def test_no_client_can_open_a_public_share_tunnel(bare, caplog):
     assert bare.server.request_share_url() is None
 
 
+@pytest.mark.slow
 def test_an_address_that_cannot_be_bound_is_refused_at_once():
     with pytest.raises(InvalidInputError, match="--host"):
         check_bindable("203.0.113.7")
@@ -936,6 +980,7 @@ def test_an_address_that_cannot_be_bound_is_refused_at_once():
             check_bindable("127.0.0.1", port)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("host", "loopback"), [
     ("127.0.0.1", True), ("localhost", True), ("::1", True), ("127.0.0.2", True),
     ("0.0.0.0", False), ("::", False), ("192.168.1.10", False), ("example.org", False),
@@ -944,12 +989,14 @@ def test_which_hosts_count_as_loopback(host, loopback):
     assert is_loopback(host) is loopback
 
 
+@pytest.mark.slow
 def test_urls_are_openable():
     assert url_of("127.0.0.1", 8080) == "http://127.0.0.1:8080"
     assert url_of("0.0.0.0", 8081) == "http://127.0.0.1:8081"
     assert url_of("::1", 8082) == "http://[::1]:8082"
 
 
+@pytest.mark.slow
 def test_the_engine_imports_and_runs_without_viser():
     code = (
         "import sys; sys.modules['viser'] = None\n"

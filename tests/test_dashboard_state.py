@@ -395,6 +395,7 @@ def test_a_second_start_is_refused_and_only_one_session_runs(running):
     assert state.shown_revision == 2, "bumped by the load and by the start"
 
 
+@pytest.mark.slow
 def test_starts_from_two_threads_at_once_give_exactly_one_session(state):
     state.connect(0)
     state.load(long_session(), "test")
@@ -422,6 +423,7 @@ def test_starts_from_two_threads_at_once_give_exactly_one_session(state):
     assert len(list(state.runs_dir.iterdir())) == 1
 
 
+@pytest.mark.slow
 def test_the_form_is_locked_while_a_session_runs(running):
     state, _ = running
     before = state.values()
@@ -446,6 +448,7 @@ def test_the_form_is_locked_while_a_session_runs(running):
     assert not (state.sessions_dir / "while-running.json").exists()
 
 
+@pytest.mark.slow
 def test_the_form_unlocks_when_the_session_ends(running):
     state, runner = running
     shown = state.shown_revision
@@ -477,6 +480,7 @@ def test_an_invalid_form_does_not_start(state):
     assert state.runner is None
 
 
+@pytest.mark.slow
 def test_gains_applied_live_reach_the_running_controller_and_its_record(running):
     state, runner = running
     controller = runner.session.controller.name
@@ -512,6 +516,7 @@ def test_gains_applied_live_reach_the_running_controller_and_its_record(running)
     assert not state.live_gain_keys, "nothing is editable live once the session ended"
 
 
+@pytest.mark.slow
 def test_emergency_stop_records_stopped_and_the_reason(running):
     state, runner = running
     assert state.emergency_stop(by=0, reason="the patient said stop")
@@ -524,6 +529,7 @@ def test_emergency_stop_records_stopped_and_the_reason(running):
     assert state.latch is not None and state.latch.by == 0
 
 
+@pytest.mark.slow
 def test_pause_and_resume_are_commands_of_the_running_session(running):
     state, runner = running
     assert state.pause(by=0)
@@ -535,6 +541,7 @@ def test_pause_and_resume_are_commands_of_the_running_session(running):
     wait_until(lambda: runner.status == Status.RUNNING, what="resume")
 
 
+@pytest.mark.slow
 def test_run_files_are_looked_up_never_joined(running):
     state, runner = running
     state.stop(by=0)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from rehab_app.clinic import Clinic
 from rehab_app.dashboard.tune import TuningJob
 from rehab_app.errors import SessionStateError
@@ -17,6 +19,8 @@ from tests.test_dashboard_patients import (
     run_to_the_end,
     tick_until,
 )
+
+pytestmark = pytest.mark.slow  # live dashboards running a tuning search each
 
 
 def test_tuning_for_a_patient_proposes_and_applies_only_when_accepted(tmp_path):

@@ -100,6 +100,7 @@ def test_a_failure_in_a_callback_or_a_command_brings_the_arm_to_rest(tmp_path, m
     assert read_run(runner.run_dir).metrics.fault_reason == runner.result.reason
 
 
+@pytest.mark.slow
 def test_a_live_session_on_a_full_disk_stops_safely_and_says_why(tmp_path):
     with small_disk(tmp_path) as disk:
         live = LiveSessions()
@@ -114,6 +115,7 @@ def test_a_live_session_on_a_full_disk_stops_safely_and_says_why(tmp_path):
             live.close()
 
 
+@pytest.mark.slow
 def test_sigterm_to_a_live_sessions_process_stops_it_like_stop(tmp_path):
     live = LiveSessions()
     try:
@@ -149,6 +151,7 @@ def wait_for_samples(tmp_path, size: int = 100_000) -> None:
                            for p in (tmp_path / "runs").glob("*/samples.csv")), 120)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("signum", "reason"), [
     (signal.SIGTERM, "terminated (SIGTERM)"), (signal.SIGHUP, "hung up (SIGHUP)")])
 def test_sigterm_and_sighup_end_a_headless_run_like_stop_with_the_reason(tmp_path, signum,
@@ -165,6 +168,7 @@ def test_sigterm_and_sighup_end_a_headless_run_like_stop_with_the_reason(tmp_pat
     assert len(samples["t"]) == info.metrics.steps and at_rest(samples)
 
 
+@pytest.mark.slow
 def test_a_signal_the_run_was_started_ignoring_stays_ignored(tmp_path):
     """``nohup rehab-app run …`` ignores SIGHUP: a hang-up does not stop its session;
     SIGTERM still does, like Stop."""
@@ -180,6 +184,7 @@ def test_a_signal_the_run_was_started_ignoring_stays_ignored(tmp_path):
     assert read_run(run).metrics.stop_reason == "terminated (SIGTERM)"
 
 
+@pytest.mark.slow
 def test_a_second_ctrl_c_does_not_interrupt_the_final_write(tmp_path):
     for attempt in range(3):
         folder = tmp_path / str(attempt)
@@ -207,7 +212,8 @@ def wait_until_importing(proc: subprocess.Popen, timeout_s: float = 60.0) -> Non
 
 
 @pytest.mark.skipif(not pathlib.Path("/proc/self/maps").exists(), reason="needs /proc")
-@pytest.mark.parametrize("delay_s", [0.0, 0.05, 0.1, 0.2, 0.4])
+@pytest.mark.parametrize("delay_s", [
+    0.0, *(pytest.param(d, marks=pytest.mark.slow) for d in (0.05, 0.1, 0.2, 0.4))])
 def test_ctrl_c_while_the_tool_loads_is_one_line(tmp_path, delay_s):
     proc = start_run(tmp_path)
     wait_until_importing(proc)

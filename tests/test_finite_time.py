@@ -6,6 +6,7 @@ import functools
 import math
 
 import numpy as np
+import pytest
 
 from rehab_app.controllers import ItsmConfig
 from rehab_app.engine.controller import ControlLaw
@@ -39,6 +40,7 @@ def _settle_time(x0: float, gamma: float, ball: float, t_max: float = 30.0) -> f
     return math.inf
 
 
+@pytest.mark.slow
 def test_error_dynamics_reach_a_small_ball_in_bounded_time():
     gamma = 7 / 9  # q/p with p = 9, q = 7 (erratum E1)
     t_small = _settle_time(0.1, gamma, ball=1e-5)
@@ -50,6 +52,7 @@ def test_error_dynamics_reach_a_small_ball_in_bounded_time():
     assert t_tiny - t_large < 0.15 * t_large
 
 
+@pytest.mark.slow
 def test_linear_surface_converges_only_exponentially_slower():
     gamma_linear = 1.0  # the conventional linear sliding surface
     t_terminal = _settle_time(1.0, 7 / 9, ball=1e-7)

@@ -33,7 +33,7 @@ import pytest
 from rehab_app.bench.controllers import fault_kind
 from rehab_app.engine.runner import SessionRunner
 from rehab_app.session_files import session_from_data
-from tests.conftest import REPO
+from tests.conftest import REPO, slow_except
 
 GOLDEN = REPO / "tests" / "golden"
 CASES = json.loads((GOLDEN / "golden.json").read_text())
@@ -60,7 +60,11 @@ def _run(case: dict):
     return runner.run()
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
+@pytest.mark.parametrize("name", slow_except(
+    {"large-spastic-deleva", "paper-aitsmc-paper", "paper-computed-torque",
+     "paper-emergency-stop", "paper-itsm", "paper-noisy-encoder", "paper-pause-resume-stop",
+     "paper-push-fault", "paper-reproduction"},
+    [(n,) for n in sorted(CASES)], sorted(CASES)))
 def test_the_engine_reproduces_the_golden_samples(name):
     case = CASES[name]
     v01 = case["engine"] == "0.1"

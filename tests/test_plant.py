@@ -47,6 +47,7 @@ def _energy(arm: Arm, q, dq) -> float:
     return kinetic + pin.computePotentialEnergy(arm.model, arm.data, q)
 
 
+@pytest.mark.slow
 def test_rk4_conserves_energy_without_friction_or_human_torque():
     arm = _free_swinging()
     plant = _plant(arm, q0_rad=(1.2, 0.6))
@@ -202,6 +203,7 @@ def test_rigid_resistance_opposes_motion_in_both_directions():
     assert (down - up > 3.0).all()  # ≈ 2 × resistance (3 and 2 N·m)
 
 
+@pytest.mark.slow
 def test_resistance_bursts_are_reproducible_and_oppose_motion():
     def trace(seed):
         condition = Resisting(mean_interval_s=2.0)

@@ -52,6 +52,7 @@ def test_a_live_session_runs_in_another_process_and_obeys_its_commands(live, tmp
     assert snapshot.status == Status.STOPPED and len(snapshot.samples) > 0
 
 
+@pytest.mark.slow
 def test_the_loop_keeps_time_while_the_dashboards_process_is_busy(live, tmp_path):
     """The viser process may block or be starved; the loop in its own process does not
     notice: here this process holds its interpreter for a second of pure Python."""
@@ -66,6 +67,7 @@ def test_the_loop_keeps_time_while_the_dashboards_process_is_busy(live, tmp_path
     assert result.metrics.lag["max_s"] < 0.2  # measured: a few ms on a quiet machine
 
 
+@pytest.mark.slow
 def test_when_the_dashboards_process_dies_the_session_stops_safely(tmp_path):
     """kill -9 of the process that started the session: the session's own process sees
     its parent gone, safe-stops the arm and finishes the record with the reason."""

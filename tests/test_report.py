@@ -68,6 +68,7 @@ def test_report_of_a_completed_run_shows_the_figures_and_the_metrics(completed_r
     assert "<link" not in page and "<script" not in page, "the page needs no other resource"
 
 
+@pytest.mark.slow
 def test_the_downloaded_report_is_the_page_with_its_figures_inside(completed_run):
     path, one_file = write_report_download(completed_run)
     linked = images_of(path.read_text(encoding="utf-8"))
@@ -99,6 +100,7 @@ def test_report_of_a_faulted_run_marks_the_stop_and_says_why(tmp_path):
     assert "safe stop" in page
 
 
+@pytest.mark.slow
 def test_report_of_a_stopped_run_shows_the_reason_given(tmp_path):
     runner = SessionRunner(short_session(3.0), runs_dir=tmp_path, keep_samples=False)
 
@@ -114,6 +116,7 @@ def test_report_of_a_stopped_run_shows_the_reason_given(tmp_path):
     assert "the therapist pressed Stop" in page
 
 
+@pytest.mark.slow
 def test_report_shows_the_events_and_the_time_held_paused(tmp_path):
     runner = SessionRunner(short_session(3.0), runs_dir=tmp_path, keep_samples=False)
     runner.call_at(500, lambda: runner.pause(source="<therapist's tablet>"))
@@ -141,6 +144,7 @@ def test_report_shows_the_events_and_the_time_held_paused(tmp_path):
     assert "<th scope='row'>Pauses</th><td></td><td colspan='2'>1</td>" in page
 
 
+@pytest.mark.slow
 def test_report_of_an_interrupted_run_uses_the_samples_on_disk(completed_run, tmp_path):
     run_dir = tmp_path / "interrupted"
     shutil.copytree(completed_run, run_dir, ignore=shutil.ignore_patterns("report*"))
@@ -195,6 +199,7 @@ def test_cli_report_prints_one_line_error_with_exit_code_2(tmp_path, capsys):
     assert len(err) == 1 and "is not a run folder" in err[0]
 
 
+@pytest.mark.slow
 def test_cli_run_with_report_writes_the_report_in_the_run_folder(tmp_path, capsys):
     code = main(["run", str(SESSIONS / "paper-reproduction.json"), "--duration", "1",
                  "--out", str(tmp_path), "--report", "--quiet"])
@@ -264,6 +269,7 @@ def patient_run(tmp_path_factory):
     return result, patient
 
 
+@pytest.mark.slow
 def test_report_opens_with_the_clinical_summary_then_figures_then_the_appendix(patient_run):
     result, patient = patient_run
     page = write_report(result.run_dir, patient=patient).read_text(encoding="utf-8")
@@ -281,6 +287,7 @@ def test_report_opens_with_the_clinical_summary_then_figures_then_the_appendix(p
     assert all(page.index(f"'{name}'") < page.index("<h2>Appendix") for name in images)
 
 
+@pytest.mark.slow
 def test_clinical_summary_shows_the_patient_and_what_was_achieved(patient_run):
     result, patient = patient_run
     page = write_report(result.run_dir, patient=patient).read_text(encoding="utf-8")
@@ -311,6 +318,7 @@ def test_clinical_summary_shows_the_patient_and_what_was_achieved(patient_run):
                                    f"{m['resistance_nm'][i]:.2f}")
 
 
+@pytest.mark.slow
 def test_without_the_record_the_report_shows_the_code_alone(patient_run):
     result, _ = patient_run
     page = write_report(result.run_dir).read_text(encoding="utf-8")
@@ -325,6 +333,7 @@ def test_without_the_record_the_report_shows_the_code_alone(patient_run):
     assert "The patient record given (P-0007) is not this run's patient" in page
 
 
+@pytest.mark.slow
 def test_a_demo_run_says_so_and_has_no_note(completed_run):
     page = write_report(completed_run).read_text(encoding="utf-8")
     rows = clinical_rows(page)
@@ -333,6 +342,7 @@ def test_a_demo_run_says_so_and_has_no_note(completed_run):
     assert achieved_rows(page)["elbow"][0] == "0 / 1"  # 2 s of a 4 s cycle
 
 
+@pytest.mark.slow
 def test_clinical_summary_lists_the_stops_with_their_reasons(tmp_path):
     runner = SessionRunner(short_session(3.0), runs_dir=tmp_path, keep_samples=False)
     runner.call_at(400, lambda: runner.pause(source="tablet"))
@@ -348,6 +358,7 @@ def test_clinical_summary_lists_the_stops_with_their_reasons(tmp_path):
     assert rows["Time paused"] == f"{result.metrics.paused_s:.1f} s (1 pause)"
 
 
+@pytest.mark.slow
 def test_report_prints_on_a4_portrait(completed_run):
     page = write_report(completed_run).read_text(encoding="utf-8")
     style = section(page, "<style>", "</style>")

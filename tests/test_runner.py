@@ -443,6 +443,7 @@ def test_pacer_lag_statistics_cover_every_wake_up():
     assert pacer.recent_max_lag_s() == pytest.approx(1.5)
 
 
+@pytest.mark.slow
 def test_the_kernels_run_as_plain_python_with_the_same_numbers(tmp_path):
     """With NUMBA_DISABLE_JIT=1 every kernel runs as the Python it is written in (for a
     debugger); a short session gives the compiled engine's numbers."""

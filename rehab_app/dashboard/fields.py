@@ -73,7 +73,7 @@ class Field:
 
 JOINT_TITLES = {"shoulder": "Shoulder", "elbow": "Elbow"}
 
-DEFAULT_MOTION: dict[str, dict[str, object]] = {
+DEFAULT_MOTION: dict[str, dict[str, Any]] = {
     # The paper's motions (section 4), offered when a joint is switched on.
     "shoulder": {"range_deg": [0.0, 60.0], "period_s": 10.0, "repetitions": 3,
                  "ramp_s": 2.0, "hold_s": 0.0},
@@ -178,6 +178,8 @@ def gain_fields(controller: str, config: type[BaseModel]) -> tuple[Field, ...]:
     """The inputs of a controller: every field of its gains model, then the
     configuration's own (the nominal model's mass error)."""
     gains = config.model_fields["gains"].annotation
+    if not (isinstance(gains, type) and issubclass(gains, BaseModel)):
+        raise TypeError(f"{config.__name__}.gains is not annotated with a pydantic model")
     return (
         *(gain_field(controller, name, info) for name, info in gains.model_fields.items()),
         *(gain_field(controller, name, info, under="")

@@ -18,7 +18,7 @@ from rehab_app.dashboard.control import Latch, Takeover
 from rehab_app.dashboard.form import Validation
 from rehab_app.dashboard.plots import WINDOW_S, PlotFrame, plot_frame
 from rehab_app.dashboard.state import DashboardState
-from rehab_app.engine.runner import Snapshot, Status
+from rehab_app.engine.results import SessionResult, Snapshot, Status
 from rehab_app.recording import RunInfo
 
 METRICS_EVERY_S = 0.25
@@ -95,9 +95,8 @@ class Frames:
         """The frame of the state as it is now; ``runs``: with the list of runs (a new
         screen needs it), else with it only if it changed (``None``: unchanged)."""
         state = self.state
-        runner = state.runner
-        shown = runner is not None and state.shows_run
-        snapshot = runner.snapshot(WINDOW_S) if shown else None
+        runner = state.runner if state.shows_run else None
+        snapshot = runner.snapshot(WINDOW_S) if runner is not None else None
         validation = state.validate()
         locked = state.locked
         latch = state.latch
@@ -107,8 +106,10 @@ class Frames:
                                                  state.value("controller.name"))
         status = snapshot.status if snapshot is not None else None
         active = status is not None and status.active
-        finished = status is not None and status.finished and runner.result is not None
-        metrics, loop = self._metrics(snapshot, finished)
+        result = (runner.result if runner is not None and status is not None and status.finished
+                  else None)
+        finished = result is not None
+        metrics, loop = self._metrics(snapshot, result)
         without = state.without_operator_s()
         runs_list = self._read_runs(finished) if not runs else tuple(state.recent_runs())
         return Frame(
@@ -127,8 +128,8 @@ class Frames:
                     else "**Choose a patient** (or the demo) to start"),
             watchdog=text.watchdog_text(without, state.operator_timeout_s()),
             progress=0.0 if snapshot is None else round(100.0 * snapshot.progress, 1),
-            progress_text="" if snapshot is None else text.progress_text(snapshot,
-                                                                         runner.session),
+            progress_text=("" if runner is None or snapshot is None
+                           else text.progress_text(snapshot, runner.session)),
             start_allowed=(not locked and validation.valid and latch is None and desk.chosen
                            and not for_patient),
             pause_allowed=active and status != Status.STOPPING,
@@ -179,13 +180,13 @@ class Frames:
             }
         return self._history_cache
 
-    def _metrics(self, snapshot, finished: bool) -> tuple[str, str]:
-        runner = self.state.runner
+    def _metrics(self, snapshot: Snapshot | None,
+                 result: SessionResult | None) -> tuple[str, str]:
+        """The metrics table and the loop's timing: ``result``'s once the session ended."""
         if snapshot is None:
             return "No session yet.", text.loop_text(None)
-        if finished:
-            metrics = runner.result.metrics
-            return text.final_metrics(metrics), text.loop_text(snapshot, metrics)
+        if result is not None:
+            return text.final_metrics(result.metrics), text.loop_text(snapshot, result.metrics)
         now = time.perf_counter()
         if now - self._metrics_t >= METRICS_EVERY_S:
             self._metrics_t = now

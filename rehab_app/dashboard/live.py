@@ -25,7 +25,7 @@ from rehab_app.engine.runner import Status
 from rehab_app.errors import SessionStateError
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON
 from rehab_app.protocols import Session, paper_reproduction
-from rehab_app.safety import torque_limits
+from rehab_app.safety import required, torque_limits
 
 DEFAULT_EXOSKELETON_EFFORT = np.array([j.effort_limit_nm for j in DEFAULT_EXOSKELETON.joints])
 
@@ -175,7 +175,8 @@ class LiveRun:
         operator tab (its safety settings, within the device's)."""
         runner = self.runner
         shown = runner.session if runner is not None else session
-        return float(limits_of(shown or paper_reproduction()).operator_timeout_s)
+        limits = limits_of(shown or paper_reproduction())
+        return float(required(limits.operator_timeout_s, "operator_timeout_s"))
 
     @property
     def torque_limit(self) -> np.ndarray:

@@ -42,6 +42,9 @@ class FormState:
         @property
         def locked(self) -> bool: ...
 
+        @property
+        def live_gain_keys(self) -> frozenset[str]: ...
+
         def _check(self, by: int | None, what: str) -> None: ...
 
     # -- the form -----------------------------------------------------------------------------

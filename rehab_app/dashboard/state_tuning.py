@@ -65,7 +65,7 @@ class TuningState:
             self._check(by, "apply the tuned gains")
             job = self.tuning
             gains = None if job is None else job.proposed_gains
-            if gains is None:
+            if job is None or gains is None:
                 raise SessionStateError("no tuned gains to apply")
             controller = job.session.controller.name
             self._form.set_value("controller.name", controller)

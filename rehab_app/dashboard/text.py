@@ -21,7 +21,7 @@ from rehab_app.dashboard.messages import plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.metrics import Metrics
+from rehab_app.metrics import Metrics, PerJoint
 from rehab_app.protocols import Protocol, Session
 from rehab_app.recording import RunInfo
 
@@ -219,7 +219,7 @@ def loaded_note(source: str, unsaved: bool, invalid_files: tuple[str, ...]) -> s
 # -- metrics ---------------------------------------------------------------------------------
 
 
-def _row(label: str, values: list[Any] | None, significant: bool = False) -> str:
+def _row(label: str, values: PerJoint | None, significant: bool = False) -> str:
     """One table row per joint, to 2 decimals; ``significant``: values below 0.01 to 3
     significant digits (tracking errors of a few thousandths of a degree are not 0.00)."""
     cells = [(f"{v:.3g}" if significant and isinstance(v, int | float) and 0 < abs(v) < 0.01
@@ -276,7 +276,7 @@ def loop_text(snapshot: Snapshot | None, metrics: Metrics | None = None) -> str:
             text += (f"; lag p50 {1000.0 * lag.get('p50_s', 0.0):.1f} ms, "
                      f"p99 {1000.0 * lag.get('p99_s', 0.0):.1f} ms, "
                      f"max {1000.0 * lag.get('max_s', 0.0):.1f} ms")
-        warnings = metrics.warnings or []
+        warnings = metrics.warnings
         if warnings:
             text += f"  \n{len(warnings)} warning(s); last: {escape(warnings[-1]['message'])}"
         return text

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import datetime as _dt
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
@@ -21,6 +21,10 @@ from rehab_app.dashboard.fields import JOINT_TITLES
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.patients import SEXES, SIDES
+
+if TYPE_CHECKING:
+    # viser 1.1 returns it from add_modal but does not export it.
+    from viser._gui_handles import GuiModalHandle
 
 
 def ask_for_control(gui: viser.GuiApi, state: DashboardState, client_id: int) -> None:
@@ -43,7 +47,7 @@ def ask_for_control(gui: viser.GuiApi, state: DashboardState, client_id: int) ->
 
 
 def ask_to_hand_over(gui: viser.GuiApi, state: DashboardState, client_id: int,
-                     takeover: Takeover) -> viser.GuiModalHandle:
+                     takeover: Takeover) -> GuiModalHandle:
     """The operator's question: hand over to the screen that asked, or keep control."""
     with gui.add_modal(f"{client_name(takeover.by).capitalize()} asks to take control") \
             as modal:

@@ -9,7 +9,7 @@ each with the message beside it that says what is wrong with its value.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -28,6 +28,10 @@ from rehab_app.dashboard.fields import (
 )
 from rehab_app.dashboard.results import RUN_FILES
 from rehab_app.exoskeleton import JOINT_NAMES
+
+if TYPE_CHECKING:
+    # viser 1.1 returns it from add_progress_bar but does not export it.
+    from viser._gui_handles import GuiProgressBarHandle
 
 Inputs = dict[str, Any]
 """GUI input handles by field key."""
@@ -79,7 +83,7 @@ class SafetyPanel:
     panel: viser.PanelHandle
     emergency_stop: viser.GuiButtonHandle
     status: viser.GuiMarkdownHandle
-    progress: viser.GuiProgressBarHandle
+    progress: GuiProgressBarHandle
     progress_text: viser.GuiMarkdownHandle
     acknowledge: viser.GuiButtonHandle
     start: viser.GuiButtonHandle
@@ -241,7 +245,7 @@ class TunePanel:
     """Tune for this patient: the button, the search's progress, what it proposes."""
 
     start: viser.GuiButtonHandle
-    progress: viser.GuiProgressBarHandle
+    progress: GuiProgressBarHandle
     summary: viser.GuiMarkdownHandle
     plot: viser.GuiImageHandle
     apply: viser.GuiButtonHandle

@@ -12,11 +12,14 @@ Layout: a panel docked above the controls holds the emergency stop, the status, 
 progress, Start/Pause/Stop and who operates, so none of it scrolls away; the plots are
 docked on the left, narrower in a smaller window, or under that panel when the window
 is too narrow for the 3D view between them (:meth:`ClientView.arrange`).
+
+viser 1.1 defines an input's ``value`` setter apart from its getter, which mypy reads as a
+read-only property: the writes to it are marked ``type: ignore[misc]``.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
@@ -31,6 +34,9 @@ from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots
 from rehab_app.dashboard.results import titled
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.recording import RunInfo
+
+if TYPE_CHECKING:
+    from viser._gui_handles import GuiModalHandle  # not exported by viser 1.1
 
 CONTROLS_WIDTH_PX = 320  # viser's "medium" control width (20 em)
 LAYOUTS = (  # (smallest window width, where the plots go, their width or height)
@@ -81,7 +87,7 @@ class ClientView:
         self._runs: dict[str, RunInfo] = {}
         self._shown_run: str | None = None
         self._shown_name = frame.session_name
-        self._takeover_modal: viser.GuiModalHandle | None = None
+        self._takeover_modal: GuiModalHandle | None = None
         self._history_revision = -1
         self._takeover_asked: Takeover | None = None
         self._edit_revision = frame.edit_revision
@@ -259,10 +265,10 @@ class ClientView:
         sp = self.session_panel
         self._set(sp.choice, "options", frame.choices)  # a session saved just now is one
         if choice in sp.choice.options:
-            sp.choice.value = choice
+            sp.choice.value = choice  # type: ignore[misc]  # viser 1.1 typing
         if frame.session_name != self._shown_name:  # a new session: offer its name
             self._shown_name = frame.session_name
-            sp.save_name.value = frame.session_name
+            sp.save_name.value = frame.session_name  # type: ignore[misc]  # viser 1.1 typing
 
     def _push_values(self, frame: Frame) -> None:
         """Copy only the inputs whose value differs (the tab that typed is left alone:
@@ -338,7 +344,7 @@ class ClientView:
                         or o == frame.patient_option)
         self._set(pp.choice, "options", options)
         if pp.choice.value != frame.patient_option and frame.patient_option in options:
-            pp.choice.value = frame.patient_option
+            pp.choice.value = frame.patient_option  # type: ignore[misc]  # viser 1.1 typing
         editable = operator and not frame.locked
         self._set(pp.choice, "disabled", not editable)
         self._set(pp.new, "disabled", not editable)
@@ -356,7 +362,7 @@ class ClientView:
         newest_changed = options[0] != handle.options[0]
         self._set(handle, "options", options)
         if newest_changed:
-            handle.value = options[0]
+            handle.value = options[0]  # type: ignore[misc]  # viser 1.1 typing
         for button in (*self.results.downloads.values(), self.results.report):
             self._set(button, "disabled", not self._runs)
         self._shown_run = None
@@ -368,7 +374,8 @@ class ClientView:
         self._shown_run = name
         run = self._runs.get(name)
         self._set(self.results.summary, "content", "" if run is None else text.run_summary(run))
-        self.results.note.value = "" if run is None else read_note(run.path)
+        note = "" if run is None else read_note(run.path)
+        self.results.note.value = note  # type: ignore[misc]  # viser 1.1 typing
 
 
 class _Engineer:

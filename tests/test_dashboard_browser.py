@@ -1,12 +1,15 @@
 """The dashboard in a real browser: Debian's Chromium driven by Playwright.
 
-One in-process server (port 0, temporary sessions and runs folders) serves every test of
-this module, in order: the page and the arm, the layout at three window sizes, choosing
-a protocol, a gain in the engineer view, invalid and decimal-comma values, an upload
-with several problems, then two screens: the viewer cannot start, Escape on the viewer
-latches the emergency stop for both, the operator acknowledges, the viewer takes
-control, and the watchdog stops a session whose operator screen was closed.
-Screenshots of each state go to ``test-artifacts/``.
+One in-process server (port 0, temporary sessions and runs folders) and one browser
+serve the tests of this module, in any order: before each test the server is brought
+back to its first state (no tab, no session running, no tuning, no emergency stop
+latched, the demo chosen, the default session loaded) and the test opens its own tabs.
+The tests: the page and the arm, the layout at three window sizes, choosing a protocol,
+a gain in the engineer view, invalid and decimal-comma values, an upload with several
+problems, then two screens: the viewer cannot start, Escape on the viewer latches the
+emergency stop for both, the operator acknowledges, the viewer takes control, and the
+watchdog stops a session whose operator screen was closed. Screenshots of each state go
+to ``test-artifacts/``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import pytest
 from rehab_app import device
 from rehab_app.dashboard import Dashboard
 from rehab_app.dashboard.desk import DEMO
+from rehab_app.dashboard.library import BUILTIN_SESSION
 from rehab_app.engine.runner import Status
 from rehab_app.protocols import JointMotion, Protocol
 from rehab_app.safety import SafetyConfig
@@ -71,11 +75,39 @@ def open_page(browser, dashboard: Dashboard, viewport=None):
     return browser_helpers.open_page(browser, dashboard.link, viewport or VIEWPORT)
 
 
-@pytest.fixture(scope="module")
-def page(browser, live):
+@pytest.fixture(autouse=True)
+def first_state(live):
+    """The dashboard as it started, before each test (whatever the last one left): the
+    last test's tabs gone, no session running, no tuning, no emergency stop latched, the
+    demo chosen and the default session loaded."""
+    state = live.state
+    wait_until(lambda: not live.views, what="the last test's tabs to leave")
+    if state.locked:
+        state.stop()
+        assert state.runner.wait(timeout=60) is not None, "the last session did not stop"
+    if state.tuning is not None:
+        assert state.tuning.wait(timeout=300), "the last tuning did not end"
+        state.discard_tuning()
+    if state.latch is not None:
+        state.acknowledge()
+    state.select_patient(DEMO)
+    state.load_choice(BUILTIN_SESSION)
+
+
+@pytest.fixture
+def page(browser, live, first_state):
+    """A tab of its own for the test: the operator's, the only one open."""
     page = open_page(browser, live)
+    wait_until(lambda: list(live.views) == [live.state.operator], what="the tab to operate")
     yield page
     page.close()
+
+
+@pytest.fixture
+def quick(page, live):
+    """The quick session loaded (a file of the sessions folder, 4.5 s)."""
+    live.state.load_choice(QUICK)
+    expect(page.get_by_text(f"Loaded: {QUICK}", exact=False)).to_be_visible()
 
 
 def inside(box, viewport) -> bool:
@@ -239,7 +271,7 @@ def test_an_upload_with_several_problems_lists_every_one_and_changes_nothing(pag
     assert live.state.values() == before
 
 
-def test_a_dialog_never_covers_the_emergency_stop(page, live):
+def test_a_dialog_never_covers_the_emergency_stop(page, live, quick):
     button(page, "Save as…").click()  # the loaded session's file exists: overwrite?
     dialog = page.get_by_role("dialog")
     expect(dialog).to_contain_text("already exists")
@@ -256,7 +288,7 @@ def test_a_dialog_never_covers_the_emergency_stop(page, live):
 
 
 def test_a_viewer_watches_cannot_start_and_its_escape_key_latches_the_emergency_stop(
-    browser, page, live
+    browser, page, live, quick
 ):
     page.get_by_role("tab", name="Elbow").click()
     type_into(page, "Repetitions", "10")  # 40 s: long enough to be stopped
@@ -332,7 +364,7 @@ def test_a_viewer_takes_control_once_the_operator_hands_over(browser, page, live
         expect(button(viewer, "Start")).to_be_enabled()
         expect(button(page, "Start")).to_be_disabled()
         expect(page.get_by_text("Viewing:", exact=False)).to_be_visible()
-        # Give control back for the next test: nobody else asks, so it is immediate.
+        # And back: the first screen asks, the viewer hands over.
         button(page, "Take control").click()
         page.get_by_role("dialog").get_by_role("button", name="Ask for control").click()
         viewer.get_by_role("dialog").get_by_role("button", name="Hand over").click()
@@ -351,7 +383,9 @@ def test_the_watchdog_stops_a_session_whose_operator_screen_is_gone(browser, pag
     operator = open_page(browser, live)
     try:
         operator_id = max(live.views)
-        live.state.take_control(operator_id)
+        live.state.take_control(operator_id)  # the first screen is asked, and hands over
+        live.state.answer_takeover(live.state.operator, hand_over=True, asked=operator_id)
+        wait_until(lambda: live.state.operator == operator_id, what="the hand-over")
         live.state.load(session, "watchdog test")
         button(operator, "Start").click()
         wait_until(lambda: live.state.runner is not None

@@ -1,21 +1,27 @@
 """Patients in a real browser: Debian's Chromium driven by Playwright.
 
-One in-process server (port 0, temporary sessions, runs and clinic folders, nobody
-chosen at first) serves the tests of this module, in order: Start waits for a patient;
-a patient is created with the New patient dialog (a decimal comma, a Unicode name) and
-is selected with its profile; a protocol beyond the patient's range of motion is marked
-at its field and blocks Start; fixed and shortened, two runs are made and the History
-tab shows them, in the table and the progress plot. The last screenshot,
-``test-artifacts/dashboard-history.png``, is the README's.
+Each test has its own in-process server (port 0, temporary sessions, runs and clinic
+folders, nobody chosen at first) and its own tab; the browser is shared. Start waits for
+a patient; a patient is created with the New patient dialog (a decimal comma, a Unicode
+name) and is selected with its profile; a protocol beyond the patient's range of motion
+is marked at its field and blocks Start; shortened, two runs are made and the History
+tab shows them, in the table and the progress plot. The tests after the dialog's add the
+same patient through the clinic's API and select it in the page. The screenshot
+``test-artifacts/dashboard-history.png`` is the README's.
 """
 
 from __future__ import annotations
 
+import datetime
+
 import pytest
 
 from rehab_app import device
+from rehab_app.clinic import Clinic
 from rehab_app.dashboard import Dashboard
-from rehab_app.engine.runner import Status
+from rehab_app.engine.runner import Status, run_session
+from rehab_app.patients import prepare
+from rehab_app.protocols import JointMotion, Protocol, paper_reproduction
 from tests.browser import (
     LAG_FAULT_S,
     button,
@@ -46,26 +52,91 @@ PROGRESS_PLOTS = (
 """The uPlot charts of the History tab (a function for ``page.evaluate``)."""
 
 
-@pytest.fixture(scope="module")
-def live(tmp_path_factory):
-    root = tmp_path_factory.mktemp("patients")
-    rig = device_profile(root, lag_fault_s=LAG_FAULT_S)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv(device.ENV, str(rig))
-        dashboard = Dashboard(port=0, sessions_dir=sessions_folder(root),
-                              runs_dir=root / "runs", data_dir=root / "clinic")
-        yield dashboard
-        dashboard.close()
+TODAY = datetime.date.today().isoformat()
+PATIENT = {
+    "code": "P-0001", "display_name": NAME, "birth_year": 1950, "sex": "female",
+    "height_m": 1.72, "mass_kg": 64.0, "affected_side": "right",
+    "rom_shoulder": {"from_deg": -10.0, "to_deg": 100.0, "measured_on": TODAY},
+    "rom_elbow": {"from_deg": 0.0, "to_deg": 120.0, "measured_on": TODAY},
+}
+"""The record the New patient dialog's test types in (protocols within 5–115° at the
+elbow), for the tests that need a patient."""
 
 
 @pytest.fixture(scope="module")
-def page(live):
+def browser():
     with playwright_api.sync_playwright() as p:
         browser = launch(p)
-        page = open_page(browser, live.link, VIEWPORT)
-        yield page
-        page.close()
+        yield browser
         browser.close()
+
+
+@pytest.fixture
+def clinic_dir(tmp_path):
+    return tmp_path / "clinic"
+
+
+@pytest.fixture
+def live(tmp_path, clinic_dir, monkeypatch):
+    """A dashboard of its own for each test: its clinic's patients, the selection and the
+    histories are what the test makes them."""
+    monkeypatch.setenv(device.ENV, str(device_profile(tmp_path, lag_fault_s=LAG_FAULT_S)))
+    dashboard = Dashboard(port=0, sessions_dir=sessions_folder(tmp_path),
+                          runs_dir=tmp_path / "runs", data_dir=clinic_dir)
+    yield dashboard
+    dashboard.close()
+
+
+@pytest.fixture
+def page(browser, live):
+    page = open_page(browser, live.link, VIEWPORT)
+    yield page
+    page.close()
+
+
+@pytest.fixture
+def patient(clinic_dir):
+    """:data:`PATIENT`, added through the clinic's API (as another dashboard or the
+    command line would)."""
+    return Clinic(clinic_dir).add_patient(PATIENT)
+
+
+@pytest.fixture
+def two_runs(live, clinic_dir, patient):
+    """Two short runs of the patient (one 5 s repetition per joint; the elbow to 85°,
+    then to 100°), run headless into the dashboard's runs folder and indexed."""
+    clinic = Clinic(clinic_dir)
+    for to_deg in (85.0, 100.0):
+        protocol = Protocol(
+            shoulder=JointMotion(range_deg=(0.0, 60.0), period_s=5.0, repetitions=1, ramp_s=1.0),
+            elbow=JointMotion(range_deg=(5.0, to_deg), period_s=5.0, repetitions=1, ramp_s=1.0),
+            settle_s=1.0)
+        session = prepare(paper_reproduction().with_changes(protocol=protocol), patient)
+        result = run_session(session, runs_dir=live.state.runs_dir, keep_samples=False)
+        assert result.status == Status.COMPLETED, result.reason
+        assert clinic.index_run(result.run_dir) is not None
+    return clinic.history(patient.code)
+
+
+@pytest.fixture
+def chosen(page, live, patient):
+    """The patient, selected in the page's patient picker."""
+    wait_until(lambda: LABEL in live.state.desk.options(),  # the desk reads the clinic again
+               what="the patient among the picker's entries")
+    for attempt in range(3):  # a choice made as the page settles can be lost: choose again
+        page.get_by_role("combobox", name="Patient", exact=True).click()
+        page.get_by_role("option", name=LABEL, exact=True).click()
+        try:
+            wait_until(lambda: live.state.desk.patient is not None
+                       and live.state.desk.patient.code == patient.code, 10.0,
+                       what="the patient selected")
+            break
+        except AssertionError:
+            if attempt == 2:
+                raise
+    expect(page.get_by_text(LABEL, exact=True).first).to_be_visible()
+    expect(button(page, "Start")).to_be_enabled()
+    return patient
 
 
 def open_dialog(page, label: str, first_input: str):
@@ -129,7 +200,7 @@ def run_once(page, live) -> None:
     expect(button(page, "Start")).to_be_enabled()
 
 
-# -- the tests, in order ----------------------------------------------------------------------
+# -- the tests --------------------------------------------------------------------------------
 
 
 def test_start_waits_for_a_patient(page, live):
@@ -171,7 +242,8 @@ def test_a_new_patient_is_created_in_the_dialog_and_selected(page, live):
     expect(button(page, "Start")).to_be_enabled()
 
 
-def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, live):
+def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, live,
+                                                                             chosen):
     edit(page, live, "Elbow", "To (deg)", "elbow.to_deg", "118")
     message = page.get_by_text("Elbow 'To' is 118°", exact=False)
     expect(message).to_be_visible()
@@ -187,7 +259,7 @@ def test_a_protocol_beyond_the_patients_range_is_marked_and_blocks_start(page, l
     expect(button(page, "Start")).to_be_enabled()
 
 
-def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
+def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live, chosen):
     for joint in ("Shoulder", "Elbow"):  # shorten: one 5 s repetition per joint
         for label, name, text in (("Period (s)", "period_s", "5"),
                                   ("Repetitions", "repetitions", "1"),
@@ -228,8 +300,11 @@ def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live):
     screenshot(page, "dashboard-history.png")
 
 
-def test_the_progress_plots_draw_the_sessions(page, live):
+def test_the_progress_plots_draw_the_sessions(page, two_runs, chosen):
     page.get_by_role("tab", name="History").click()
+    page.wait_for_function(  # both plots have both sessions
+        PROGRESS_PLOTS + ".filter(p => p.chart.data[1].filter(Number.isFinite).length === 2)"
+        ".length === 2")
     finite = page.evaluate(
         PROGRESS_PLOTS + ".map(p => Number.isFinite(p.chart.scales.y.min)"
         " && Number.isFinite(p.chart.scales.y.max) && p.chart.scales.y.min"

@@ -8,7 +8,13 @@ from __future__ import annotations
 
 import pytest
 
-from tests.dashboard_helpers import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, require_chromium
+from tests.dashboard_helpers import (
+    ARTIFACTS,
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    require_chromium,
+    wait_until,
+)
 
 playwright_api = pytest.importorskip("playwright.sync_api")
 expect = playwright_api.expect
@@ -28,13 +34,15 @@ def launch(p):
 
 
 def open_page(browser, link: str, viewport: dict[str, int]):
-    """A new page on the dashboard at ``link``, once its emergency stop is there."""
+    """A new page on the dashboard at ``link``, once its emergency stop is there and its
+    panels have stopped moving (a click during their opening animation can be lost)."""
     page = browser.new_page(viewport=viewport)
     page.goto(link)
     expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
     webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
     if webgl.count():
         webgl.get_by_role("button").click()
+    page.wait_for_function("() => document.getAnimations().length === 0")
     return page
 
 
@@ -45,6 +53,20 @@ def button(scope, name: str):
 def field(scope, label: str):
     """An input by its label (role queries skip the hidden tab)."""
     return scope.get_by_role("textbox", name=label, exact=True)
+
+
+def click_until(target, done, what: str, timeout_s: float = 10.0) -> None:
+    """Click ``target`` until the server shows ``done()`` within ``timeout_s`` (a click on
+    a page that has just loaded, or during a panel's opening animation, can be lost:
+    it is clicked once more)."""
+    for attempt in range(2):
+        target.click()
+        try:
+            wait_until(done, timeout_s, what=what)
+            return
+        except AssertionError:
+            if attempt:
+                raise
 
 
 def type_into(scope, label: str, text: str) -> None:

@@ -30,6 +30,7 @@ from tests.browser import (
     ESTOP,
     LAG_FAULT_S,
     button,
+    click_until,
     expect,
     field,
     launch,
@@ -408,7 +409,8 @@ def test_tune_for_this_patient_in_the_engineer_view(page, live):
     page.get_by_text("View", exact=True).click()
     page.get_by_role("checkbox", name="Engineer view").check()
     page.get_by_text("Gains", exact=True).click()
-    button(page, "Tune for this patient").click()
+    click_until(button(page, "Tune for this patient"), lambda: live.state.tuning is not None,
+                what="the tuning to start")
     apply = button(page, "Apply the proposed gains")
     expect(apply).to_be_visible(timeout=120_000)
     expect(page.get_by_text("proposed", exact=True)).to_be_visible()

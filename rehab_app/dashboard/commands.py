@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import abc
 import pathlib
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import viser
@@ -54,6 +55,16 @@ class Commands(abc.ABC):
     def _refused(self, client: Client | None, title: str, exc: Exception) -> None:
         color = "yellow" if isinstance(exc, SessionStateError) else "red"
         _notify(client, title, str(exc), color)
+
+    def _attempt(self, client: Client | None, refused: str, action: Callable[[], object]) -> bool:
+        """Do ``action`` on the state; if it is refused (an invalid input, or not now), tell
+        ``client`` why under the title ``refused``. Whether it was done."""
+        try:
+            action()
+        except (InvalidInputError, SessionStateError) as exc:
+            self._refused(client, refused, exc)
+            return False
+        return True
 
     def start(self, client: Client | None) -> bool:
         """Start the edited session (the operator's tab only)."""
@@ -188,10 +199,8 @@ class Commands(abc.ABC):
             modal.close()
 
     def reset_gains(self, client: Client | None, controller: str) -> None:
-        try:
-            self.state.reset_gains(controller, by=_id(client))
-        except (InvalidInputError, SessionStateError) as exc:
-            self._refused(client, "Gains not reset", exc)
+        self._attempt(client, "Gains not reset",
+                      lambda: self.state.reset_gains(controller, by=_id(client)))
 
     def apply_live_gains(self, client: Client | None) -> bool:
         """Apply gains now: the running controller takes the edited gains (the engineer's,
@@ -212,19 +221,13 @@ class Commands(abc.ABC):
 
     def start_tuning(self, client: Client | None) -> bool:
         """Tune for this patient: the search runs in the background (the operator's)."""
-        try:
-            self.state.start_tuning(_id(client))
-        except (InvalidInputError, SessionStateError) as exc:
-            self._refused(client, "Tuning not started", exc)
-            return False
-        return True
+        return self._attempt(client, "Tuning not started",
+                             lambda: self.state.start_tuning(_id(client)))
 
     def apply_tuning(self, client: Client | None) -> bool:
         """Put the proposed gains into the session (the user accepted them)."""
-        try:
-            self.state.apply_tuning(_id(client))
-        except (InvalidInputError, SessionStateError) as exc:
-            self._refused(client, "Gains not applied", exc)
+        if not self._attempt(client, "Gains not applied",
+                             lambda: self.state.apply_tuning(_id(client))):
             return False
         _notify(client, "Tuned gains applied",
                 "A session started with them records that they came from tuning.", "green")
@@ -238,12 +241,8 @@ class Commands(abc.ABC):
 
     def select_patient(self, client: Client | None, option: str) -> bool:
         """Choose whom the next session is for (the picker)."""
-        try:
-            self.state.select_patient(option, by=_id(client))
-        except (InvalidInputError, SessionStateError) as exc:
-            self._refused(client, "Patient not chosen", exc)
-            return False
-        return True
+        return self._attempt(client, "Patient not chosen",
+                             lambda: self.state.select_patient(option, by=_id(client)))
 
     def add_patient(self, client: Client | None, data: dict[str, Any]) -> list[str]:
         """Add the patient of the New patient dialog; returns its problems (in plain
@@ -259,10 +258,8 @@ class Commands(abc.ABC):
 
     def save_note(self, client: Client | None, run: str, note: str) -> bool:
         """Keep the therapist's note with a listed run."""
-        try:
-            self.state.set_run_note(run, note, by=_id(client))
-        except (InvalidInputError, SessionStateError) as exc:
-            self._refused(client, "Note not saved", exc)
+        if not self._attempt(client, "Note not saved",
+                             lambda: self.state.set_run_note(run, note, by=_id(client))):
             return False
         self.runs_changed()
         _notify(client, "Note saved", "It is kept with the run and printed in its report.",

@@ -34,15 +34,13 @@ def launch(p):
 
 
 def open_page(browser, link: str, viewport: dict[str, int]):
-    """A new page on the dashboard at ``link``, once its emergency stop is there and its
-    panels have stopped moving (a click during their opening animation can be lost)."""
+    """A new page on the dashboard at ``link``, once its emergency stop is there."""
     page = browser.new_page(viewport=viewport)
     page.goto(link)
     expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
     webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
     if webgl.count():
         webgl.get_by_role("button").click()
-    page.wait_for_function("() => document.getAnimations().length === 0")
     return page
 
 

@@ -177,7 +177,9 @@ def test_a_portrait_tablet_stacks_the_plots_and_keeps_the_3d_view(browser, live)
     viewport = {"width": 768, "height": 1024}
     page = open_page(browser, live, viewport)
     try:
-        wait_until(lambda: canvas_width(page) >= 400, what="the plots to stack")
+        wait_until(lambda: canvas_width(page) >= 400  # the 3D view is that wide before
+                   and tracking_plot(page).bounding_box() is not None,  # the plots show
+                   what="the plots to stack")
         assert inside(page.get_by_role("button", name=ESTOP).bounding_box(), viewport)
         assert inside(tracking_plot(page).bounding_box(), viewport)
         screenshot(page, "dashboard-768x1024.png")

@@ -213,9 +213,8 @@ class _ChildLink:
 
     def send_state(self) -> None:
         snapshot = self.runner.snapshot(window_s=0.0)
-        state = dataclasses.asdict(snapshot)
-        state.pop("samples")
-        state["metrics"] = snapshot.metrics  # the typed value (asdict made it a dict)
+        state = {f.name: getattr(snapshot, f.name) for f in dataclasses.fields(snapshot)
+                 if f.name != "samples"}  # the values as they are (pickled down the pipe)
         with contextlib.suppress(OSError, EOFError):
             self.conn.send(("state", state))
 

@@ -27,6 +27,7 @@ import datetime as _dt
 import json
 import pathlib
 import sqlite3
+import time
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -293,10 +294,24 @@ class Clinic:
 def _connect(path: pathlib.Path) -> sqlite3.Connection:
     db = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None,
                          check_same_thread=False)
-    db.execute("PRAGMA journal_mode = WAL")
+    _write_ahead_logging(db)
     db.execute("PRAGMA foreign_keys = ON")
     db.execute("PRAGMA synchronous = NORMAL")
     return db
+
+
+def _write_ahead_logging(db: sqlite3.Connection) -> None:
+    """Switch a new database to WAL, once. SQLite answers "database is locked" at once, without
+    waiting out the busy timeout, when two connections make that switch together (two
+    workstations opening a new clinic): the switch is retried until the timeout instead."""
+    deadline = time.monotonic() + BUSY_TIMEOUT_S
+    while db.execute("PRAGMA journal_mode").fetchone()[0] != "wal":
+        try:
+            db.execute("PRAGMA journal_mode = WAL")
+        except sqlite3.OperationalError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.01)
 
 
 def _now() -> str:

@@ -62,12 +62,36 @@ def test_data_that_is_a_file_is_refused(tmp_path):
         Clinic(tmp_path / "data")
 
 
+def test_workstations_opening_a_new_clinic_at_once_all_succeed(tmp_path):
+    # SQLite refuses a second connection's switch to write-ahead logging at once ("database
+    # is locked") instead of waiting: seen when several opened a new folder together.
+    for trial in range(30):
+        data = tmp_path / f"data{trial}"
+        errors: list[BaseException] = []
+        start = threading.Barrier(4, timeout=60)
+
+        def opener() -> None:
+            try:
+                start.wait()
+                Clinic(data)
+            except BaseException as exc:
+                errors.append(exc)
+
+        threads = [threading.Thread(target=opener, daemon=True) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=120)
+        assert not errors, errors
+        assert Clinic(data).schema_version() == SCHEMA_VERSION
+
+
 def test_concurrent_writers_lose_nothing(tmp_path, run_folder):
     data = tmp_path / "data"
     errors: list[BaseException] = []
     codes: list[str] = []
     lock = threading.Lock()
-    start = threading.Barrier(3)
+    start = threading.Barrier(3, timeout=60)  # one that fails to open breaks it, not hangs
 
     def adder(tag: str) -> None:
         try:
@@ -89,8 +113,8 @@ def test_concurrent_writers_lose_nothing(tmp_path, run_folder):
         except BaseException as exc:
             errors.append(exc)
 
-    threads = [threading.Thread(target=adder, args=(t,)) for t in ("a", "b")]
-    threads.append(threading.Thread(target=indexer))
+    threads = [threading.Thread(target=adder, args=(t,), daemon=True) for t in ("a", "b")]
+    threads.append(threading.Thread(target=indexer, daemon=True))
     for t in threads:
         t.start()
     for t in threads:

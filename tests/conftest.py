@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pathlib
 import signal
+import threading
 
 import pytest
 
@@ -14,6 +15,19 @@ from tests.rigs import device_profile
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 SESSIONS = REPO / "sessions"
+
+
+@pytest.fixture(autouse=True)
+def no_thread_left_running():
+    """A test that leaves a (non-daemon) thread running fails: Python waits for such a thread
+    at exit, so one that never ends would keep the whole test run from finishing."""
+    before = set(threading.enumerate())
+    yield
+    left = [t for t in threading.enumerate() if t not in before and not t.daemon]
+    for thread in left:
+        thread.join(timeout=10)
+    running = [t.name for t in left if t.is_alive()]
+    assert not running, f"threads still running after the test: {running}"
 
 
 @pytest.fixture(scope="session")

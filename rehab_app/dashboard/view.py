@@ -11,7 +11,7 @@ its dialogs are in :mod:`.dialogs`.
 Layout: a panel docked above the controls holds the emergency stop, the status, the
 progress, Start/Pause/Stop and who operates, so none of it scrolls away; the plots are
 docked on the left, narrower in a smaller window, or under that panel when the window
-is too narrow for the 3D view between them (:meth:`ClientView.arrange`).
+is too narrow for the 3D view between them (:mod:`.layout`).
 
 viser 1.1 defines an input's ``value`` setter apart from its getter, which mypy reads as a
 read-only property: the writes to it are marked ``type: ignore[misc]``.
@@ -30,6 +30,7 @@ from rehab_app.dashboard.control import Takeover
 from rehab_app.dashboard.fields import PROTOCOL_FIELDS, SUBJECT_FIELDS
 from rehab_app.dashboard.frame import Frame
 from rehab_app.dashboard.history import ProgressPlots
+from rehab_app.dashboard.layout import LAYOUTS, WindowLayout
 from rehab_app.dashboard.plots import ClinicalPlots, EngineerPlots
 from rehab_app.dashboard.results import titled
 from rehab_app.exoskeleton import JOINT_NAMES
@@ -37,15 +38,6 @@ from rehab_app.recording import RunInfo
 
 if TYPE_CHECKING:
     from viser._gui_handles import GuiModalHandle  # not exported by viser 1.1
-
-CONTROLS_WIDTH_PX = 320  # viser's "medium" control width (20 em)
-LAYOUTS = (  # (smallest window width, where the plots go, their width or height)
-    (1200, "left", 440),
-    (960, "left", 320),
-    (0, "stacked", 270),
-)
-"""The plots beside the 3D view while it keeps about 400 px; narrower windows stack
-them under the safety panel."""
 
 
 class ClientView:
@@ -59,8 +51,8 @@ class ClientView:
         gui = client.gui
         values = frame.values
         self.safety = panels.add_safety_panel(gui)
-        self.layout = LAYOUTS[0][1:]
-        self.plot_panel = panels.add_plot_panel(gui, self.layout[1])
+        self.plot_panel = panels.add_plot_panel(gui, LAYOUTS[0][2])
+        self.layout = WindowLayout(self.plot_panel.panel, self.safety.panel)
         with self.plot_panel.tracking:
             self.plots = ClinicalPlots(gui)
         self.history, history_tab = panels.add_history_tab(gui, self.plot_panel.panel)
@@ -136,7 +128,7 @@ class ClientView:
         tp.apply.on_click(on_user(d.apply_tuning))
         tp.discard.on_click(on_user(d.discard_tuning))
         self.engineer_view.on_update(lambda event: self._toggle_engineer())
-        c.camera.on_update(lambda camera: self.arrange(camera.image_width))
+        self.layout.follow(c.camera)
 
     def _input_callback(self, key: str):
         def callback(event: viser.GuiEvent) -> None:
@@ -179,27 +171,6 @@ class ClientView:
         elif not on and self.engineer is not None:
             self.engineer.remove()
             self.engineer = None
-
-    # -- layout -------------------------------------------------------------------------------
-
-    def arrange(self, canvas_px: int) -> None:
-        """Place the plots for this tab's window (see :data:`LAYOUTS`); ``canvas_px``
-        is the 3D view's width, which the browser reports."""
-        window = canvas_px + CONTROLS_WIDTH_PX + (self.layout[1] if self.layout[0] == "left"
-                                                  else 0)
-        wanted = next((where, size) for least, where, size in LAYOUTS if window >= least)
-        if wanted == self.layout:
-            return
-        self.layout = wanted
-        panel = self.plot_panel.panel
-        where, size = wanted
-        if where == "left":
-            panel.dock_left()
-            panel.set_width(size)
-        else:
-            panel.dock_below(self.safety.panel)
-            panel.set_height(size)
-        self.safety.panel.set_height(panels.SAFETY_PANEL_HEIGHT_PX)
 
     # -- showing a frame ----------------------------------------------------------------------
 

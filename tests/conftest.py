@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures.thread
 import pathlib
 import signal
 import threading
@@ -20,10 +21,14 @@ SESSIONS = REPO / "sessions"
 @pytest.fixture(autouse=True)
 def no_thread_left_running():
     """A test that leaves a (non-daemon) thread running fails: Python waits for such a thread
-    at exit, so one that never ends would keep the whole test run from finishing."""
+    at exit, so one that never ends would keep the whole test run from finishing. Threads
+    of a ``concurrent.futures`` pool (asyncio's executor among them) are let be: the pools'
+    own exit handler stops them."""
     before = set(threading.enumerate())
     yield
-    left = [t for t in threading.enumerate() if t not in before and not t.daemon]
+    pooled = concurrent.futures.thread._threads_queues  # stopped by the pools' exit handler
+    left = [t for t in threading.enumerate()
+            if t not in before and not t.daemon and t not in pooled]
     for thread in left:
         thread.join(timeout=10)
     running = [t.name for t in left if t.is_alive()]

@@ -3,6 +3,7 @@ record that survives the dashboard's process."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import subprocess
 import sys
@@ -24,6 +25,19 @@ def live():
     sessions = LiveSessions()
     yield sessions
     sessions.close()
+
+
+def test_closing_ends_the_warm_process_even_while_it_is_still_loading(tmp_path):
+    sessions = LiveSessions()
+    sessions.warm()
+    sessions.close()  # at once: the process is still importing and compiling
+    assert not [p for p in multiprocessing.active_children() if p.name == "rehab-live-session"]
+    again = LiveSessions()  # and the next one still loads and runs
+    try:
+        result = again.start(short_session(duration_s=1.0), tmp_path).wait(timeout=120)
+        assert result is not None and result.status == Status.COMPLETED
+    finally:
+        again.close()
 
 
 def test_a_live_session_runs_in_another_process_and_obeys_its_commands(live, tmp_path):

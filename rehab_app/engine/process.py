@@ -80,6 +80,17 @@ class _Child:
             self.conn.close()
         self.process.join(timeout=2.0)
         if self.process.is_alive():
+            self.process.terminate()  # a session's process: stopped like Stop
+            self.process.join(timeout=2.0)
+
+    def discard(self) -> None:
+        """End a process that has not started a session: it has nothing to finish (SIGTERM
+        takes its default action until a session starts), and it may still be importing,
+        which would take a second to notice the pipe closed. Numba writes its cache files
+        whole (a temporary file, then a rename), so ending a compilation loses nothing."""
+        with contextlib.suppress(OSError):
+            self.conn.close()
+        if self.process.is_alive():
             self.process.terminate()
             self.process.join(timeout=2.0)
 
@@ -289,6 +300,6 @@ class LiveSessions:
             self._closed = True
             warm, self._warm = self._warm, None
         if warm is not None:
-            warm.close()
+            warm.discard()
         if self._last is not None and self._last.result is not None:
             self._last.close()

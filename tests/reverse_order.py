@@ -3,7 +3,7 @@ depend on what an earlier test left behind (a module-scoped page, a server's sta
 
 Load it and ask for it::
 
-    REHAB_TEST_REVERSE=1 python -m pytest -p tests.reverse_order -m "slow or not slow" \
+    REHAB_TEST_REVERSE=1 python -m pytest -n 0 -p tests.reverse_order -m "slow or not slow" \
         tests/test_dashboard_browser.py
 
 Without ``REHAB_TEST_REVERSE=1`` it changes nothing. Module-scoped fixtures are still

@@ -167,6 +167,7 @@ class Modal:
 
 
 _UNSEEN = object()
+MODAL_SETTLE_S = 0.2
 
 
 def decode_frame(frame: bytes) -> list[dict[str, Any]]:
@@ -320,9 +321,20 @@ class Tab:
         return [m for m in found.values() if include_closed or not m.closed]
 
     def wait_for_modal(self, title: str, timeout_s: float = 30.0) -> Modal:
-        """The open dialog titled ``title`` (waits for it)."""
+        """The open dialog titled ``title``, once it has come whole (waits for it). Its text
+        and buttons are messages of their own, which can come in later frames than the
+        dialog: it is whole once it has a button (every dialog ends with its buttons) and
+        nothing has been added to it for :data:`MODAL_SETTLE_S`."""
+        seen: list[tuple[Modal | None, float]] = [(None, 0.0)]
+
         def find() -> Modal | None:
-            return next((m for m in self.modals() if m.title == title), None)
+            modal = next((m for m in self.modals() if m.title == title), None)
+            last, since = seen[0]
+            if modal != last:
+                seen[0] = (modal, time.monotonic())
+                return None
+            settled = time.monotonic() - since >= MODAL_SETTLE_S
+            return modal if modal is not None and modal.buttons and settled else None
 
         return wait_until(find, timeout_s, what=f"the dialog {title!r} on tab {self.client_id}")
 

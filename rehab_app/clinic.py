@@ -303,11 +303,15 @@ def _connect(path: pathlib.Path) -> sqlite3.Connection:
 def _write_ahead_logging(db: sqlite3.Connection) -> None:
     """Switch a new database to WAL, once. SQLite answers "database is locked" at once, without
     waiting out the busy timeout, when two connections make that switch together (two
-    workstations opening a new clinic): the switch is retried until the timeout instead."""
+    workstations opening a new clinic): the switch is retried until the timeout instead.
+    Where WAL is not available SQLite keeps its rollback journal, as before."""
+    if db.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
+        return
     deadline = time.monotonic() + BUSY_TIMEOUT_S
-    while db.execute("PRAGMA journal_mode").fetchone()[0] != "wal":
+    while True:
         try:
             db.execute("PRAGMA journal_mode = WAL")
+            return
         except sqlite3.OperationalError:
             if time.monotonic() > deadline:
                 raise

@@ -33,9 +33,10 @@ def launch(p):
                              args=CHROMIUM_ARGS)
 
 
-def open_page(browser, link: str, viewport: dict[str, int]):
-    """A new page on the dashboard at ``link``, once its emergency stop is there."""
-    page = browser.new_page(viewport=viewport)
+def open_page(browser, link: str, viewport: dict[str, int], scale: float = 1.0):
+    """A new page on the dashboard at ``link``, once its emergency stop is there
+    (``scale``: the screen's pixel ratio, 2 on most tablets)."""
+    page = browser.new_page(viewport=viewport, device_scale_factor=scale)
     page.goto(link)
     expect(page.get_by_role("button", name=ESTOP)).to_be_enabled(timeout=60_000)
     webgl = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")

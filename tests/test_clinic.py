@@ -65,19 +65,19 @@ def test_data_that_is_a_file_is_refused(tmp_path):
 def test_workstations_opening_a_new_clinic_at_once_all_succeed(tmp_path):
     # SQLite refuses a second connection's switch to write-ahead logging at once ("database
     # is locked") instead of waiting: seen when several opened a new folder together.
+    def opener(data, start: threading.Barrier, errors: list[BaseException]) -> None:
+        try:
+            start.wait()
+            Clinic(data)
+        except BaseException as exc:
+            errors.append(exc)
+
     for trial in range(30):
         data = tmp_path / f"data{trial}"
         errors: list[BaseException] = []
         start = threading.Barrier(4, timeout=60)
-
-        def opener() -> None:
-            try:
-                start.wait()
-                Clinic(data)
-            except BaseException as exc:
-                errors.append(exc)
-
-        threads = [threading.Thread(target=opener, daemon=True) for _ in range(4)]
+        threads = [threading.Thread(target=opener, args=(data, start, errors), daemon=True)
+                   for _ in range(4)]
         for t in threads:
             t.start()
         for t in threads:

@@ -4,8 +4,9 @@ One in-process server (port 0, temporary sessions and runs folders) and one brow
 serve the tests of this module, in any order: before each test the server is brought
 back to its first state (no tab, no session running, no tuning, no emergency stop
 latched, the demo chosen, the default session loaded) and the test opens its own tabs.
-The tests: the page and the arm, the layout at three window sizes, choosing a protocol,
-a gain in the engineer view, invalid and decimal-comma values, an upload with several
+The tests: the page and the arm, the layout at three window sizes (in portrait also
+while the tab is built slowly, and on a screen of pixel ratio 2), choosing a protocol, a
+gain in the engineer view, invalid and decimal-comma values, an upload with several
 problems, then two screens: the viewer cannot start, Escape on the viewer latches the
 emergency stop for both, the operator acknowledges, the viewer takes control, and the
 watchdog stops a session whose operator screen was closed. Screenshots of each state go
@@ -19,8 +20,9 @@ import json
 import pytest
 
 from rehab_app import device
-from rehab_app.dashboard import Dashboard
+from rehab_app.dashboard import Dashboard, panels
 from rehab_app.dashboard.desk import DEMO
+from rehab_app.dashboard.layout import WINDOW_WIDTH_LABEL
 from rehab_app.dashboard.library import BUILTIN_SESSION
 from rehab_app.engine.runner import Status
 from rehab_app.protocols import JointMotion, Protocol
@@ -72,8 +74,8 @@ def browser():
         browser.close()
 
 
-def open_page(browser, dashboard: Dashboard, viewport=None):
-    return browser_helpers.open_page(browser, dashboard.link, viewport or VIEWPORT)
+def open_page(browser, dashboard: Dashboard, viewport=None, scale: float = 1.0):
+    return browser_helpers.open_page(browser, dashboard.link, viewport or VIEWPORT, scale)
 
 
 @pytest.fixture(autouse=True)
@@ -173,16 +175,35 @@ def test_the_emergency_stop_status_and_tracking_plot_are_in_view_without_scrolli
         page.close()
 
 
-def test_a_portrait_tablet_stacks_the_plots_and_keeps_the_3d_view(browser, live):
+@pytest.mark.parametrize("building, scale", [("quick", 1.0), ("slow", 1.0), ("quick", 2.0)],
+                         ids=["quick", "slow", "pixel-ratio-2"])
+def test_a_portrait_tablet_stacks_the_plots_and_keeps_the_3d_view(browser, live, building,
+                                                                   scale, monkeypatch):
+    if building == "slow":  # as under load: the plots are docked and the browser reports
+        add_patient_panel = panels.add_patient_panel  # the narrower 3D view while the
+                                                      # rest of the tab is still being built
+        def slowly(gui, *args):
+            client = next(c for c in live.server.get_clients().values() if c.gui is gui)
+            wait_until(lambda: client.camera.image_width < 400,
+                       what="the browser to report the 3D view beside the docked plots")
+            return add_patient_panel(gui, *args)
+
+        monkeypatch.setattr(panels, "add_patient_panel", slowly)
     viewport = {"width": 768, "height": 1024}
-    page = open_page(browser, live, viewport)
+    page = open_page(browser, live, viewport, scale)
     try:
         wait_until(lambda: canvas_width(page) >= 400  # the 3D view is that wide before
                    and tracking_plot(page).bounding_box() is not None,  # the plots show
                    what="the plots to stack")
         assert inside(page.get_by_role("button", name=ESTOP).bounding_box(), viewport)
         assert inside(tracking_plot(page).bounding_box(), viewport)
-        screenshot(page, "dashboard-768x1024.png")
+        for _ in range(10):  # and they stay there (the canvas's own pixels are no guide)
+            page.wait_for_timeout(200)
+            assert canvas_width(page) >= 400
+        page.get_by_text("View", exact=True).click()
+        expect(page.get_by_text("Engineer view")).to_be_visible()
+        expect(page.get_by_text(WINDOW_WIDTH_LABEL)).to_be_hidden()  # the page's own
+        screenshot(page, f"dashboard-768x1024-{building}-x{scale:g}.png")
     finally:
         page.close()
 

@@ -1,12 +1,17 @@
 """Where a tab's plots go: docked left of the 3D view, or stacked under the safety panel.
 
-The choice follows the width of the tab's window, which the browser tells only indirectly:
-viser reports the 3D view's width with every camera update (on connecting, on each resize
-of the view). The window is that width plus the controls and, while they are docked on
-the left, the plots.
+The choice follows the width of the tab's window in CSS pixels. The page's script
+(``static/page.js``) keeps a hidden input of the tab, :data:`WINDOW_WIDTH_LABEL`, at
+``window.innerWidth``. Without the script (or until it has reported), the width is
+estimated from the 3D view's width, which viser reports with every camera update: that
+is in the canvas's device pixels (times the screen's pixel ratio and a rendering scale
+viser adapts to the frame rate), right only on a screen of ratio 1. The window is then
+that width plus the controls and, while they are docked on the left, the plots.
 """
 
 from __future__ import annotations
+
+import threading
 
 import viser
 
@@ -24,10 +29,27 @@ wide); narrower windows stack them under the safety panel."""
 Placement = tuple[str, int]  # where the plots go ("left" or "stacked"), their width or height
 
 
+WINDOW_WIDTH_LABEL = "Window width (px)"
+MAX_WINDOW_PX = 100_000
+
+
+def placement_for_window(window_px: int) -> Placement:
+    """The plots' placement in a window ``window_px`` CSS pixels wide."""
+    return next((where, size) for least, where, size in LAYOUTS if window_px >= least)
+
+
 def placement_for(canvas_px: int, current: Placement) -> Placement:
     """The plots' placement for a 3D view ``canvas_px`` wide while they are at ``current``."""
-    window = canvas_px + CONTROLS_WIDTH_PX + (current[1] if current[0] == "left" else 0)
-    return next((where, size) for least, where, size in LAYOUTS if window >= least)
+    beside = current[1] if current[0] == "left" else 0
+    return placement_for_window(canvas_px + CONTROLS_WIDTH_PX + beside)
+
+
+def window_width(text: str) -> int | None:
+    """The page's report of its width, or ``None`` for anything but a plausible width."""
+    text = text.strip()
+    if not text.isdigit() or not 0 < int(text) <= MAX_WINDOW_PX:
+        return None
+    return int(text)
 
 
 class WindowLayout:
@@ -37,15 +59,39 @@ class WindowLayout:
         self.plots = plots
         self.safety = safety
         self.placement: Placement = LAYOUTS[0][1:]
+        self.window_px: int | None = None  # as the page reports it
+        self._lock = threading.Lock()  # viser calls back from its thread pool
 
     def follow(self, camera: viser.CameraHandle) -> None:
-        """Arrange on every report of the browser (the first comes on connecting; docking
-        the plots resizes the 3D view, which brings another)."""
-        camera.on_update(lambda camera: self.arrange(camera.image_width))
+        """Estimate from the 3D view's width now and on every later report, until the page
+        reports its own width. Call it as soon as the plot panel exists: docking it resizes
+        the 3D view, and the browser's report of that may come while the rest of the tab
+        is still being built. viser connects a tab on its first report, so ``camera``
+        always holds one; the latest is used here in case it came before the callback."""
+        camera.on_update(lambda camera: self._canvas(camera.image_width))
+        self._canvas(camera.image_width)
 
-    def arrange(self, canvas_px: int) -> None:
-        """Place the plots for a 3D view ``canvas_px`` wide (see :data:`LAYOUTS`)."""
-        wanted = placement_for(canvas_px, self.placement)
+    def listen(self, gui: viser.GuiApi, folder: viser.GuiFolderHandle) -> None:
+        """Add the input the page's script reports the window's width in (in ``folder``;
+        the script hides it)."""
+        with folder:
+            report = gui.add_text(WINDOW_WIDTH_LABEL, initial_value="")
+        report.on_update(lambda event: self._window(report.value))
+
+    def _canvas(self, canvas_px: int) -> None:
+        with self._lock:
+            if self.window_px is None:
+                self._place(placement_for(canvas_px, self.placement))
+
+    def _window(self, text: str) -> None:
+        width = window_width(text)
+        if width is None:
+            return
+        with self._lock:
+            self.window_px = width
+            self._place(placement_for_window(width))
+
+    def _place(self, wanted: Placement) -> None:
         if wanted == self.placement:
             return
         self.placement = wanted

@@ -336,10 +336,10 @@ def add_results_panel(gui: viser.GuiApi) -> ResultsPanel:
     return ResultsPanel(runs, summary, note, save_note, downloads, report, refresh)
 
 
-def add_view_panel(gui: viser.GuiApi) -> viser.GuiCheckboxHandle:
+def add_view_panel(gui: viser.GuiApi) -> tuple[viser.GuiFolderHandle, viser.GuiCheckboxHandle]:
     """This screen's view: clinical (default) or with the engineer's details."""
-    with gui.add_folder("View", expand_by_default=False):
-        return gui.add_checkbox(
+    with gui.add_folder("View", expand_by_default=False) as folder:
+        return folder, gui.add_checkbox(
             "Engineer view", False,
             hint="Also show the gains, the sliding variable, θ̂ᵀφ and the loop's timing "
                  "(this screen only)")

@@ -53,6 +53,7 @@ class ClientView:
         self.safety = panels.add_safety_panel(gui)
         self.plot_panel = panels.add_plot_panel(gui, LAYOUTS[0][2])
         self.layout = WindowLayout(self.plot_panel.panel, self.safety.panel)
+        self.layout.follow(client.camera)  # now: docking the plots resizes the 3D view
         with self.plot_panel.tracking:
             self.plots = ClinicalPlots(gui)
         self.history, history_tab = panels.add_history_tab(gui, self.plot_panel.panel)
@@ -66,7 +67,8 @@ class ClientView:
         self.protocol_panel = panels.add_protocol_panel(gui, values)
         self.gains_panel = panels.add_gains_panel(gui, values, values["controller.name"])
         self.results = panels.add_results_panel(gui)
-        self.engineer_view = panels.add_view_panel(gui)
+        view_folder, self.engineer_view = panels.add_view_panel(gui)
+        self.layout.listen(gui, view_folder)
         self.inputs: panels.Inputs = {**self.session_panel.inputs,
                                       **self.protocol_panel.inputs, **self.gains_panel.inputs}
         self.errors = {**self.session_panel.errors, **self.protocol_panel.errors,
@@ -128,7 +130,6 @@ class ClientView:
         tp.apply.on_click(on_user(d.apply_tuning))
         tp.discard.on_click(on_user(d.discard_tuning))
         self.engineer_view.on_update(lambda event: self._toggle_engineer())
-        self.layout.follow(c.camera)
 
     def _input_callback(self, key: str):
         def callback(event: viser.GuiEvent) -> None:

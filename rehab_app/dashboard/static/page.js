@@ -9,10 +9,14 @@
 // - viser's own upload notifications are hidden: they announce "uploaded successfully"
 //   even when the dashboard refuses the file (the dashboard says what it did).
 // - The tab's title stays "rehab_app".
+// - The window's width (CSS pixels) goes to the dashboard through a hidden input, which
+//   places the plots by it (rehab_app/dashboard/layout.py).
 (() => {
   "use strict";
   const ESTOP = "Emergency stop";
   const ERROR = ".rehab-field-error";
+  const WINDOW_WIDTH = "Window width (px)";
+  const setValue = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
 
   function emergencyStop() {
     return Array.from(document.querySelectorAll("button")).find(
@@ -73,12 +77,28 @@
     }
   }
 
+  function reportWidth() {
+    for (const label of document.querySelectorAll("label[for]")) {
+      if (label.textContent.trim() !== WINDOW_WIDTH) continue;
+      const row = label.closest(".mantine-Flex-root");
+      const input = row && row.querySelector("input");
+      if (!input) continue;
+      wrapperOf(row).style.display = "none";
+      const width = String(window.innerWidth);
+      if (input.value !== width) { // typed as a user would: React sees the change
+        setValue.call(input, width);
+        input.dispatchEvent(new Event("input", { bubbles: true }));
+      }
+    }
+  }
+
   function tidy() {
     const button = emergencyStop();
     if (button) button.classList.add("rehab-estop");
     labelInputs();
     markInputs();
     hideUploadNotices();
+    reportWidth();
     if (document.title !== "rehab_app") document.title = "rehab_app";
   }
 

@@ -33,7 +33,8 @@ def test_the_placement_depends_on_the_window_not_on_the_current_one(window, want
 @pytest.mark.parametrize("text, width", [("768", 768), (" 1280 ", 1280), ("1", 1),
                                          ("100000", 100000), ("", None), ("0", None),
                                          ("-5", None), ("12.5", None), ("wide", None),
-                                         ("100001", None), ("1e3", None)])
+                                         ("100001", None), ("1e3", None), ("²", None),
+                                         ("٣٠٠", None)])
 def test_only_a_plausible_width_from_the_page_is_taken(text, width):
     assert window_width(text) == width
 

@@ -28,8 +28,8 @@ wide); narrower windows stack them under the safety panel."""
 
 Placement = tuple[str, int]  # where the plots go ("left" or "stacked"), their width or height
 
-
 WINDOW_WIDTH_LABEL = "Window width (px)"
+"""The hidden input's label, by which the page's script finds it (the same text there)."""
 MAX_WINDOW_PX = 100_000
 
 
@@ -47,7 +47,7 @@ def placement_for(canvas_px: int, current: Placement) -> Placement:
 def window_width(text: str) -> int | None:
     """The page's report of its width, or ``None`` for anything but a plausible width."""
     text = text.strip()
-    if not text.isdigit() or not 0 < int(text) <= MAX_WINDOW_PX:
+    if not (text.isascii() and text.isdigit()) or not 0 < int(text) <= MAX_WINDOW_PX:
         return None
     return int(text)
 

@@ -75,21 +75,12 @@ class _Child:
             self.scheduling = message[1]
         return self.ready
 
-    def close(self) -> None:
+    def close(self, grace_s: float = 2.0) -> None:
+        """Close the pipe, give the process ``grace_s`` to end, then SIGTERM it (a session's
+        process stops as on Stop; before a session starts, SIGTERM just ends it)."""
         with contextlib.suppress(OSError):
             self.conn.close()
-        self.process.join(timeout=2.0)
-        if self.process.is_alive():
-            self.process.terminate()  # a session's process: stopped like Stop
-            self.process.join(timeout=2.0)
-
-    def discard(self) -> None:
-        """End a process that has not started a session: it has nothing to finish (SIGTERM
-        takes its default action until a session starts), and it may still be importing,
-        which would take a second to notice the pipe closed. Numba writes its cache files
-        whole (a temporary file, then a rename), so ending a compilation loses nothing."""
-        with contextlib.suppress(OSError):
-            self.conn.close()
+        self.process.join(timeout=grace_s)
         if self.process.is_alive():
             self.process.terminate()
             self.process.join(timeout=2.0)
@@ -300,6 +291,9 @@ class LiveSessions:
             self._closed = True
             warm, self._warm = self._warm, None
         if warm is not None:
-            warm.discard()
+            # No session started in it: nothing to finish, and it may still be importing,
+            # which would take a second to notice the closed pipe. Numba writes its cache
+            # files whole (a temporary file, then a rename): ending a compilation loses nothing.
+            warm.close(grace_s=0.0)
         if self._last is not None and self._last.result is not None:
             self._last.close()

@@ -27,6 +27,25 @@ TEXTS = ("fault_reason", "stop_reason", "controller")
 
 PerJoint = tuple[float | None, ...]
 
+DURATION_REACHED = "duration reached"
+"""The reason of a run stopped (safely, at rest) because the duration it was given ended
+before its protocol did."""
+
+
+def ran_as_planned(status: str, reason: str | None) -> bool:
+    """Whether a run ended the way it was asked to: its protocol completed, or the
+    shorter duration it was given was reached (and it was then stopped safely, with
+    nothing else to report). Tuning, benchmarks and sweeps count these runs; a fault, a
+    Stop, or a record that could not be finished are not."""
+    return status == "completed" and not reason or (
+        status == "stopped" and reason == DURATION_REACHED)
+
+
+def row_ran_as_planned(row: Mapping[str, Any]) -> bool:
+    """:func:`ran_as_planned` for a sweep's result row (its ``status`` and
+    ``fault_reason`` columns, :func:`rehab_app.engine.sweep.result_row`)."""
+    return ran_as_planned(str(row.get("status")), row.get("fault_reason"))
+
 
 class MetricsError(ValueError):
     """Parsed ``metrics.json`` that is not a run's metrics (the message says why)."""
@@ -91,6 +110,11 @@ class Metrics:
     def reason(self) -> str | None:
         """Why the run ended early (a fault's or a stop's reason), if it did."""
         return self.fault_reason or self.stop_reason
+
+    @property
+    def ran_as_planned(self) -> bool:
+        """See :func:`ran_as_planned`."""
+        return ran_as_planned(self.status, self.reason)
 
     def with_summary(self, summary: Mapping[str, Any]) -> Metrics:
         """A copy with the values of ``summary`` (:func:`rehab_app.recording.metrics_summary`)."""
@@ -176,4 +200,5 @@ def _json(value: Any) -> Any:
     return value
 
 
-__all__ = ["PER_JOINT_METRICS", "RUN_STATUSES", "Metrics", "MetricsError"]
+__all__ = ["DURATION_REACHED", "PER_JOINT_METRICS", "RUN_STATUSES", "Metrics", "MetricsError",
+           "ran_as_planned", "row_ran_as_planned"]

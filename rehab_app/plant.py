@@ -9,12 +9,17 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from rehab_app.engine.kernels.human import MAX_EXTERNAL
 from rehab_app.human import ExternalTorque
 
 VelocityEstimator = Literal["kalman", "levant", "low-pass"]
+
+MIN_RESOLUTION_DEG = 1e-6
+"""The finest encoder step accepted, degrees (0 means no quantization)."""
+MAX_RESOLUTION_DEG = 1.0
+"""The coarsest, degrees."""
 
 
 class Encoder(BaseModel):
@@ -40,7 +45,10 @@ class Encoder(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
-    resolution_deg: float = Field(0.0, ge=0.0, le=1.0, description="Quantization step")
+    resolution_deg: float = Field(
+        0.0, ge=0.0, le=MAX_RESOLUTION_DEG,
+        description=f"Quantization step: 0 (none) or {MIN_RESOLUTION_DEG:g} to "
+        f"{MAX_RESOLUTION_DEG:g}")
     noise_std_deg: float = Field(0.0, ge=0.0, le=1.0, description="White noise on the angle")
     velocity_estimator: VelocityEstimator = Field(
         "kalman", description="How the speed is estimated from the measured angle"
@@ -61,6 +69,16 @@ class Encoder(BaseModel):
         True, description="Kalman filter, Levant's differentiator: predict with the applied "
         "torque on the device's model of the arm"
     )
+
+    @field_validator("resolution_deg")
+    @classmethod
+    def _check_resolution(cls, resolution: float) -> float:
+        if 0.0 < resolution < MIN_RESOLUTION_DEG:
+            raise ValueError(
+                f"must be 0 (no quantization) or from {MIN_RESOLUTION_DEG:g} to "
+                f"{MAX_RESOLUTION_DEG:g} degrees (an encoder's step; finer than that is no "
+                "encoder)")
+        return resolution
 
     @property
     def ideal(self) -> bool:

@@ -195,7 +195,8 @@ def torque_limits(config: SafetyConfig, effort_nm: np.ndarray) -> np.ndarray:
 
 
 URGENT_FAULTS = frozenset({codes.NONFINITE_STATE, codes.RANGE_OF_MOTION, codes.SPEED,
-                           codes.ACCELERATION, codes.NOT_AT_REST, codes.SIMULATION_UNSTABLE})
+                           codes.ACCELERATION, codes.NOT_AT_REST, codes.SIMULATION_UNSTABLE,
+                           codes.REST_NOT_CONFIRMED})
 """Faults that get the emergency deceleration: the arm is already where or how it must
 not be."""
 
@@ -241,6 +242,10 @@ def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
     if code == codes.NOT_AT_REST:
         return (f"not brought to rest: {joint} still at {deg(value):.1f}°/s after the safe "
                 f"stop's {config.safe_stop.max_duration_s:g} s (at rest below {deg(limit):g}°/s)")
+    if code == codes.REST_NOT_CONFIRMED:
+        return (f"not brought to rest: the simulated {joint} still moves at "
+                f"{deg(value):.1f}°/s while its sensors read it at rest (below "
+                f"{deg(limit):g}°/s): the sensors cannot be trusted")
     if code == codes.SIMULATION_UNSTABLE:
         return (f"simulation unstable: the {joint} diverged ({value:.3g} rad/s); the patient "
                 "or plant parameters are beyond what the step can integrate")

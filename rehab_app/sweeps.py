@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.metrics import row_ran_as_planned
 from rehab_app.protocols import Session
 
 if TYPE_CHECKING:
@@ -332,7 +333,7 @@ def summary_figure(rows: Sequence[dict[str, Any]], grids: Sequence[GridAxis],
             for label, group in groups.items():
                 x = np.array([_number(r.get(gain)) for r in group])
                 y = np.array([_number(r.get(key)) for r in group])
-                ok = np.array([r["status"] == "completed" for r in group])
+                ok = np.array([row_ran_as_planned(r) for r in group])
                 line = ax.plot(x[ok], y[ok], "o", ms=4, alpha=0.7, label=label)[0]
                 ax.plot(x[~ok], np.full((~ok).sum(), np.nanmax(y) if np.isfinite(y).any()
                                         else 1.0), "x", color=line.get_color(), ms=6)
@@ -343,10 +344,10 @@ def summary_figure(rows: Sequence[dict[str, Any]], grids: Sequence[GridAxis],
         else:
             labels = list(groups)
             data = [[v for v in (_number(r.get(key)) for r in groups[lab]
-                                 if r["status"] == "completed") if math.isfinite(v)]
+                                 if row_ran_as_planned(r)) if math.isfinite(v)]
                     for lab in labels]
             ax.boxplot([d or [math.nan] for d in data], tick_labels=[
-                f"{lab}\n{sum(r['status'] == 'completed' for r in groups[lab])}"
+                f"{lab}\n{sum(row_ran_as_planned(r) for r in groups[lab])}"
                 f"/{len(groups[lab])}" for lab in labels])
             ax.tick_params(axis="x", labelrotation=30, labelsize=7)
         ax.set_yscale("log")
@@ -354,7 +355,7 @@ def summary_figure(rows: Sequence[dict[str, Any]], grids: Sequence[GridAxis],
         ax.grid(True, alpha=0.3)
     if grids:
         axes[0].legend(fontsize=7)
-    done = sum(r["status"] == "completed" for r in rows)
+    done = sum(row_ran_as_planned(r) for r in rows)
     fig.suptitle(f"Sweep: {len(rows)} runs, {done} completed (× a run that did not)",
                  fontsize=10)
     return save_figure(fig, path)

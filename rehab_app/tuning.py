@@ -33,6 +33,7 @@ import numpy as np
 
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.metrics import row_ran_as_planned
 from rehab_app.protocols import Session
 
 TORQUE_SHARE = 0.8
@@ -179,7 +180,7 @@ def _problems(session: Session, row: dict[str, Any]) -> tuple[str, ...]:
     chattering_nm = required(limits.chattering_nm, "chattering_nm")
     error_deg = required(limits.tracking_error_deg, "tracking_error_deg")
     out = []
-    if row["status"] != "completed":
+    if not row_ran_as_planned(row):
         out.append(f"{row['status']}: {row['fault_reason'] or ''}".strip(": "))
         return tuple(out)
     if row["warnings"]:

@@ -233,12 +233,14 @@ def test_bench_speed_command_reports_every_figure_against_its_target(tmp_path, c
 
 def test_the_speed_benchmark_times_a_short_headless_session_in_each_loop(tmp_path):
     """The headless part of ``bench speed`` (the slow test above runs it all) on 0.2 s:
-    each loop timed over the session's steps, the engine's time split into its parts."""
+    each loop timed over the session's steps, the engine's time split into its parts
+    (the engine's run also has the safe stop that ends it: 0.2 s cut a protocol short)."""
     pytest.importorskip("mujoco")
     headless = measure_headless(speed_session(0.2), repeats=1, tmp=tmp_path)
     for kind in ("engine", "peer", "engine, unrecorded"):
         figures = headless[kind]
-        assert figures["steps"] == 200 and len(figures["us_per_step_all"]) == 1
+        assert (figures["steps"] == 200 if kind == "peer" else figures["steps"] > 200)
+        assert len(figures["us_per_step_all"]) == 1
         assert 0.0 < figures["us_per_step_min"] <= figures["us_per_step_median"]
         assert all(0.0 < e < 1.0 for e in figures["rmse_deg"]), (kind, figures["rmse_deg"])
     assert headless["ratio_peer_over_engine"] == pytest.approx(

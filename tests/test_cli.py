@@ -29,12 +29,13 @@ def test_run_writes_the_three_files_of_a_run(tmp_path):
     proc = rehab_app("run", str(SESSIONS / "paper-reproduction.json"), "--out", str(tmp_path),
                      "--duration", "2")
     assert proc.returncode == 0, proc.stderr
-    assert "paper-reproduction: completed" in proc.stdout
+    assert "paper-reproduction: stopped (duration reached)" in proc.stdout  # then at rest
     (run,) = tmp_path.iterdir()
     assert {p.name for p in run.iterdir()} == {"session.json", "samples.csv", "metrics.json"}
     metrics = json.loads((run / "metrics.json").read_text())
-    assert metrics["status"] == "completed"
-    assert metrics["steps"] == 2000 and len(metrics["rmse_deg"]) == 2
+    assert metrics["status"] == "stopped" and metrics["stop_reason"] == "duration reached"
+    assert metrics["protocol_t_s"] == pytest.approx(2.0, abs=0.002) and metrics["steps"] > 2000
+    assert len(metrics["rmse_deg"]) == 2
     session = json.loads((run / "session.json").read_text())
     assert session["session"]["duration_s"] == 2.0
 

@@ -174,7 +174,7 @@ def test_run_for_a_patient_adds_to_their_history(cli, tmp_path, session_file):
     code, out, err = cli("run", str(session_file), "--patient", "P-0001", "--out", str(runs),
                          "--quiet")
     assert code == 0, err
-    assert "short: completed" in out
+    assert "short: stopped (duration reached)" in out
     assert "added to P-0001's history" in out
     (folder,) = runs.iterdir()
     recorded = json.loads((folder / "session.json").read_text())["session"]
@@ -185,7 +185,7 @@ def test_run_for_a_patient_adds_to_their_history(cli, tmp_path, session_file):
     assert code == 0 and "History (1 session):" in out
     shoulder_row = next(line for line in out.splitlines() if "  shoulder  0→30°" in line)
     elbow_row = next(line for line in out.splitlines() if "  elbow     10→50°" in line)
-    assert "short" in shoulder_row and "completed" in shoulder_row
+    assert "short" in shoulder_row and "stopped (duration reached)" in shoulder_row
     assert "0/1" in shoulder_row and "0/1" in elbow_row  # 3 s of one 4 s repetition
     code, out, _ = cli("patient", "list")
     day = Clinic(cli.data).history("P-0001")[0].day

@@ -95,7 +95,7 @@ def test_robust_aitsmc_copes_with_a_high_resolution_noisy_encoder(paper_session)
                         runs_dir=None, keep_samples=False)
     ideal = run_session(paper_session.with_changes(duration_s=21.0), runs_dir=None,
                         keep_samples=False)
-    assert noisy.status == Status.COMPLETED, noisy.reason
+    assert noisy.ran_as_planned, noisy.reason
     assert max(noisy.metrics.rmse_steady_deg) <= 0.01
     assert min(noisy.metrics.chattering_rms_nm) > 10 * max(
         ideal.metrics.chattering_rms_nm)

@@ -438,6 +438,9 @@ FAULTS = [
     (codes.SIMULATION_UNSTABLE, 1, 5000.0, 1000.0, 0,
      "The simulation of the elbow became unstable, so it was stopped safely: the patient's "
      "or the plant's settings are beyond what it can compute."),
+    (codes.REST_NOT_CONFIRMED, 1, 1.4, 0.035, 0,
+     "The arm was still moving while its sensors read it at rest (a sensor fault?): check "
+     "the patient and the device."),
     (codes.NONFINITE_STATE, -1, 0.0, 0.0, 0,
      "The joint readings became invalid, so the arm was stopped at once."),
     (codes.NONFINITE_TORQUE, -1, 0.0, 0.0, 0,
@@ -457,9 +460,10 @@ def test_every_supervisor_fault_has_a_clinical_headline(code, joint, value, limi
 
 
 def test_every_fault_code_is_covered():
-    named = {c for c in range(codes.SIMULATION_UNSTABLE + 1)
+    named = {c for c in range(codes.REST_NOT_CONFIRMED + 1)
              if c not in (codes.NO_FAULT, codes.STOP_REQUESTED, codes.EMERGENCY_STOP_REQUESTED,
-                          codes.EXTERNAL_FAULT)}
+                          codes.EXTERNAL_FAULT, codes.DURATION_REACHED,
+                          codes.PROTOCOL_ENDED_MOVING)}
     assert {case[0] for case in FAULTS} == named
 
 
@@ -525,6 +529,11 @@ DISK_FULL = record_incomplete(OSError(errno.ENOSPC, "No space left on device"))
      "or the plant's settings are beyond what it can compute."),
     ("no operator screen connected for 5 s", "stopped",
      "The operator screen was lost, so the arm was stopped safely."),
+    ("duration reached", "stopped", "Session finished: the duration it was given was "
+     "reached, and the arm was brought to rest."),
+    (f"{_fault(codes.REST_NOT_CONFIRMED, 1, 1.4, 0.035)} (safe stop after: duration reached)",
+     "fault", "The arm was still moving while its sensors read it at rest (a sensor fault?): "
+     "check the patient and the device."),
     (STOP_REASON, "stopped", "Stopped from the dashboard: the arm was brought to rest and held."),
     (ESTOP_REASON, "stopped", "Emergency stop: the arm was stopped at once and is held."),
     (SHUTDOWN_REASON, "stopped", "The dashboard was shut down, so the session was stopped "

@@ -8,6 +8,8 @@ import numpy as np
 
 from rehab_app.dashboard.control import Latch, Takeover
 from rehab_app.dashboard.text import (
+    GREEN,
+    ORANGE,
     RED,
     escape,
     field_problems,
@@ -91,6 +93,10 @@ def test_status_lines():
     assert "did not follow" in fault and RED in fault
     assert "<details>" in fault and "&lt;b&gt;" in fault and "<b>" not in fault.split("**")[0]
     assert "20250101-120000-paper" in fault
+    # The duration the session was given was reached: the expected end, in green.
+    finished = status_text(snapshot(Status.STOPPED, "duration reached"), True)
+    assert "duration it was given was reached" in finished and GREEN in finished
+    assert ORANGE in status_text(snapshot(Status.STOPPED, "stopped by the user"), True)
 
 
 def test_a_latched_emergency_stop_comes_first_and_says_what_to_do():

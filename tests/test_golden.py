@@ -17,6 +17,12 @@ And a safe stop may end up to :data:`STOP_END_LATER_STEPS` later than v0.1's: "a
 now also needs the speed from the angle's difference (which no velocity filter can
 hide) to have settled. Every sample up to v0.1's end still agrees.
 
+Cases given a duration shorter than their protocol were recorded ending "completed"
+at that duration, the arm still moving; a run now ends only at rest, so they go on
+through the safe stop and end "stopped" ("duration reached"). Every sample up to the
+recorded end agrees, the tracking metrics (over the protocol's rows) too, and the rows
+after it are the safe stop's, ending at rest.
+
 v0.1's samples have no ``t_protocol`` and no paused mode: only the columns it has are
 compared; its mode 0 is our 0 or 2 (held paused), which appears in the pause case only;
 and its tracking metrics counted the held pause, so in that case its RMSE is compared
@@ -32,6 +38,7 @@ import pytest
 
 from rehab_app.bench.controllers import fault_kind
 from rehab_app.engine.runner import SessionRunner
+from rehab_app.metrics import DURATION_REACHED
 from rehab_app.session_files import session_from_data
 from tests.conftest import REPO, slow_except
 
@@ -45,6 +52,12 @@ PAUSED = {"paper-pause-resume-stop"}
 STOP_END_LATER_STEPS = 40
 ANGLE_TOL_RAD = 1e-9
 TORQUE_TOL_NM = 1e-6
+
+
+def _cut_short(case: dict) -> bool:
+    """Whether the case's duration ends it before its protocol does."""
+    session = session_from_data(case["session"])
+    return session.run_duration_s < session.protocol.duration_s
 
 
 def _run(case: dict):
@@ -71,10 +84,20 @@ def test_the_engine_reproduces_the_golden_samples(name):
     result = _run(case)
     golden = np.load(GOLDEN / f"{name}.npz")
     columns = [str(c) for c in golden["columns"]]
-    assert result.status.value == case["status"]
+    cut = _cut_short(case)
+    if cut:
+        assert case["status"] == "completed"
+        assert result.status.value == "stopped" and result.reason == DURATION_REACHED
+        tail = slice(case["steps"], None)
+        assert (result.samples["mode"][tail] == 1.0).all()
+        speed = np.abs(result.joint("dq")[-1])
+        assert np.degrees(speed).max() < 2.0, "the safe stop ended with the arm moving"
+        assert result.ran_as_planned
+    else:
+        assert result.status.value == case["status"]
     if name in CHAOTIC:  # the same fault, worded by today's chattering check
         assert fault_kind(result.reason) == fault_kind(case["reason"])
-    else:
+    elif not cut:
         assert result.reason == case["reason"]
     ours = np.column_stack([result.samples[c] for c in columns])
     rows = golden["rows"]
@@ -82,7 +105,8 @@ def test_the_engine_reproduces_the_golden_samples(name):
     if until is None:
         extra = result.metrics.steps - case["steps"]
         ended_by_a_safe_stop = case["status"] != "completed"
-        assert extra == 0 or (v01 and ended_by_a_safe_stop and 0 < extra <= STOP_END_LATER_STEPS)
+        assert (extra == 0 or (v01 and ended_by_a_safe_stop and 0 < extra <= STOP_END_LATER_STEPS)
+                or (cut and extra > 0))
         keep = np.ones(len(rows), dtype=bool)  # up to v0.1's last step, every sample agrees
     else:
         assert abs(result.metrics.stopped_at_s - case["metrics"]["stopped_at_s"]) < 0.1
@@ -98,6 +122,9 @@ def test_the_engine_reproduces_the_golden_samples(name):
     np.testing.assert_array_equal(np.where(mode == 2.0, 0.0, mode) if v01 else mode,
                                   theirs[:, columns.index("mode")])
     assert (result.samples["mode"] == 2.0).any() == (name in PAUSED)
+    if cut:  # the tracking metrics are over the protocol's rows, which agree
+        np.testing.assert_allclose(result.metrics.rmse_deg, case["metrics"]["rmse_deg"],
+                                   rtol=1e-5, atol=2e-6)
     if until is None and result.metrics.steps == case["steps"]:
         for key in ("peak_torque_nm", "energy_j"):
             np.testing.assert_allclose(getattr(result.metrics, key), case["metrics"][key],

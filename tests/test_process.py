@@ -35,7 +35,7 @@ def test_closing_ends_the_warm_process_even_while_it_is_still_loading(tmp_path):
     again = LiveSessions()  # and the next one still loads and runs
     try:
         result = again.start(short_session(duration_s=1.0), tmp_path).wait(timeout=120)
-        assert result is not None and result.status == Status.COMPLETED
+        assert result is not None and result.ran_as_planned
     finally:
         again.close()
 

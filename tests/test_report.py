@@ -46,7 +46,7 @@ def assert_figures_exist(run_dir: pathlib.Path, page: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def completed_run(tmp_path_factory) -> pathlib.Path:
-    session = short_session(2.0, description="Flexion <b>&</b> extension")
+    session = short_session(4.0, description="Flexion <b>&</b> extension")  # the protocol's
     result = run_session(session, runs_dir=tmp_path_factory.mktemp("runs"), keep_samples=False)
     assert result.status == Status.COMPLETED
     return result.run_dir

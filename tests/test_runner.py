@@ -24,22 +24,22 @@ from tests.conftest import short_session
 from tests.rigs import small_disk
 
 
-def test_headless_run_completes_and_returns_arrays_and_metrics(short):
-    result = run_session(short, runs_dir=None)
+def test_headless_run_completes_and_returns_arrays_and_metrics():
+    result = run_session(short_session(duration_s=4.0), runs_dir=None)  # the protocol's own
     assert result.status == Status.COMPLETED and result.reason is None
-    assert len(result.t) == 3000
+    assert len(result.t) == 4000
     np.testing.assert_allclose(np.diff(result.t), 0.001, atol=1e-12)
-    assert result.joint("q").shape == (3000, 2)
+    assert result.joint("q").shape == (4000, 2)
     m = result.metrics
-    assert m.steps == 3000 and m.duration_s == pytest.approx(3.0)
+    assert m.steps == 4000 and m.duration_s == pytest.approx(4.0)
     assert m.wall_time_s > 0 and m.realtime_factor == pytest.approx(
-        3.0 / m.wall_time_s, rel=1e-2)
+        4.0 / m.wall_time_s, rel=1e-2)
     assert max(m.max_abs_error_deg) < 2.0
     assert result.run_dir is None
 
 
-def test_run_folder_has_the_three_files_with_the_required_fields(tmp_path, short):
-    result = run_session(short, runs_dir=tmp_path)
+def test_run_folder_has_the_three_files_with_the_required_fields(tmp_path):
+    result = run_session(short_session(duration_s=4.0), runs_dir=tmp_path)
     run = result.run_dir
     assert run.parent == tmp_path and run.name.endswith("-short")
     session = json.loads((run / "session.json").read_text())
@@ -56,13 +56,13 @@ def test_run_folder_has_the_three_files_with_the_required_fields(tmp_path, short
     assert metrics["joints"] == ["shoulder", "elbow"]
     samples = load_samples(run)
     assert list(samples) == list(LAYOUT.columns)
-    assert len(samples["t"]) == metrics["steps"] == 3000
+    assert len(samples["t"]) == metrics["steps"] == 4000
     for column in LAYOUT.columns:  # the CSV holds the values to nine digits
         np.testing.assert_allclose(samples[column], result.samples[column], rtol=1e-8,
                                    atol=1e-12)
     # Metrics are those of the recorded samples.
     e = np.degrees(samples["q_d_elbow"] - samples["q_elbow"])
-    assert metrics["rmse_deg"][1] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-5)
+    assert metrics["rmse_deg"][1] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-5, abs=1e-6)
     assert metrics["peak_torque_nm"][0] == pytest.approx(np.abs(samples["u_shoulder"]).max(),
                                                           rel=1e-6)
 
@@ -123,7 +123,7 @@ def test_pause_holds_the_arm_and_resume_continues_smoothly():
     runner.call_at(1000, runner.pause)
     runner.call_at(2500, runner.resume)
     result = runner.run()
-    assert result.status == Status.COMPLETED
+    assert result.ran_as_planned  # the duration, then the safe stop
     t, q_d, dq_d = result.t, result.joint("q_d"), result.joint("dq_d")
     # Protocol time stopped for a while, so the run is longer than 3 s.
     assert t[-1] > 3.5
@@ -149,7 +149,7 @@ def test_the_arm_is_paused_once_protocol_time_has_stopped():
                     "resumed": Status.RUNNING}
 
 
-def _paused_run(pauses: list[tuple[int, int]], duration_s: float = 3.0, **kwargs):
+def _paused_run(pauses: list[tuple[int, int]], duration_s: float = 4.0, **kwargs):
     """A short session paused at each ``(step, resume step)`` of ``pauses``."""
     runner = SessionRunner(short_session(duration_s=duration_s), **kwargs)
     for pause, resume in pauses:
@@ -171,7 +171,7 @@ def test_protocol_time_advances_with_time_stands_still_while_paused_and_continue
     after = t >= 2.5 + PAUSE_RAMP_S
     np.testing.assert_allclose(np.diff(t_protocol[after]), 0.001, rtol=0, atol=1e-12)
     assert t_protocol[after][0] > t_protocol[held][0]
-    assert t_protocol[-1] == pytest.approx(3.0 - 0.001)
+    assert t_protocol[-1] == pytest.approx(4.0 - 0.001)
     assert t[-1] - t_protocol[-1] == pytest.approx(1.0 + PAUSE_RAMP_S, abs=1e-3)
 
 
@@ -256,13 +256,13 @@ def test_a_paced_run_follows_the_wall_clock_and_its_ring_grows():
         counts.append(runner.snapshot().sample_count)
         thread.join(0.2)
     result = runner.result
-    assert result is not None and result.status == Status.COMPLETED
+    assert result is not None and result.ran_as_planned  # 1.5 s, then the safe stop
     assert result.metrics.wall_time_s >= 1.4  # paced, not as fast as possible
     last = runner.snapshot()
-    assert last.sample_count == 150  # every 10th step of 1500
+    assert last.sample_count == -(-result.metrics.steps // 10) > 150  # every 10th step
     assert counts[0] < last.sample_count
     assert last.samples.shape[1] == LAYOUT.width
-    assert last.status == Status.COMPLETED
+    assert last.status == Status.STOPPED
     assert result.metrics.lag is not None and result.metrics.lag["samples"] > 100
 
 
@@ -281,7 +281,7 @@ def test_a_batch_gives_each_arm_what_it_would_give_alone():
     together = Runner(sessions, keep_samples=True).run()
     for session, result in zip(sessions, together, strict=True):
         alone = run_session(session, runs_dir=None)
-        assert result.status == alone.status == Status.COMPLETED
+        assert result.status == alone.status and result.ran_as_planned
         np.testing.assert_allclose(result.joint("q"), alone.joint("q"), rtol=0, atol=1e-12)
         assert result.metrics.rmse_deg == alone.metrics.rmse_deg
 
@@ -291,9 +291,10 @@ def test_one_arms_fault_stops_that_arm_only(tmp_path, rig):
     calm = short_session(duration_s=3.0)
     weak = short_session(duration_s=3.0, safety=SafetyConfig(torque_limit_nm=(40.0, 1.5)))
     results = Runner([calm, weak, calm], runs_dir=tmp_path, keep_samples=True).run()
-    assert [r.status for r in results] == [Status.COMPLETED, Status.FAULT, Status.COMPLETED]
+    assert [r.status for r in results] == [Status.STOPPED, Status.FAULT, Status.STOPPED]
+    assert results[0].ran_as_planned and results[2].ran_as_planned  # the duration reached
     assert results[1].reason.startswith("tracking error ")
-    assert len(results[1].t) < len(results[0].t) == len(results[2].t) == 3000
+    assert len(results[1].t) < 3000 < len(results[0].t) == len(results[2].t)
     for result in results:  # each arm's record has exactly its own rows
         assert read_run(result.run_dir).metrics.steps == len(result.t) == len(
             load_samples(result.run_dir)["t"])
@@ -416,7 +417,7 @@ def test_interrupted_runs_are_marked_incomplete(tmp_path):
     runner.run()
     assert seen["status"] == "incomplete"
     assert 750 <= seen["rows"] <= 1200  # handed to the OS every 0.25 s of simulated time
-    assert read_run(runner.run_dir).status == "completed"
+    assert read_run(runner.run_dir).metrics.ran_as_planned
 
 
 def test_protocol_time_and_repetition_progress(short):

@@ -159,11 +159,12 @@ def test_a_simulated_plant_that_falls_behind_warns_and_goes_on(rig):
     session = short_session(duration_s=2.0)
     plant = _StallingArms([session], stall_s=0.8)
     result = SessionRunner(session, runs_dir=None, plant=plant).run(paced=True)
-    assert result.status == Status.COMPLETED
+    assert result.ran_as_planned
     (warning,) = result.metrics.warnings
     assert "behind the wall clock" in warning["message"] and warning["t_s"] > 0.49
     assert result.metrics.lag["max_s"] > 0.7
-    assert len(result.t) == 2000 and np.allclose(np.diff(result.t), 0.001)
+    protocol = result.samples["mode"] == 0.0  # then the safe stop, after the duration
+    assert np.count_nonzero(protocol) == 2000 and np.allclose(np.diff(result.t), 0.001)
 
 
 def test_emergency_stop_while_moving_fast_stays_within_the_torque_limits(tmp_path):

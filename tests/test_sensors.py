@@ -169,7 +169,7 @@ def test_the_kalman_filter_buzzes_less_than_the_drive_low_pass_in_closed_loop(pa
     low_pass = REALISTIC.model_copy(update={"velocity_estimator": "low-pass"})
     kalman = _run(paper_session, REALISTIC, duration_s=15.0)
     drive = _run(paper_session, low_pass, duration_s=15.0)
-    assert kalman.status == Status.COMPLETED, kalman.reason
+    assert kalman.ran_as_planned, kalman.reason
     for joint in range(2):
         assert (kalman.metrics.chattering_rms_nm[joint]
                 < 0.7 * drive.metrics.chattering_rms_nm[joint])

@@ -17,6 +17,7 @@ import pytest
 
 from rehab_app.cli import main
 from rehab_app.errors import InvalidInputError
+from rehab_app.metrics import row_ran_as_planned
 from rehab_app.sweeps import GridAxis, SweepFolder, parse_grid, plan, plan_digest
 from tests.conftest import REPO, SESSIONS
 
@@ -53,7 +54,7 @@ def test_every_combination_is_one_run_with_every_swept_value_a_column(local_rows
     assert {(r["subject"], r["controller"], r["alpha"]) for r in local_rows} == {
         (str(s), c, f"{a:.1f}") for s in range(4) for c in ("aitsmc", "itsm")
         for a in (5.0, 10.0, 15.0)}
-    assert all(r["status"] == "completed" for r in local_rows)
+    assert all(row_ran_as_planned(r) for r in local_rows)
     # The gain really changed the run: the same subject and controller, other errors.
     by_alpha = {r["alpha"]: r["rmse_deg_shoulder"] for r in local_rows
                 if r["subject"] == "0" and r["controller"] == "itsm"}

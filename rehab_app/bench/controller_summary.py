@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.metrics import row_ran_as_planned
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +74,9 @@ def _max(rows: Sequence[dict[str, Any]], column: str) -> float | None:
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Counts by outcome over all runs; medians (and worst max error) over completed runs."""
-    completed = [r for r in rows if r["status"] == "completed"]
-    counts = collections.Counter(r["status"] for r in rows)
+    completed = [r for r in rows if row_ran_as_planned(r)]
+    counts = collections.Counter("completed" if row_ran_as_planned(r) else r["status"]
+                                 for r in rows)
     kinds = collections.Counter(
         fault_kind(r["fault_reason"]) for r in rows if r["status"] in ("fault", "error")
     )

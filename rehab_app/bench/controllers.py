@@ -47,6 +47,7 @@ from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_text
 from rehab_app.machine import machine, machine_line, usable_cores
+from rehab_app.metrics import row_ran_as_planned
 from rehab_app.population import Member, members, subject_seed
 from rehab_app.protocols import Session
 from rehab_app.session_files import list_sessions
@@ -160,7 +161,7 @@ def markdown_report(
         "## Runs that did not complete",
         "",
     ]
-    failed = [r for r in rows if r["status"] != "completed"]
+    failed = [r for r in rows if not row_ran_as_planned(r)]
     if not failed:
         lines.append("None: every run completed.")
     else:
@@ -191,7 +192,7 @@ def _box_axes(ax, rows: Sequence[dict[str, Any]], controllers: Sequence[str], co
     data, labels = [], []
     for name in controllers:
         group = [r for r in rows if r["controller"] == name]
-        ok = [r for r in group if r["status"] == "completed"]
+        ok = [r for r in group if row_ran_as_planned(r)]
         v = values(ok, column)
         v = v[np.isfinite(v)]
         if log:

@@ -64,6 +64,7 @@ from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import atomic_write_text
 from rehab_app.human import CONDITION_KINDS
 from rehab_app.machine import machine, machine_line, usable_cores
+from rehab_app.metrics import row_ran_as_planned
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,7 +87,7 @@ def _pair(row: dict[str, Any], key: str, digits: int = 3) -> str:
 
 
 def _outcome(row: dict[str, Any]) -> str:
-    if row["status"] == "completed":
+    if row_ran_as_planned(row):
         return "completed"
     return f"{row['status']}: {row['fault_reason']}"
 
@@ -126,7 +127,7 @@ def table_targets(rows: Sequence[dict[str, Any]]) -> list[Target]:
         if r is None:
             continue
         values = [r.get(f"rmse_steady_deg_{j}") for j in JOINT_NAMES]
-        ok = r["status"] == "completed" and all(
+        ok = row_ran_as_planned(r) and all(
             v is not None and v <= g for v, g in zip(values, goal.rmse_deg, strict=True))
         targets.append(Target(
             f"aitsmc, {PAPER_SUBJECT}, {goal.sensor}: steady-state RMSE",
@@ -136,7 +137,7 @@ def table_targets(rows: Sequence[dict[str, Any]]) -> list[Target]:
     if coarse is not None:
         targets.append(Target(f"aitsmc, {PAPER_SUBJECT}, 0.01° encoder: no fault",
                               f"{coarse['status']}, {_pair(coarse, 'rmse_steady_deg', 3)}°",
-                              "completed", coarse["status"] == "completed"))
+                              "completed", row_ran_as_planned(coarse)))
     return targets
 
 
@@ -145,7 +146,7 @@ def population_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         v = [x for r in rows if (x := r.get(key)) is not None]
         return max(v) if v else None
 
-    faults = [r for r in rows if r["status"] != "completed"]
+    faults = [r for r in rows if not row_ran_as_planned(r)]
     growth = [r["theta_growth_per_s"] for r in rows if r.get("theta_growth_per_s") is not None]
     return {
         "runs": len(rows),

@@ -141,7 +141,7 @@ def population_batch(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
         row = result_row(dict(run.labels), r.status.value, r.reason, r.metrics)
         final = estimates(i)
         span = (last_step - half_step) * runner.dt_s
-        completed = r.status.value == "completed"
+        completed = r.ran_as_planned
         rate = [(b - a) / span if span > 0 and completed else None
                 for a, b in zip(halfway[i], before_end[i], strict=True)]
         row.update(theta_sum_half=halfway[i][0], theta_sum_end=final[0],

@@ -96,7 +96,7 @@ def time_engine(session: Session, runs_dir: pathlib.Path | None) -> HeadlessRun:
     t0 = time.perf_counter()
     result = runner.run()
     wall = time.perf_counter() - t0
-    if result.status.value != "completed":
+    if not result.ran_as_planned:
         raise RuntimeError(f"the benchmark session did not complete: {result.reason}")
     steps = result.metrics.steps
     rmse = tuple(v for v in result.metrics.rmse_deg or () if v is not None)

@@ -18,9 +18,14 @@ def speed_session(duration_s: float) -> Session:
     data = session_to_json_data(paper_reproduction())
     motions = [data["protocol"][j] for j in JOINT_NAMES if data["protocol"].get(j)]
     cycle_s = max(m["period_s"] + 2.0 * m.get("hold_s", 0.0) for m in motions)
-    repetitions = max(1, math.ceil(duration_s / cycle_s))
+    # As many whole cycles as fit, then rest: the protocol itself lasts ``duration_s`` and
+    # ends at rest (a duration that cut it short would add the safe stop's steps).
+    repetitions = max(1, math.floor(duration_s / cycle_s))
     for motion in motions:
         motion["repetitions"] = repetitions
-    data.update(name="speed-benchmark", duration_s=duration_s,
+    settle_s = duration_s - repetitions * cycle_s
+    if settle_s >= 0.0:
+        data["protocol"]["settle_s"] = settle_s
+    data.update(name="speed-benchmark", duration_s=None if settle_s >= 0.0 else duration_s,
                 description="The paper's protocol repeated (speed benchmark).")
     return session_from_data(data)

@@ -73,7 +73,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if received:
         print(f"rehab-app: {SIGNAL_REASONS[received[0]]}", file=sys.stderr)
         return 128 + int(received[0])
-    return EXIT_OK if result.status.value == "completed" else EXIT_FAILED
+    return EXIT_OK if result.ran_as_planned else EXIT_FAILED
 
 
 def _per_joint(joints: tuple[str, ...], values: tuple[float | None, ...] | None, spec: str,

@@ -22,6 +22,9 @@ _ENDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
         (r"could not be brought to rest",
          "The arm could not be brought to rest because of a software error: check the patient "
          "and the device, and please report it."),
+        (r"^not brought to rest: the simulated .* sensors read it at rest",
+         "The arm was still moving while its sensors read it at rest (a sensor fault?): "
+         "check the patient and the device."),
         (r"^not brought to rest",
          "The arm could not be brought to rest: check the patient and the device."),
         (r"^simulation unstable",
@@ -51,6 +54,9 @@ _ENDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
          "The session stopped safely because its record could not be written (disk full)."),
         (r"^record incomplete",
          "The session stopped safely because its record could not be written."),
+        (r"^duration reached$",
+         "Session finished: the duration it was given was reached, and the arm was brought "
+         "to rest."),
         (r"emergency stop", "Emergency stop: the arm was stopped at once and is held."),
         (r"^stopped from the dashboard",
          "Stopped from the dashboard: the arm was brought to rest and held."),

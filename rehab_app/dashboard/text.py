@@ -21,7 +21,7 @@ from rehab_app.dashboard.messages import plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.metrics import Metrics, PerJoint
+from rehab_app.metrics import Metrics, PerJoint, ran_as_planned
 from rehab_app.protocols import Protocol, Session
 from rehab_app.recording import RunInfo
 
@@ -135,7 +135,8 @@ def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
         return "  \n".join(lines)
     headline, detail = clinical_reason(snapshot.reason, status.value)
     if latch is None or "emergency stop" not in (snapshot.reason or "").lower():
-        color = STATUS_COLORS.get(status)
+        planned = ran_as_planned(status.value, snapshot.reason)  # e.g. its duration reached
+        color = GREEN if planned else STATUS_COLORS.get(status)
         text = f"**{escape(headline)}**"
         lines.append(colored(text, color) if color else text)
     technical = []

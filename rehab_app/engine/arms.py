@@ -20,7 +20,7 @@ from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.model import first_cycle_s
 from rehab_app.engine.results import Event, SessionResult, Status
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.metrics import Metrics
+from rehab_app.metrics import DURATION_REACHED, Metrics
 from rehab_app.protocols import Session
 from rehab_app.recording import RunRecorder, metrics_summary, new_run_dir
 from rehab_app.safety import fault_message
@@ -30,8 +30,13 @@ _ASKED_FOR = frozenset({fault_codes.STOP_REQUESTED, fault_codes.EMERGENCY_STOP_R
                         fault_codes.EXTERNAL_FAULT})
 """Fault codes of a safe stop that was asked for (its reason is the request's)."""
 
-_ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNSTABLE})
+_ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNSTABLE,
+                            fault_codes.REST_NOT_CONFIRMED})
 """Faults that can end a safe stop already under way."""
+
+
+PROTOCOL_ENDED_MOVING = "the protocol ended with the arm moving: safe stop to rest"
+"""The event of a completed protocol whose arm was not at rest at its end."""
 
 
 def record_incomplete(exc: Exception) -> str:
@@ -104,6 +109,12 @@ class ArmBook:
         if key[0] in _ASKED_FOR:
             self.reason = self.stop_reason
             self.stopped_at_s = key[1]
+        elif key[0] == fault_codes.DURATION_REACHED:
+            self.reason = DURATION_REACHED
+            self.stopped_at_s = key[1]
+            self.events.append(Event(key[1], "stop", DURATION_REACHED))
+        elif key[0] == fault_codes.PROTOCOL_ENDED_MOVING:  # completed once at rest
+            self.events.append(Event(key[1], "stop", PROTOCOL_ENDED_MOVING))
         elif key[0] in _ENDING_A_STOP and self.reason is not None:
             # The stop under way could not finish: say both.
             message = fault_message(fault, self.limits, self.dt_s)

@@ -253,6 +253,7 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     r = rec[0]
     r["dt_s"] = dt
     r["duration_s"] = session.run_duration_s
+    r["protocol_s"] = session.protocol.duration_s
     r["steady_after_s"] = first_cycle_s(session)
     r["reference"] = reference_record(session.protocol)[0]
     plant, encoder, limits = r["plant"], session.plant.encoder, arm.limits

@@ -13,7 +13,7 @@ import numpy as np
 
 from rehab_app.engine.kernels import batch as codes
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.metrics import Metrics
+from rehab_app.metrics import Metrics, ran_as_planned
 from rehab_app.protocols import Session
 
 
@@ -88,6 +88,12 @@ class SessionResult:
     @property
     def completed(self) -> bool:
         return self.status == Status.COMPLETED
+
+    @property
+    def ran_as_planned(self) -> bool:
+        """Completed, or stopped safely once the duration it was given was reached
+        (:func:`rehab_app.metrics.ran_as_planned`)."""
+        return ran_as_planned(self.status.value, self.reason)
 
     def joint(self, quantity: str) -> np.ndarray:
         """Per-joint columns of ``quantity`` as an array of shape ``(steps, n_joints)``."""

@@ -36,6 +36,7 @@ NOISE_ROWS = 256
 ARM = struct(
     ("dt_s", "f8"),
     ("duration_s", "f8"),  # the run's length in protocol time
+    ("protocol_s", "f8"),  # the protocol's own length (the run is cut short if longer)
     ("steady_after_s", "f8"),  # steady-state metrics from here (the first cycle)
     ("reference", reference.REFERENCE),
     ("plant", plant.PLANT),

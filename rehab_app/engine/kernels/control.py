@@ -149,7 +149,10 @@ def control(arm, st, t: float) -> None:
 @kernel
 def advance_protocol_time(arm, st) -> None:
     """Protocol time after a step: it advances at its rate ρ, which ramps smoothly to 0
-    on a pause (the arm is then paused) and back to 1 on a resume."""
+    on a pause (the arm is then paused) and back to 1 on a resume. It stands still once
+    the safe stop has taken over: the record says how far into the protocol the run got."""
+    if st.safe_stop.active:
+        return
     if st.rate_from == st.rate_to:
         st.tau_steps += st.rate
         return

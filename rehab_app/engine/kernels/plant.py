@@ -143,7 +143,10 @@ def rk4_finish(x: np.ndarray, a: np.ndarray, i: int) -> None:
 
 @kernel
 def quantize(q: float, resolution: float) -> float:
-    return round(q / resolution) * resolution if resolution > 0.0 else q
+    """``q`` to the nearest multiple of ``resolution`` (0: unchanged). Rounded as a float
+    (``np.rint``), never through an integer: a fine step makes ``q / resolution`` too large
+    for one, and the reading would stick near zero."""
+    return np.rint(q / resolution) * resolution if resolution > 0.0 else q
 
 
 @kernel

@@ -32,6 +32,7 @@ from rehab_app.engine.kernels.batch import (
     NO_REQUEST,
     NOISE_ROWS,
     RUNNING,
+    STOPPED,
     STOPPING,
 )
 from rehab_app.engine.kernels.control import advance_protocol_time, control
@@ -187,11 +188,53 @@ def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
     st.k += 1
     advance_protocol_time(arm, st)
     if st.ending != 0:
+        if st.ending != FAULT:
+            _confirm_rest(arm, st, x, i)
         st.status = st.ending
         return True
     if not st.safe_stop.active and st.tau_steps * arm.dt_s >= arm.duration_s - 1e-9:
+        return _end_of_run(arm, st, x, i)
+    return False
+
+
+@kernel
+def _fastest_true(x: np.ndarray, i: int) -> tuple[int, float]:
+    """The simulated arm's faster joint and its speed (the true state)."""
+    s0, s1 = abs(x[plant.DQ, 2 * i]), abs(x[plant.DQ, 2 * i + 1])
+    return (0, s0) if s0 >= s1 else (1, s1)
+
+
+@kernel
+def _confirm_rest(arm, st, x: np.ndarray, i: int) -> None:
+    """The safe stop read the arm at rest from its sensors: in simulation the true state
+    must agree, else the arm ends as a fault (its sensors cannot be trusted)."""
+    j, speed = _fastest_true(x, i)
+    if not speed < arm.safe_stop.rest_speed:
+        safety.set_fault(st.fault, safety.REST_NOT_CONFIRMED, j, speed,
+                         arm.safe_stop.rest_speed, 0, st.k * arm.dt_s, True)
+        st.ending = FAULT
+
+
+@kernel
+def _end_of_run(arm, st, x: np.ndarray, i: int) -> bool:
+    """Protocol time has reached the run's duration: the run ends only at rest. Cut
+    short of the protocol (a duration shorter than it), the safe stop brings the arm to
+    rest and it ends as stopped; at the protocol's end (which settles at rest) it is
+    completed at once if measured and true speeds are below the rest speed, else after
+    a safe stop. Returns whether the arm has ended."""
+    cut = arm.duration_s < arm.protocol_s - 1e-9
+    _, true_speed = _fastest_true(x, i)
+    moving = max(true_speed, abs(st.dq_m[0]), abs(st.dq_m[1]), st.raw_speed[0],
+                 st.raw_speed[1])
+    if not cut and moving < arm.safe_stop.rest_speed:
         st.status = COMPLETED
         return True
+    safety.enter_safe_stop(arm.supervisor, arm.safe_stop, st.safe_stop, st.q_m, st.dq_m,
+                           False, STOPPED if cut else COMPLETED)
+    code = safety.DURATION_REACHED if cut else safety.PROTOCOL_ENDED_MOVING
+    safety.set_fault(st.fault, code, -1, moving, arm.safe_stop.rest_speed, 0,
+                     st.k * arm.dt_s, False)
+    st.status = STOPPING
     return False
 
 

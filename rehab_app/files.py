@@ -94,12 +94,32 @@ def atomic_write_text(path: pathlib.Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def umask() -> int:
+    """The process's file-mode creation mask (read from ``/proc`` where it can be, which
+    changes nothing; else set and restored at once)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in pathlib.Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def new_file_mode() -> int:
+    """The mode ``open()`` gives a new file: ``0o666`` less the user's umask."""
+    return 0o666 & ~umask()
+
+
 def atomic_write_bytes(path: pathlib.Path, data: bytes) -> None:
+    """Like :func:`atomic_write_text`. The file gets the mode any new file gets (the
+    user's umask), not the temporary file's private 0600."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), new_file_mode())
             f.write(data)
             f.flush()
             os.fsync(f.fileno())

@@ -1,15 +1,18 @@
-"""JSON as the project writes it: round trips exactly, strings untouched."""
+"""JSON as the project writes it: round trips exactly, strings untouched; files written
+atomically get the mode any new file gets (the user's umask)."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rehab_app.files import dumps_json
+from rehab_app.files import dumps_json, write_json
 
 JSON = st.recursive(
     st.none() | st.booleans() | st.integers(-10**12, 10**12)
@@ -43,3 +46,33 @@ def test_any_json_value_round_trips(data):
 def test_nan_and_inf_are_refused(bad):
     with pytest.raises(ValueError):
         dumps_json({"x": [bad]})
+
+
+@pytest.fixture(params=[0o022, 0o027, 0o002])
+def user_umask(request):
+    """Run the test under this umask (restored afterwards)."""
+    before = os.umask(request.param)
+    yield request.param
+    os.umask(before)
+
+
+def test_a_file_written_atomically_gets_the_mode_any_new_file_gets(tmp_path, user_umask):
+    write_json(tmp_path / "a.json", {"a": 1})
+    with open(tmp_path / "plain.txt", "w") as f:
+        f.write("x")
+    expected = 0o666 & ~user_umask
+    assert stat.S_IMODE((tmp_path / "a.json").stat().st_mode) == expected
+    assert stat.S_IMODE((tmp_path / "plain.txt").stat().st_mode) == expected
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_every_file_of_a_run_folder_has_the_users_mode(tmp_path, user_umask):
+    """One policy for a run folder: session.json and metrics.json (written through a
+    temporary file) as samples.csv (opened directly): the user's umask."""
+    from rehab_app.engine.runner import run_session
+    from tests.conftest import short_session
+
+    result = run_session(short_session(duration_s=0.3), runs_dir=tmp_path, keep_samples=False)
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in result.run_dir.iterdir()}
+    assert modes == dict.fromkeys(("session.json", "metrics.json", "samples.csv"),
+                                  0o666 & ~user_umask)

@@ -11,6 +11,12 @@ Each run is a folder (default ``runs/<timestamp>-<name>/``) with
 
 A run whose ``metrics.json`` still says ``incomplete`` was interrupted (killed, power
 loss); its ``samples.csv`` is readable up to its last complete line.
+
+A full disk cannot take the record's end away: when the run starts, :data:`RESERVE_BYTES`
+are set aside in the folder (``.reserve``), released just before the final
+``metrics.json`` is written. ``samples.csv`` is cut back to its last complete row if a
+write fails part-way, and the final metrics say how many rows it holds
+(``samples_recorded``) and why it stops there.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime as _dt
+import errno
 import math
 import os
 import pathlib
@@ -43,6 +50,15 @@ from rehab_app.version import VERSION
 
 FLUSH_EVERY_S = 0.25
 """Samples reach the operating system at least this often (simulated time)."""
+
+RESERVE_BYTES = 64 * 1024
+"""Space set aside when a run starts for its final ``metrics.json`` (a few kB, more with
+many events; beyond this the events are shortened to fit)."""
+
+RESERVE_NAME = ".reserve"
+
+KEPT_EVENTS = 20
+"""A ``metrics.json`` that does not fit the reserve keeps this many first and last events."""
 
 
 def metrics_summary(m: np.void, dt_s: float, steady_after_s: float) -> dict[str, Any]:
@@ -128,6 +144,19 @@ class RunRecorder:
         self.run_dir = pathlib.Path(run_dir)
         self.started_at = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
         self.flush_rows = max(1, flush_rows)
+        self._reserve = self.run_dir / RESERVE_NAME
+        try:
+            self._start(session_data)
+        except OSError as exc:  # nothing has moved yet: no half-made run folder is left
+            for name in ("samples.csv", RESERVE_NAME, "metrics.json", "session.json"):
+                with contextlib.suppress(OSError):
+                    (self.run_dir / name).unlink()
+            with contextlib.suppress(OSError):
+                self.run_dir.rmdir()
+            why = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or exc)
+            raise RecordingError(f"cannot start the record in {self.run_dir}: {why}") from None
+
+    def _start(self, session_data: dict[str, Any]) -> None:
         write_json(
             self.run_dir / "session.json",
             {
@@ -140,12 +169,14 @@ class RunRecorder:
             },
         )
         write_json(self.run_dir / "metrics.json", {"status": "incomplete"})
-        self._csv = open(self.run_dir / "samples.csv", "wb")  # noqa: SIM115
-        self._csv.write(LAYOUT.header().encode())
-        self._csv.flush()
+        _reserve_space(self._reserve, RESERVE_BYTES)
+        self._csv = open(self.run_dir / "samples.csv", "wb", buffering=0)  # noqa: SIM115
         self._pending: list[np.ndarray] = []
         self._pending_rows = 0
-        self.rows = 0
+        self._on_disk = 0  # bytes of samples.csv that end with a complete row
+        self.rows = 0  # rows handed to write()
+        self.rows_on_disk = 0  # rows in samples.csv
+        self._write_all(LAYOUT.header().encode())
 
     def write(self, rows: np.ndarray) -> None:
         """Append rows (shape ``(k, LAYOUT.width)``)."""
@@ -158,22 +189,86 @@ class RunRecorder:
             self.flush()
 
     def flush(self) -> None:
-        """Hand the waiting rows to the operating system."""
+        """Hand the waiting rows to the operating system; if that fails (a full disk),
+        ``samples.csv`` is cut back to its last complete row and the error raised."""
         if self._pending:
-            self._csv.write(b"".join(p.tobytes() for p in self._pending))
+            data = b"".join(p.tobytes() for p in self._pending)
+            rows = self._pending_rows
             self._pending.clear()
             self._pending_rows = 0
-        self._csv.flush()
+            self._write_all(data)
+            self.rows_on_disk += rows
 
-    def finish(self, metrics: Metrics) -> None:
-        """Close the samples (synced to disk) and replace ``metrics.json``."""
+    def _write_all(self, data: bytes) -> None:
+        fd = self._csv.fileno()
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[os.write(fd, view):]
+        except BaseException:
+            with contextlib.suppress(OSError):  # never half a row (truncating needs no space)
+                os.ftruncate(fd, self._on_disk)
+            raise
+        self._on_disk += len(data)
+
+    def close_samples(self) -> None:
+        """Write what is waiting and close ``samples.csv``, synced to disk (the error of a
+        write that failed is raised once the file is closed)."""
         if not self._csv.closed:
             try:
                 self.flush()
                 os.fsync(self._csv.fileno())
             finally:
                 self._csv.close()
-        write_json(self.run_dir / "metrics.json", metrics.to_json())
+
+    def finish(self, metrics: Metrics) -> None:
+        """Close the samples (see :meth:`close_samples`) if still open, release the reserve
+        and replace ``metrics.json`` (its events shortened if even the reserve is not
+        enough)."""
+        try:
+            self.close_samples()
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                self._reserve.unlink()
+            data = metrics.to_json()
+            try:
+                write_json(self.run_dir / "metrics.json", data)
+            except OSError:
+                write_json(self.run_dir / "metrics.json", _shortened(data))
+
+
+def _reserve_space(path: pathlib.Path, size: int) -> None:
+    """A file of ``size`` bytes that really holds its blocks (none if there is no room
+    for them: the error is raised)."""
+    try:
+        with open(path, "wb") as f:
+            try:
+                os.posix_fallocate(f.fileno(), 0, size)
+            except (AttributeError, OSError) as exc:
+                if isinstance(exc, OSError) and exc.errno not in (errno.EINVAL,
+                                                                  errno.EOPNOTSUPP):
+                    raise
+                f.write(bytes(size))  # a file system that cannot preallocate
+            f.flush()
+    except BaseException:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        raise
+
+
+def _shortened(data: dict[str, Any]) -> dict[str, Any]:
+    """``metrics.json`` data with only the first and last :data:`KEPT_EVENTS` events and
+    warnings (a note says how many were left out)."""
+    out = dict(data)
+    for key in ("events", "warnings"):
+        items = list(data.get(key) or [])
+        if len(items) > 2 * KEPT_EVENTS:
+            said = f"{len(items) - 2 * KEPT_EVENTS} {key} left out: the disk was full"
+            t_s = items[KEPT_EVENTS].get("t_s")
+            note = ({"t_s": t_s, "kind": "note", "detail": said, "source": ""}
+                    if key == "events" else {"t_s": t_s, "message": said})
+            out[key] = [*items[:KEPT_EVENTS], note, *items[-KEPT_EVENTS:]]
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

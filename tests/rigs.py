@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import pathlib
 import shutil
 import subprocess
@@ -30,13 +31,16 @@ def device_profile(folder: pathlib.Path, **safety) -> pathlib.Path:
 @contextlib.contextmanager
 def small_disk(folder: pathlib.Path) -> Iterator[pathlib.Path]:
     """A 256 kB tmpfs under ``folder``, unmounted afterwards (the test is skipped where
-    it cannot mount one)."""
+    it cannot mount one, except in CI, where it fails)."""
     disk = folder / "small-disk"
     disk.mkdir()
     mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
                              capture_output=True)
     if mounted.returncode != 0:
-        pytest.skip("cannot mount a small tmpfs here")
+        why = f"cannot mount a small tmpfs here: {mounted.stderr.decode(errors='replace')}"
+        if os.environ.get("CI"):
+            pytest.fail(why)
+        pytest.skip(why)
     try:
         if shutil.disk_usage(disk).total > 1_000_000:
             pytest.skip("the tmpfs mounted here is not small")

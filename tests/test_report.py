@@ -339,7 +339,7 @@ def test_a_demo_run_says_so_and_has_no_note(completed_run):
     rows = clinical_rows(page)
     assert rows["Patient"] == "Demo run (no patient)"
     assert rows["Therapist&#x27;s note"] == "<span class='muted'>No note</span>"
-    assert achieved_rows(page)["elbow"][0] == "0 / 1"  # 2 s of a 4 s cycle
+    assert achieved_rows(page)["elbow"][0] == "1 / 1"  # the whole 4 s cycle
 
 
 @pytest.mark.slow

@@ -135,15 +135,25 @@ class ArmBook:
         """End the arm with ``status`` after ``steps`` steps in ``wall_s`` of wall time:
         finish its record (``metrics.json`` from ``record``, the kernel's metrics, with the
         fields of ``more``) and make its result (with the kept rows if ``keep``)."""
-        self.events.append(Event(steps * self.dt_s, "end", status.value))
-        metrics = self._metrics(status, steps, wall_s, record, more)
+        t_end = steps * self.dt_s
         if self.recorder is not None:
             try:
+                self.recorder.close_samples()
+            except Exception as exc:  # e.g. disk full at the last rows: metrics.json says so
+                if self.record_error is None:
+                    self.record_error = record_incomplete(exc)
+                    self.events.append(Event(t_end, "record", self.record_error))
+        self._reason_with_record(status)
+        self.events.append(Event(t_end, "end", status.value))
+        if self.record_error and self.recorder is not None:
+            more = {**more, "samples_recorded": self.recorder.rows_on_disk}
+        metrics = self._metrics(status, steps, wall_s, record, more)
+        if self.recorder is not None:
+            try:  # into the space reserved when the run started
                 self.recorder.finish(metrics)
-            except Exception as exc:  # e.g. disk full: the result still says what happened
+            except Exception as exc:  # the result still says what happened
                 self.record_error = self.record_error or record_incomplete(exc)
-        if self.record_error and self.record_error not in (self.reason or ""):
-            self.reason = f"{self.reason or status.value}; {self.record_error}"
+        self._reason_with_record(status)
         samples = None
         if keep:
             rows = np.vstack(self.kept) if self.kept else np.empty((0, LAYOUT.width))
@@ -152,6 +162,11 @@ class ArmBook:
         self.result = SessionResult(self.session, status, self.reason, metrics, self.run_dir,
                                     samples, tuple(self.events))
         return self.result
+
+    def _reason_with_record(self, status: Status) -> None:
+        """The reason, with the record's failure if it failed and does not say so yet."""
+        if self.record_error and self.record_error not in (self.reason or ""):
+            self.reason = f"{self.reason or status.value}; {self.record_error}"
 
     def _metrics(self, status: Status, steps: int, wall_s: float, record: np.void,
                  more: dict[str, Any]) -> Metrics:

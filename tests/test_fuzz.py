@@ -250,17 +250,25 @@ _json_values = st.recursive(
                             st.dictionaries(st.text(max_size=8), inner, max_size=4)),
     max_leaves=12,
 )
-_paper = session_to_json_data(paper_reproduction())
-_paper_leaves = leaves({**_paper, "safety": DOCUMENTS["paper with a safety block"]["safety"]})
+_SAFETY = DOCUMENTS["paper with a safety block"]["safety"]
+_FUZZED = {name: {**data, "safety": _SAFETY} for name, data in DOCUMENTS.items()}
+"""Every shipped session (and the embedded one), each with every safety field."""
+
+
+@st.composite
+def _random_changes(draw) -> tuple[str, list[tuple[tuple, object]]]:
+    name = draw(st.sampled_from(sorted(_FUZZED)))
+    places = st.sampled_from(leaves(_FUZZED[name]))
+    return name, draw(st.lists(st.tuples(places, _json_values), min_size=1, max_size=4))
 
 
 @pytest.mark.slow
 @settings(max_examples=400, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-@given(changes=st.lists(st.tuples(st.sampled_from(_paper_leaves), _json_values),
-                        min_size=1, max_size=4))
-def test_random_values_anywhere_give_a_session_or_one_line_per_problem(tmp_path, changes):
-    data = {**_paper, "safety": DOCUMENTS["paper with a safety block"]["safety"]}
+@given(document=_random_changes())
+def test_random_values_anywhere_give_a_session_or_one_line_per_problem(tmp_path, document):
+    name, changes = document
+    data = _FUZZED[name]
     for leaf, value in changes:
         with contextlib.suppress(KeyError, IndexError, TypeError):  # an earlier change
             data = changed(data, leaf, value)  # may have removed the place

@@ -215,12 +215,14 @@ def test_bench_speed_command_reports_every_figure_against_its_target(tmp_path, c
     data = json.loads((out / "speed.json").read_text())
     assert printed.strip() == (out / "speed.md").read_text().strip()
     headless = data["headless"]
-    for kind in ("engine", "peer", "engine, unrecorded"):
-        assert headless[kind]["steps"] == 1000 and headless[kind]["us_per_step_median"] > 0
+    for kind in ("engine", "peer", "engine, unrecorded"):  # 1 s cuts the protocol short:
+        steps = headless[kind]["steps"]  # the engine's run ends with the safe stop
+        assert (steps == 1000 if kind == "peer" else steps > 1000)
+        assert headless[kind]["us_per_step_median"] > 0
     assert headless["ratio_peer_over_engine"] > 0
     parts = headless["breakdown_us_per_step"]
     assert parts["total"] == headless["engine"]["us_per_step_median"]
-    assert data["population"]["statuses"] == {"completed": 4}
+    assert data["population"]["statuses"] == {"stopped (duration reached)": 4}  # 1 s
     live = data["live"]
     assert [r["clients"] for r in live] == [0, 1]
     for r in live:

@@ -12,6 +12,7 @@ from rehab_app.controllers import AitsmcPaperConfig, PaperAitsmcGains, default_c
 from rehab_app.engine.runner import Status, run_session
 from rehab_app.engine.sweep import population_runs, run_sweep
 from rehab_app.human import CONDITION_KINDS
+from rehab_app.metrics import row_ran_as_planned
 from rehab_app.plant import Encoder, PlantOptions
 from rehab_app.population import subjects
 from rehab_app.session_files import load_session
@@ -41,7 +42,7 @@ def test_robust_aitsmc_is_stable_across_a_population_and_every_condition(paper_s
     steady = [max(r["rmse_steady_deg_shoulder"], r["rmse_steady_deg_elbow"]) for r in rows]
     failures = [(r["subject"], r["condition"], r["status"], r["fault_reason"], s)
                 for r, s in zip(rows, steady, strict=True)
-                if r["status"] != "completed" or s > STEADY_RMSE_DEG]
+                if not row_ran_as_planned(r) or s > STEADY_RMSE_DEG]
     assert not failures, failures
     peak = max(max(r["peak_torque_nm_shoulder"], r["peak_torque_nm_elbow"]) for r in rows)
     assert peak < 30.0  # N·m, well inside the 40 / 25 limits

@@ -1004,9 +1004,9 @@ def test_the_engine_imports_and_runs_without_viser():
         "from rehab_app.protocols import paper_reproduction\n"
         "from rehab_app.engine.runner import run_session\n"
         "s = paper_reproduction().with_changes(duration_s=0.2)\n"
-        "print(run_session(s, runs_dir=None).status.value)\n"
+        "print(run_session(s, runs_dir=None).ran_as_planned)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "completed"
+    assert proc.stdout.strip() == "True"

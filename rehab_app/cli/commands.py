@@ -13,6 +13,7 @@ from rehab_app.cli.options import EXIT_FAILED, EXIT_INVALID, EXIT_OK
 from rehab_app.cli.patients import find_patient
 from rehab_app.cli.signals import SIGNAL_REASONS, interrupts_deferred, signals_stop
 from rehab_app.errors import InvalidInputError
+from rehab_app.metrics import DURATION_REACHED, row_ran_as_planned
 from rehab_app.progress import TimeBar, progress_bar
 
 
@@ -136,8 +137,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         wall = time.perf_counter() - t0
     rows = folder.finish()
     statuses: dict[str, int] = {}
-    for row in rows:
-        statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+    for row in rows:  # a run stopped at the duration it was given ran as planned: say so
+        status = row["status"]
+        if status == "stopped" and row_ran_as_planned(row):
+            status = f"stopped ({DURATION_REACHED})"
+        statuses[status] = statuses.get(status, 0) + 1
     figure = sweeps.summary_figure(rows, args.grid, folder.out / "sweep.png")
     folder.write_info(**{**info, "finished": True, "statuses": statuses,
                          "simulated_s": round(simulated, 3), "wall_time_s": round(wall, 3),

@@ -6,9 +6,9 @@ by default) and the records of its arms, and runs the fixed-step loop in chunks 
 steps: between two chunks it applies the commands that arrived (``pause``, ``resume``,
 ``stop``, ``emergency_stop``, ``update_gains``, from any thread), hands the chunk's sample
 rows to each arm's run folder, to the results and to the live ring, and notes what
-happened (events: commands, faults, warnings, ends). Each arm ends on its own: when its
-protocol completes, or its safe stop (after a Stop, an emergency stop or a fault) has
-brought it to rest. The loop ends when every arm has.
+happened (events: commands, faults, warnings, ends). Each arm ends on its own, at rest:
+when its protocol completes, or its safe stop (after a Stop, an emergency stop, a fault or
+a duration shorter than the protocol) has brought it to rest. The loop ends when all have.
 
 Headless, the chunks are as long as the flush interval and the loop never waits. Paced
 (live), it follows the wall clock through :class:`rehab_app.timing.Pacer`: the steps due

@@ -3,7 +3,8 @@
 One SQLite file, ``<data>/clinic.sqlite3`` (``--data``, default ``./clinic``, created on
 first use), opened with write-ahead logging and foreign keys on; every write is one
 transaction (``BEGIN IMMEDIATE``: two dashboards and a command-line run may write at
-once; each waits for the other, up to :data:`BUSY_TIMEOUT_S`). The schema has a version
+once; each waits for the other, up to :data:`WRITE_WAIT_S`, then gives up with
+:class:`~rehab_app.errors.ClinicBusyError`, nothing written). The schema has a version
 (``PRAGMA user_version``) and forward migrations (:data:`MIGRATIONS`), applied in order
 when a database older than this software is opened; a newer one is refused.
 
@@ -32,10 +33,10 @@ from collections.abc import Iterable, Iterator
 from typing import Any
 
 from rehab_app.clinic_schema import MIGRATIONS, SCHEMA_VERSION, statements
-from rehab_app.errors import InvalidInputError, UnknownNameError
+from rehab_app.errors import ClinicBusyError, InvalidInputError, UnknownNameError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file, write_json
-from rehab_app.patients import CODE_PREFIX, Patient, patient_from_data, patient_to_json_data
+from rehab_app.patients import CODE_PREFIX, CODE_RE, Patient, patient_from_data, patient_to_json_data
 from rehab_app.run_records import (
     NOTE_FILE,
     JointResult,
@@ -48,6 +49,10 @@ from rehab_app.run_records import (
 DEFAULT_DATA_DIR = pathlib.Path("clinic")
 DATABASE_NAME = "clinic.sqlite3"
 BUSY_TIMEOUT_S = 30.0
+"""How long opening a new clinic waits for another program that is creating it."""
+WRITE_WAIT_S = 5.0
+"""How long a change waits for another program's change to the database (a write takes
+milliseconds: a longer wait means that program is stuck, or holds the database open)."""
 
 
 class Clinic:
@@ -86,9 +91,19 @@ class Clinic:
 
     @contextlib.contextmanager
     def _write(self) -> Iterator[sqlite3.Connection]:
-        """One transaction: committed if the block ends, rolled back if it raises."""
+        """One transaction: committed if the block ends, rolled back if it raises; refused
+        (:class:`ClinicBusyError`) if another program holds the database's write lock for
+        longer than :data:`WRITE_WAIT_S`."""
         with self._connection() as db:
-            db.execute("BEGIN IMMEDIATE")
+            db.execute(f"PRAGMA busy_timeout = {round(WRITE_WAIT_S * 1000)}")
+            try:
+                db.execute("BEGIN IMMEDIATE")
+            except sqlite3.OperationalError as exc:
+                if not _is_busy(exc):
+                    raise
+                raise ClinicBusyError(
+                    f"another program is writing to the clinic database {self.path}; "
+                    "try again (nothing was changed)") from None
             try:
                 yield db
             except BaseException:
@@ -318,6 +333,11 @@ def _write_ahead_logging(db: sqlite3.Connection) -> None:
             time.sleep(0.01)
 
 
+def _is_busy(exc: sqlite3.OperationalError) -> bool:
+    """SQLite's "database is locked" (another connection holds the write lock)."""
+    return "locked" in str(exc) or "busy" in str(exc)
+
+
 def _now() -> str:
     return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
 
@@ -327,10 +347,17 @@ def _record_json(patient: Patient) -> str:
 
 
 def _next_code(db: sqlite3.Connection) -> str:
-    numbers = [int(code[len(CODE_PREFIX):]) for (code,) in db.execute(
+    """One more than the largest ``P-<number>`` whose successor is still a valid code (a
+    code given by hand that cannot be continued, ``P-99999999999999``, is passed over)."""
+    numbers = [int(digits) for (code,) in db.execute(
         "SELECT code FROM patients WHERE code LIKE ?", (CODE_PREFIX + "%",))
-        if code[len(CODE_PREFIX):].isdigit()]
-    return f"{CODE_PREFIX}{max(numbers, default=0) + 1:04d}"
+        if (digits := code[len(CODE_PREFIX):]).isascii() and digits.isdigit()
+        and CODE_RE.fullmatch(_numbered(int(digits) + 1))]
+    return _numbered(max(numbers, default=0) + 1)
+
+
+def _numbered(number: int) -> str:
+    return f"{CODE_PREFIX}{number:04d}"
 
 
 def _patient_row(db: sqlite3.Connection, code: str) -> Patient:

@@ -103,6 +103,11 @@ class SessionStateError(RehabError, RuntimeError):
     """A command that the session cannot accept in its current state (e.g. Start while running)."""
 
 
+class ClinicBusyError(RehabError):
+    """Another program holds the clinic database's write lock: nothing was changed, try
+    again."""
+
+
 class RecordingError(RehabError, OSError):
     """A run folder could not be written or read."""
 

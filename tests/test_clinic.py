@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import sqlite3
 import threading
+import time
 
 import pytest
 
 from rehab_app.clinic import SCHEMA_VERSION, Clinic, _connect
 from rehab_app.engine.runner import run_session
-from rehab_app.errors import InvalidInputError, UnknownNameError
+from rehab_app.errors import ClinicBusyError, InvalidInputError, UnknownNameError
 from tests.conftest import short_session
 
 BODY = {"sex": "female", "height_m": 1.70, "mass_kg": 65.0}
@@ -201,3 +202,30 @@ def test_reindex_restores_patients_and_history(tmp_path, run_folder):
     assert fresh.history("P-0001") == before
     assert fresh.reindex([run_folder.parent]) == (2, 1)  # again: the same, no duplicates
     assert fresh.history("P-0001") == before and len(fresh.runs()) == 1
+
+
+@pytest.mark.slow
+def test_a_write_while_another_program_holds_the_database_gives_up_saying_so(tmp_path):
+    clinic = Clinic(tmp_path)
+    other = sqlite3.connect(clinic.path, isolation_level=None)  # another program, writing
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(ClinicBusyError, match="another program is writing to the clinic "
+                           "database .*; try again"):
+            clinic.add_patient({**BODY, "code": "P-0001"})
+        assert time.monotonic() - t0 < 15.0  # it waited 30 s, then "database is locked"
+    finally:
+        other.rollback()
+        other.close()
+    assert clinic.patients() == [] and list(clinic.patients_dir.iterdir()) == []
+    assert clinic.add_patient({**BODY}).code == "P-0001"  # free again: written at once
+
+
+def test_a_code_the_numbering_cannot_continue_does_not_stop_it(tmp_path):
+    clinic = Clinic(tmp_path)
+    clinic.add_patient({**BODY, "code": "P-99999999999999"})  # valid, the longest code
+    assert clinic.next_code() == "P-0001"
+    assert clinic.add_patient({**BODY}).code == "P-0001"
+    clinic.add_patient({**BODY, "code": "P-0041"})
+    assert clinic.add_patient({**BODY}).code == "P-0042"

@@ -293,3 +293,31 @@ def test_serve_is_given_the_data_folder(cli, monkeypatch):
 def test_every_clinic_command_has_help(cli, args):
     code, out, _ = cli(*args, "--help", data_option=False)
     assert code == 0 and "usage: rehab-app" in out
+
+
+@pytest.mark.slow
+def test_a_locked_database_is_one_line_saying_so_not_a_bug(cli):
+    import sqlite3
+    import time
+
+    cli("patient", "add", "--code", "P-0001", *BODY)
+    other = sqlite3.connect(cli.data / "clinic.sqlite3", isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")  # another program writing, and not finishing
+    try:
+        t0 = time.monotonic()
+        code, out, err = cli("patient", "add", *BODY)
+        assert time.monotonic() - t0 < 15.0
+    finally:
+        other.rollback()
+        other.close()
+    assert code == 1 and out == ""
+    assert "another program is writing to the clinic database" in err
+    assert "try again" in err and "internal error" not in err and len(err.splitlines()) == 1
+    assert [p.code for p in Clinic(cli.data).patients()] == ["P-0001"]
+    assert sorted(p.name for p in (cli.data / "patients").iterdir()) == ["P-0001.json"]
+
+
+def test_a_code_beyond_the_numbering_does_not_stop_adding_without_code(cli):
+    assert cli("patient", "add", "--code", "P-99999999999999", *BODY)[0] == 0
+    code, out, err = cli("patient", "add", *BODY)
+    assert (code, out.strip()) == (0, "P-0001"), err

@@ -33,7 +33,7 @@ from collections.abc import Iterable, Iterator
 from typing import Any
 
 from rehab_app.clinic_schema import MIGRATIONS, SCHEMA_VERSION, statements
-from rehab_app.errors import ClinicBusyError, InvalidInputError, UnknownNameError
+from rehab_app.errors import ClinicBusyError, InvalidInputError, UnknownPatientError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file, write_json
 from rehab_app.patients import CODE_PREFIX, CODE_RE, Patient, patient_from_data, patient_to_json_data
@@ -363,8 +363,7 @@ def _numbered(number: int) -> str:
 def _patient_row(db: sqlite3.Connection, code: str) -> Patient:
     row = db.execute("SELECT record FROM patients WHERE code = ?", (code,)).fetchone()
     if row is None:
-        codes = [c for (c,) in db.execute("SELECT code FROM patients ORDER BY code")]
-        raise UnknownNameError("patient", code, codes)
+        raise UnknownPatientError("patient", code)
     return patient_from_data(json.loads(row[0]))
 
 

@@ -99,6 +99,15 @@ class UnknownNameError(InvalidInputError):
         super().__init__([Problem(field, value, allowed)])
 
 
+class UnknownPatientError(UnknownNameError):
+    """A patient code the clinic does not know (the message points to the list of patients
+    rather than printing every code of the clinic)."""
+
+    def __init__(self, field: str, code: str) -> None:
+        InvalidInputError.__init__(self, [Problem(
+            field, WHOLE, f"no patient {code} (see `rehab-app patient list`)")])
+
+
 class SessionStateError(RehabError, RuntimeError):
     """A command that the session cannot accept in its current state (e.g. Start while running)."""
 

@@ -95,6 +95,8 @@ class RangeOfMotion(_Frozen):
             raise ValueError("must be a date YYYY-MM-DD") from None
         if day > _dt.date.today() + _dt.timedelta(days=1):
             raise ValueError("must not be in the future")
+        if day.year < 1900:
+            raise ValueError("must be a date from 1900 on")
         return day.isoformat()
 
     @model_validator(mode="after")

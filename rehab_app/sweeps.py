@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.number_text import read_integer, read_number
 from rehab_app.protocols import Session
 
 if TYPE_CHECKING:
@@ -62,13 +63,14 @@ def parse_grid(text: str) -> GridAxis:
                                        "with NAME a gain (alpha, beta, gamma_theta…)")
     try:
         if match := GRID_RANGE.match(spec):
-            low, high, count = float(match[1]), float(match[2]), int(match[3])
+            low, high, count = read_number(match[1]), read_number(match[2]), \
+                read_integer(match[3])
             if not 1 <= count <= MAX_GRID_VALUES:
                 raise InvalidInputError.single(f"{field} {name}", count,
                                                f"a count from 1 to {MAX_GRID_VALUES}")
             values = tuple(float(v) for v in np.linspace(low, high, count))
         else:
-            values = tuple(float(v) for v in spec.split(","))
+            values = tuple(read_number(v) for v in spec.split(","))
     except ValueError:
         raise InvalidInputError.single(f"{field} {name}", spec,
                                        "numbers: FROM:TO:COUNT or V1,V2,…") from None

@@ -118,6 +118,14 @@ def test_duplicate_code_is_refused_and_nothing_changes(cli):
         (["--rom-date", "2020-01-01"], ["--rom-date", "--rom"]),
         (["--rom", "elbow=0:90", "--rom-date", "2999-01-01"], ["--rom-date", "future"]),
         (["--rom", "elbow=0:90", "--rom-date", "1.1.2020"], ["--rom-date", "YYYY-MM-DD"]),
+        (["--rom", "elbow=0:90", "--rom-date", "0001-01-01"],
+         ["--rom-date", "0001-01-01", "not before 1900"]),
+        (["--rom", "elbow=0:90", "--rom-date", "1899-12-31"], ["--rom-date", "1900-01-01"]),
+        (["--rom", "elbow=1_0:100"], ["--rom", "elbow=1_0:100", "numbers"]),
+        (["--rom", "elbow=١٠:100"], ["--rom", "numbers"]),
+        (["--birth-year", "١٩٥٠"], ["--birth-year", "not a year"]),
+        (["--birth-year", "19_50"], ["--birth-year", "not a year"]),
+        (["--margin", "1_0"], ["--margin", "'1_0'", "no '_'"]),
         (["--margin", "40"], ["--margin", "40", "[0, 30]"]),
         (["--code", "p1"], ["--code", "'p1'", "capital letters"]),
         (["--side", "middle"], ["--side", "'middle'", "right, left, both"]),
@@ -140,6 +148,10 @@ def test_bad_options_are_refused_naming_the_field(cli, args, expected):
         (["--height", "3", "--mass", "70", "--sex", "male"], ["--height", "3", "[1.40, 2.10] m"]),
         (["--height", "nan", "--mass", "70", "--sex", "male"], ["--height", "nan"]),
         (["--height", "1.7", "--mass", "500", "--sex", "male"], ["--mass", "500", "[35, 150]"]),
+        (["--height", "1.7", "--mass", "٧٠", "--sex", "male"],
+         ["--mass", "'٧٠'", "is not a number", "0-9"]),
+        (["--height", "１.７", "--mass", "70", "--sex", "male"], ["--height", "0-9"]),
+        (["--height", "1.7", "--mass", "7_0", "--sex", "male"], ["--mass", "'7_0'", "'_'"]),
         (["--height", "1.7", "--mass", "70", "--sex", "other"], ["--sex", "female, male"]),
         (["--mass", "70", "--sex", "male"], ["--height"]),
     ],
@@ -159,7 +171,9 @@ def test_unknown_codes_and_empty_edits(cli):
     for command in (["show", "P-0009"], ["edit", "P-0009", "--mass", "60"],
                     ["report", "P-0009", "--out", str(cli.data.parent / "out")]):
         code, _, err = cli("patient", *command)
-        assert code == 2 and "'P-0009'" in err and "P-0002, P-0003" in err, command
+        assert code == 2, command
+        assert err == "rehab-app: error: CODE: no patient P-0009 (see `rehab-app patient " \
+            "list`)\n", command  # not every code of the clinic
     code, _, err = cli("patient", "edit", "P-0002")
     assert code == 2 and "nothing to change" in err
     code, _, err = cli("patient", "edit", "P-0002", "--height", "2.5")
@@ -217,7 +231,8 @@ def test_run_for_an_unknown_patient_or_unrecorded_is_refused(cli, tmp_path, sess
     runs = tmp_path / "runs"
     cli("patient", "add", "--code", "P-0001", *BODY)
     code, _, err = cli("run", str(session_file), "--patient", "P-0404", "--out", str(runs))
-    assert code == 2 and "--patient" in err and "P-0001" in err
+    assert code == 2 and "--patient" in err and "no patient P-0404" in err
+    assert "P-0001" not in err
     code, _, err = cli("run", str(session_file), "--patient", "P-0001", "--no-record")
     assert code == 2 and "--no-record" in err
     assert not runs.exists()
@@ -321,3 +336,28 @@ def test_a_code_beyond_the_numbering_does_not_stop_adding_without_code(cli):
     assert cli("patient", "add", "--code", "P-99999999999999", *BODY)[0] == 0
     code, out, err = cli("patient", "add", *BODY)
     assert (code, out.strip()) == (0, "P-0001"), err
+
+
+def test_a_code_that_is_not_text_is_one_line_naming_it(cli):
+    cli("patient", "add", "--code", "P-0002", *BODY)
+    bad = b"\xff".decode("utf-8", "surrogateescape")  # what Python makes of $'\xff'
+    for command in (["show", bad], ["edit", bad, "--mass", "60"]):
+        code, _, err = cli("patient", *command)
+        assert code == 2 and "internal error" not in err and len(err.splitlines()) == 1
+        assert "CODE" in err and "\\xff" in err and "capital letters" in err
+
+
+def test_the_command_line_reads_numbers_as_the_dashboard_does():
+    from rehab_app.cli import options
+    from rehab_app.dashboard import field_values
+    from rehab_app.number_text import read_number
+
+    assert field_values.read_number is read_number  # one parser, not two that drift apart
+    parse = options.bounded(35.0, 150.0, "kg", 0)
+    for text in ("70", "70.5", "70,5", " 7e1 "):
+        assert parse(text) == read_number(text)
+    for text in ("٧٠", "7_0", "７０", "inf", "70 kg"):
+        with pytest.raises(ValueError):
+            read_number(text)
+        with pytest.raises(Exception, match="is not a number"):
+            parse(text)

@@ -1,5 +1,7 @@
 """What the command line accepts: argparse types that name the allowed range of each
-option (one line on stderr, exit 2), the exit codes and the default folders."""
+option (one line on stderr, exit 2), the exit codes and the default folders. Numbers are
+read as the dashboard reads them (:mod:`rehab_app.number_text`: ASCII digits, a decimal
+point or comma; no ``_``, no digits of other scripts)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import re
 from collections.abc import Sequence
 
 from rehab_app.errors import InvalidInputError
+from rehab_app.number_text import read_integer, read_number
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -22,9 +25,13 @@ DEFAULT_RUNS = pathlib.Path("runs")
 ROM_RE = re.compile(r"^\s*([A-Za-z_]+)\s*=\s*([^:]+?)\s*:\s*(.+?)\s*$")
 
 
+EARLIEST_DAY = _dt.date(1900, 1, 1)
+"""The earliest date of a measurement accepted (an earlier one is a typing error)."""
+
+
 def positive_seconds(text: str) -> float:
     try:
-        value = float(text)
+        value = read_number(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
     if not math.isfinite(value) or not 0.0 < value <= 86_400.0:
@@ -37,7 +44,7 @@ def integer(low: int, high: int, note: str = ""):
 
     def parse(text: str) -> int:
         try:
-            value = int(text)
+            value = read_integer(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
         if not low <= value <= high:
@@ -94,7 +101,7 @@ def names(names: Sequence[str], what: str):
 def counts(text: str) -> tuple[int, ...]:
     """An argparse type: comma-separated client counts in [0, 32]."""
     try:
-        counts = tuple(int(part) for part in text.split(",") if part.strip() != "")
+        counts = tuple(read_integer(part) for part in text.split(",") if part.strip() != "")
     except ValueError:
         counts = ()
     if not counts or any(not 0 <= c <= 32 for c in counts):
@@ -119,13 +126,26 @@ def bounded(low: float, high: float, unit: str, digits: int = 2):
 
     def parse(text: str) -> float:
         try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number ({unit})") from None
+            value = read_number(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r} {exc} ({unit})") from None
         if not math.isfinite(value) or not low <= value <= high:
             raise argparse.ArgumentTypeError(
                 f"{text} must be in [{low:.{digits}f}, {high:.{digits}f}] {unit}")
         return value
+
+    return parse
+
+
+def number(unit: str):
+    """An argparse type: a number (``unit`` is shown); its range is checked where it is
+    used."""
+
+    def parse(text: str) -> float:
+        try:
+            return read_number(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r} {exc} ({unit})") from None
 
     return parse
 
@@ -143,16 +163,18 @@ def day(text: str) -> str:
         day = _dt.date.fromisoformat(text.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} must be a date YYYY-MM-DD") from None
-    if day > _dt.date.today():
+    if not EARLIEST_DAY <= day <= _dt.date.today():
         raise argparse.ArgumentTypeError(
-            f"{text} must not be in the future (today is {_dt.date.today().isoformat()})")
+            f"{text} must be a date from {EARLIEST_DAY.isoformat()} to today "
+            f"({_dt.date.today().isoformat()}): "
+            + ("not in the future" if day > _dt.date.today() else "not before 1900"))
     return day.isoformat()
 
 
 def birth_year(text: str) -> int:
     this_year = _dt.date.today().year
     try:
-        value = int(text)
+        value = read_integer(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a year") from None
     if not 1900 <= value <= this_year:
@@ -174,7 +196,7 @@ def rom(text: str) -> tuple[str, float, float]:
             f"unknown joint {match.group(1)!r} in {text!r}; choose from: "
             + ", ".join(JOINT_NAMES))
     try:
-        lo, hi = float(low), float(high)
+        lo, hi = read_number(low), read_number(high)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"{text!r}: FROM and TO must be numbers of degrees, e.g. {joint}=0:120") from None

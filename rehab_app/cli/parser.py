@@ -157,8 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     urdf = sub.add_parser("urdf", help="write the arm URDF of a subject",
                           description="Generate the exoskeleton + arm URDF of a subject.")
-    urdf.add_argument("--height", type=float, default=1.69, help="height, m (1.40–2.10)")
-    urdf.add_argument("--mass", type=float, default=73.0, help="body mass, kg (35–150)")
+    urdf.add_argument("--height", type=options.number("m"), default=1.69, help="height, m (1.40–2.10)")
+    urdf.add_argument("--mass", type=options.number("kg"), default=73.0, help="body mass, kg (35–150)")
     urdf.add_argument("--sex", choices=("female", "male"), default="male")
     urdf.add_argument("--table", choices=("winter", "de_leva"), default="winter",
                       help="anthropometric table (default winter)")

@@ -74,16 +74,19 @@ def _clinic(args: argparse.Namespace):
 
 
 def find_patient(clinic, code: str, field: str = "patient"):
-    """The patient ``code`` of ``clinic``; unknown: the message lists the known codes (or
-    says there are none yet)."""
-    from rehab_app.errors import UnknownNameError
+    """The patient ``code`` of ``clinic``; unknown: the message says so and points to
+    ``rehab-app patient list`` (or says there are no patients yet)."""
+    from rehab_app.errors import UnknownNameError, UnknownPatientError
+    from rehab_app.files import display_name
+    from rehab_app.patients import CODE_RE, CODE_RULE
 
+    if not CODE_RE.fullmatch(code):  # also text that is not UTF-8 (kept as surrogates)
+        raise InvalidInputError.single(field, display_name(code), CODE_RULE)
     try:
         return clinic.patient(code)
     except UnknownNameError:
-        known = [p.code for p in clinic.patients()]
-        if known:
-            raise UnknownNameError(field, code, known) from None
+        if clinic.patients():
+            raise UnknownPatientError(field, code) from None
         raise InvalidInputError.single(
             field, code, f"is not a patient: {clinic.data_dir}/ has none yet (add one with "
             "rehab-app patient add, or rehab-app clinic demo)") from None

@@ -3,77 +3,23 @@ typed), and as session JSON.
 
 Numbers are kept as the **text the user typed**, never rounded or dropped, and read only
 when the session is built: a decimal comma is a decimal point; lists are separated by
-``;``, and a comma in a list, which could be either, is refused; text that is not a
+``;``, and a comma in a list, which could be either, is refused (the command line reads
+numbers the same way: :mod:`rehab_app.number_text`); text that is not a
 number is a problem of its field (:func:`to_json`). A number is shown as text that reads
 back to exactly that number (:func:`show_number`).
 """
 
 from __future__ import annotations
 
-import math
-import re
 from typing import Any
 
 from rehab_app.dashboard.fields import Field, Kind
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.number_text import read_number, read_numbers, show_number, show_numbers
 
 TEXT_KINDS = (Kind.NUMBER, Kind.INTEGER, Kind.PER_JOINT, Kind.NUMBERS)
 """Kinds whose input is a text box read as number(s)."""
-
-_NUMBER = re.compile(r"[+\-−]?(\d+(?:\.\d*|,\d+)?|\.\d+)(?:[eE][+\-−]?\d+)?")
-_LIST_SPLIT = re.compile(r"[;\s]+")
-
-
-# -- reading and showing numbers -----------------------------------------------------------------
-
-
-def read_number(text: str) -> float:
-    """The number in ``text``: digits with a decimal point or a decimal comma, an
-    optional exponent. Raises ``ValueError`` saying what is wrong (no thousands separators,
-    no ``inf`` or ``nan``)."""
-    stripped = str(text).strip()
-    if not stripped:
-        raise ValueError("is empty: type a number")
-    if "," in stripped and "." in stripped:
-        raise ValueError("is not a number: use a decimal point or a decimal comma, not both")
-    if not _NUMBER.fullmatch(stripped):
-        raise ValueError("is not a number")
-    value = float(stripped.replace(",", ".").replace("−", "-"))
-    if not math.isfinite(value):
-        raise ValueError("is too large a number")
-    if value == 0.0 and re.search(r"[1-9]", stripped.split("e")[0].split("E")[0]):
-        raise ValueError("is too small a number")
-    return value
-
-
-def read_numbers(text: str) -> list[float]:
-    """Numbers separated by ``;`` or spaces, each as :func:`read_number` reads it but
-    with a decimal point only: a comma in a list could be either, so it is refused."""
-    stripped = str(text).strip()
-    if "," in stripped:
-        raise ValueError("is ambiguous: in a list, separate the values with ';' and write "
-                         "decimals with a point (0.5; 2)")
-    tokens = [t for t in _LIST_SPLIT.split(stripped) if t]
-    if not tokens:
-        raise ValueError("is empty: type a number, or several separated by ';'")
-    try:
-        return [read_number(t) for t in tokens]
-    except ValueError:
-        raise ValueError("is not a list of numbers: separate them with ';'") from None
-
-
-def show_number(value: float) -> str:
-    """``value`` as text that reads back to exactly ``value`` (``170``, ``0.1``, ``1e-05``)."""
-    value = float(value)
-    if value.is_integer() and abs(value) < 1e15:
-        return str(int(value))
-    return repr(value)
-
-
-def show_numbers(values: Any) -> str:
-    values = values if isinstance(values, list | tuple) else [values]
-    return "; ".join(show_number(v) for v in values)
 
 
 # -- a field's value -----------------------------------------------------------------------------

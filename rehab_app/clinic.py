@@ -15,10 +15,10 @@ those folders (:meth:`Clinic.index_run`), and :meth:`Clinic.reindex` rebuilds pa
 history from the files (``rehab-app clinic reindex``).
 
 For a clinic that outgrows one workstation: the SQL here is plain (no SQLite-only syntax
-beyond the pragmas in :func:`_connect` and ``INSERT … ON CONFLICT``, which PostgreSQL
-has); pointing it at PostgreSQL needs a driver (psycopg), ``%s`` placeholders instead of
-``?``, ``SERIAL`` for the integer keys, and the run folders on storage every workstation
-mounts at the same path.
+beyond the pragmas of :func:`rehab_app.clinic_schema.connect` and ``INSERT OR IGNORE``,
+``ON CONFLICT DO NOTHING`` in PostgreSQL); pointing it at PostgreSQL needs a driver
+(psycopg), ``%s`` placeholders instead of ``?``, ``SERIAL`` for the integer keys, and the
+run folders on storage every workstation mounts at the same path.
 """
 
 from __future__ import annotations
@@ -28,15 +28,28 @@ import datetime as _dt
 import json
 import pathlib
 import sqlite3
-import time
 from collections.abc import Iterable, Iterator
 from typing import Any
 
-from rehab_app.clinic_schema import MIGRATIONS, SCHEMA_VERSION, statements
+from rehab_app.clinic_files import Reindexed, Skipped, read_patient_file
+from rehab_app.clinic_schema import (
+    MIGRATIONS,
+    SCHEMA_VERSION,
+    WRITE_WAIT_S,
+    connect,
+    is_busy,
+    statements,
+)
 from rehab_app.errors import ClinicBusyError, InvalidInputError, UnknownPatientError
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.files import read_json_file, write_json
-from rehab_app.patients import CODE_PREFIX, CODE_RE, Patient, patient_from_data, patient_to_json_data
+from rehab_app.files import write_json
+from rehab_app.patients import (
+    CODE_PREFIX,
+    CODE_RE,
+    Patient,
+    patient_from_data,
+    patient_to_json_data,
+)
 from rehab_app.run_records import (
     NOTE_FILE,
     JointResult,
@@ -48,11 +61,6 @@ from rehab_app.run_records import (
 
 DEFAULT_DATA_DIR = pathlib.Path("clinic")
 DATABASE_NAME = "clinic.sqlite3"
-BUSY_TIMEOUT_S = 30.0
-"""How long opening a new clinic waits for another program that is creating it."""
-WRITE_WAIT_S = 5.0
-"""How long a change waits for another program's change to the database (a write takes
-milliseconds: a longer wait means that program is stuck, or holds the database open)."""
 
 
 class Clinic:
@@ -83,7 +91,7 @@ class Clinic:
 
     @contextlib.contextmanager
     def _connection(self) -> Iterator[sqlite3.Connection]:
-        db = _connect(self.path)
+        db = connect(self.path)
         try:
             yield db
         finally:
@@ -99,7 +107,7 @@ class Clinic:
             try:
                 db.execute("BEGIN IMMEDIATE")
             except sqlite3.OperationalError as exc:
-                if not _is_busy(exc):
+                if not is_busy(exc):
                     raise
                 raise ClinicBusyError(
                     f"another program is writing to the clinic database {self.path}; "
@@ -263,35 +271,42 @@ class Clinic:
 
     # -- rebuilding ---------------------------------------------------------------------------
 
-    def reindex(self, runs_dirs: Iterable[pathlib.Path | str]) -> tuple[int, int]:
-        """Rebuild the database from the files: patients from ``<data>/patients``, runs
-        from the folders in ``runs_dirs``. Returns (patients, runs) indexed."""
-        patients = []
+    def reindex(self, runs_dirs: Iterable[pathlib.Path | str]) -> Reindexed:
+        """Rebuild the database from the files: patients from ``<data>/patients`` (each
+        file checked as ``patient add`` checks its input: :mod:`rehab_app.clinic_files`),
+        runs from the folders in ``runs_dirs``. A file that fails a check, or whose record
+        differs from the one the database holds for that code, is skipped and said, never
+        written over a record."""
+        files, skipped = [], []
         for path in sorted(self.patients_dir.glob("*.json")):
             try:
-                data = read_json_file(path)
-                patient = patient_from_data(data.get("patient") if isinstance(
-                    data, dict) else data, source=path.name)
-            except InvalidInputError:
-                continue  # a damaged record file is skipped, not guessed at
-            measured = data.get("rom_measurements") if isinstance(data, dict) else None
-            patients.append((patient, measured if isinstance(measured, list) else []))
+                files.append(read_patient_file(path))
+            except InvalidInputError as exc:
+                skipped.append(Skipped(path, "; ".join(str(p) for p in exc.problems)))
+        indexed = 0
         with self._write() as db:
-            for patient, measured in patients:
-                now = _now()
-                db.execute(
-                    "INSERT INTO patients (code, record, display_name, created_at, "
-                    "updated_at) VALUES (?, ?, ?, ?, ?) ON CONFLICT (code) DO UPDATE SET "
-                    "record = excluded.record, display_name = excluded.display_name",
-                    (patient.code, _record_json(patient), patient.display_name, now, now))
+            for file in files:
+                patient = file.patient
+                row = db.execute("SELECT record FROM patients WHERE code = ?",
+                                 (patient.code,)).fetchone()
+                if row is not None and patient_from_data(json.loads(row[0])) != patient:
+                    skipped.append(Skipped(file.path, (
+                        f"differs from the record the database holds for {patient.code}, "
+                        "which is kept (rebuild from an empty database to take the file's)")))
+                    continue
+                if row is None:
+                    now = _now()
+                    db.execute("INSERT INTO patients (code, record, display_name, "
+                               "created_at, updated_at) VALUES (?, ?, ?, ?, ?)",
+                               (patient.code, _record_json(patient), patient.display_name,
+                                now, now))
                 _add_rom(db, patient)
-                for m in measured:  # the earlier measurements, as the file keeps them
-                    with contextlib.suppress(KeyError, TypeError, ValueError):
-                        db.execute(
-                            "INSERT OR IGNORE INTO rom_measurements (patient, joint, "
-                            "from_deg, to_deg, measured_on) VALUES (?, ?, ?, ?, ?)",
-                            (patient.code, str(m["joint"]), float(m["from_deg"]),
-                             float(m["to_deg"]), str(m["measured_on"])))
+                for joint, rom in file.measured:  # the earlier ones, as the file keeps them
+                    db.execute("INSERT OR IGNORE INTO rom_measurements (patient, joint, "
+                               "from_deg, to_deg, measured_on) VALUES (?, ?, ?, ?, ?)",
+                               (patient.code, joint, rom.from_deg, rom.to_deg,
+                                rom.measured_on))
+                indexed += 1
         count = 0
         for runs_dir in runs_dirs:
             runs_dir = pathlib.Path(runs_dir)
@@ -300,42 +315,11 @@ class Clinic:
             for folder in sorted(runs_dir.iterdir()):
                 if folder.is_dir() and self.index_run(folder) is not None:
                     count += 1
-        return len(patients), count
+        skipped.sort(key=lambda s: str(s.path))
+        return Reindexed(indexed, count, tuple(skipped))
 
 
 # -- helpers ---------------------------------------------------------------------------------
-
-
-def _connect(path: pathlib.Path) -> sqlite3.Connection:
-    db = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None,
-                         check_same_thread=False)
-    _write_ahead_logging(db)
-    db.execute("PRAGMA foreign_keys = ON")
-    db.execute("PRAGMA synchronous = NORMAL")
-    return db
-
-
-def _write_ahead_logging(db: sqlite3.Connection) -> None:
-    """Switch a new database to WAL, once. SQLite answers "database is locked" at once, without
-    waiting out the busy timeout, when two connections make that switch together (two
-    workstations opening a new clinic): the switch is retried until the timeout instead.
-    Where WAL is not available SQLite keeps its rollback journal, as before."""
-    if db.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
-        return
-    deadline = time.monotonic() + BUSY_TIMEOUT_S
-    while True:
-        try:
-            db.execute("PRAGMA journal_mode = WAL")
-            return
-        except sqlite3.OperationalError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.01)
-
-
-def _is_busy(exc: sqlite3.OperationalError) -> bool:
-    """SQLite's "database is locked" (another connection holds the write lock)."""
-    return "locked" in str(exc) or "busy" in str(exc)
 
 
 def _now() -> str:

@@ -1,7 +1,19 @@
 """The clinic database's schema: its forward migrations, applied in order to a database
-older than this software (its version is ``PRAGMA user_version``; see :mod:`rehab_app.clinic`)."""
+older than this software (its version is ``PRAGMA user_version``; see :mod:`rehab_app.clinic`),
+and how a connection to it is opened (write-ahead logging, foreign keys, waiting for
+another writer)."""
 
 from __future__ import annotations
+
+import pathlib
+import sqlite3
+import time
+
+BUSY_TIMEOUT_S = 30.0
+"""How long opening a new clinic waits for another program that is creating it."""
+WRITE_WAIT_S = 5.0
+"""How long a change waits for another program's change to the database (a write takes
+milliseconds: a longer wait means that program is stuck, or holds the database open)."""
 
 MIGRATIONS: tuple[str, ...] = (
     # 1: patients, their measured ranges of motion, the index of runs.
@@ -57,3 +69,36 @@ def statements(script: str) -> list[str]:
     """The SQL statements of a migration script, its comments removed."""
     lines = [line.split("--", 1)[0] for line in script.splitlines()]
     return [s.strip() for s in "\n".join(lines).split(";") if s.strip()]
+
+
+def connect(path: pathlib.Path) -> sqlite3.Connection:
+    """A connection to the clinic database at ``path``, its pragmas set."""
+    db = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None,
+                         check_same_thread=False)
+    _write_ahead_logging(db)
+    db.execute("PRAGMA foreign_keys = ON")
+    db.execute("PRAGMA synchronous = NORMAL")
+    return db
+
+
+def _write_ahead_logging(db: sqlite3.Connection) -> None:
+    """Switch a new database to WAL, once. SQLite answers "database is locked" at once, without
+    waiting out the busy timeout, when two connections make that switch together (two
+    workstations opening a new clinic): the switch is retried until the timeout instead.
+    Where WAL is not available SQLite keeps its rollback journal, as before."""
+    if db.execute("PRAGMA journal_mode").fetchone()[0] == "wal":
+        return
+    deadline = time.monotonic() + BUSY_TIMEOUT_S
+    while True:
+        try:
+            db.execute("PRAGMA journal_mode = WAL")
+            return
+        except sqlite3.OperationalError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.01)
+
+
+def is_busy(exc: sqlite3.OperationalError) -> bool:
+    """SQLite's "database is locked" (another connection holds the write lock)."""
+    return "locked" in str(exc) or "busy" in str(exc)

@@ -207,10 +207,10 @@ class Patient(_Frozen):
         return ", ".join(parts)
 
 
-def patient_from_data(data: Any, source: str | None = None) -> Patient:
+def patient_from_data(data: Any, source: str | None = None, prefix: str = "") -> Patient:
     """A validated :class:`Patient`; every problem is named by field
-    (:class:`InvalidInputError`)."""
-    return parse_model(Patient, data, source=source)
+    (:class:`InvalidInputError`; ``prefix``: where the record is in a file)."""
+    return parse_model(Patient, data, prefix=prefix, source=source)
 
 
 def patient_to_json_data(patient: Patient) -> dict[str, Any]:

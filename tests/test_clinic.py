@@ -9,7 +9,9 @@ import time
 
 import pytest
 
-from rehab_app.clinic import SCHEMA_VERSION, Clinic, _connect
+from rehab_app.clinic import SCHEMA_VERSION, Clinic
+from rehab_app.clinic_schema import connect
+from rehab_app.clinic_files import Reindexed
 from rehab_app.engine.runner import run_session
 from rehab_app.errors import ClinicBusyError, InvalidInputError, UnknownNameError
 from tests.conftest import short_session
@@ -38,7 +40,7 @@ def test_schema_version_and_pragmas(tmp_path):
     with sqlite3.connect(clinic.path) as raw:  # WAL is kept in the file
         assert raw.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         assert raw.execute("PRAGMA user_version").fetchone()[0] == 1
-    db = _connect(clinic.path)
+    db = connect(clinic.path)
     try:
         assert db.execute("PRAGMA foreign_keys").fetchone()[0] == 1
         with pytest.raises(sqlite3.IntegrityError):
@@ -179,7 +181,7 @@ def test_unicode_is_kept_as_typed(tmp_path):
     for path in clinic.data_dir.glob("clinic.sqlite3*"):
         path.unlink()
     again = Clinic(tmp_path)
-    assert again.reindex([]) == (1, 0)
+    assert again.reindex([]) == Reindexed(1, 0)
     assert again.patient("P-0001").display_name == name
     assert again.patient("P-0001").notes == notes
 
@@ -197,10 +199,10 @@ def test_reindex_restores_patients_and_history(tmp_path, run_folder):
         path.unlink()
     fresh = Clinic(tmp_path / "data")
     assert fresh.patients() == [] and fresh.runs() == []
-    assert fresh.reindex([run_folder.parent, tmp_path / "absent"]) == (2, 1)
+    assert fresh.reindex([run_folder.parent, tmp_path / "absent"]) == Reindexed(2, 1)
     assert [p.code for p in fresh.patients()] == ["P-0001", "P-0002"]
     assert fresh.history("P-0001") == before
-    assert fresh.reindex([run_folder.parent]) == (2, 1)  # again: the same, no duplicates
+    assert fresh.reindex([run_folder.parent]) == Reindexed(2, 1)  # again: the same, no duplicates
     assert fresh.history("P-0001") == before and len(fresh.runs()) == 1
 
 

@@ -361,3 +361,57 @@ def test_the_command_line_reads_numbers_as_the_dashboard_does():
             read_number(text)
         with pytest.raises(Exception, match="is not a number"):
             parse(text)
+
+
+def _tamper(path, change):
+    data = json.loads(path.read_text(encoding="utf-8"))
+    change(data)
+    path.write_text(json.dumps(data), encoding="utf-8")
+
+
+@pytest.mark.parametrize("fresh_database", [False, True])
+def test_reindex_checks_every_patient_file_and_says_what_it_skipped(cli, fresh_database):
+    for n in range(1, 6):
+        assert cli("patient", "add", "--code", f"P-000{n}", *BODY, "--name", f"Real {n}",
+                   "--rom", "elbow=5:130", "--rom-date", "2024-03-01")[0] == 0
+    files = cli.data / "patients"
+    one = json.loads((files / "P-0001.json").read_text(encoding="utf-8"))
+    impostor = {**one, "patient": {**one["patient"], "display_name": "IMPOSTOR"}}
+    (files / "P-0002.json").write_text(json.dumps(impostor), encoding="utf-8")  # names P-0002
+    _tamper(files / "P-0003.json", lambda d: d["rom_measurements"].append(
+        {"joint": "elbow", "from_deg": 130.0, "to_deg": 5.0, "measured_on": "2024-04-01"}))
+    text = (files / "P-0004.json").read_text(encoding="utf-8")
+    (files / "P-0004.json").write_text(text[:len(text) // 2], encoding="utf-8")  # truncated
+    _tamper(files / "P-0005.json", lambda d: d["patient"].update(mass_kg=900.0))
+    if fresh_database:
+        for path in cli.data.glob("clinic.sqlite3*"):
+            path.unlink()
+    code, out, err = cli("clinic", "reindex", "--runs", str(cli.data.parent / "runs"))
+    assert code == 1 and "indexed 1 patient " in out
+    lines = err.splitlines()
+    assert len(lines) == 5 and "4 skipped" in lines[-1]
+    for line, (name, why) in zip(lines, [
+            ("P-0002.json", "patient.code = 'P-0001': must be 'P-0002', the file's name"),
+            ("P-0003.json", "rom_measurements[1]: from_deg 130 must be at least 1° below"),
+            ("P-0004.json", "must be valid JSON"),
+            ("P-0005.json", "patient.mass_kg = 900.0")], strict=False):
+        assert f"{name}: skipped: " in line and why in line, line
+    clinic = Clinic(cli.data)
+    if fresh_database:  # only what passed every check
+        assert [p.code for p in clinic.patients()] == ["P-0001"]
+    else:  # nothing written over: every record as it was
+        assert [p.display_name for p in clinic.patients()] == [f"Real {n}" for n in range(1, 6)]
+        assert clinic.rom_history("P-0003") == [("2024-03-01", "elbow", 5.0, 130.0)]
+    assert clinic.patient("P-0001").display_name == "Real 1"
+
+
+def test_reindex_keeps_the_databases_record_when_its_file_differs(cli):
+    cli("patient", "add", "--code", "P-0001", *BODY, "--name", "Real")
+    path = cli.data / "patients" / "P-0001.json"
+    _tamper(path, lambda d: d["patient"].update(display_name="Changed behind its back"))
+    code, _, err = cli("clinic", "reindex")
+    assert code == 1 and "P-0001.json: skipped: differs from the record the database " in err
+    assert Clinic(cli.data).patient("P-0001").display_name == "Real"
+    cli("patient", "edit", "P-0001", "--mass", "71")  # the file is written again
+    code, _, err = cli("clinic", "reindex")
+    assert (code, err) == (0, "")

@@ -208,13 +208,24 @@ def cmd_patient_report(args: argparse.Namespace) -> int:
 
 
 def cmd_clinic_reindex(args: argparse.Namespace) -> int:
+    """Exit 1 if any file or folder was skipped (each said on its own line)."""
+    import sys
+
+    from rehab_app.cli.options import EXIT_FAILED, EXIT_OK
+
     clinic = _clinic(args)
     runs_dirs = args.runs or [pathlib.Path("runs")]
-    patients, runs = clinic.reindex(runs_dirs)
-    print(f"indexed {patients} patient{'s' if patients != 1 else ''} from "
-          f"{clinic.patients_dir}/ and {runs} run{'s' if runs != 1 else ''} from "
+    done = clinic.reindex(runs_dirs)
+    print(f"indexed {done.patients} patient{'s' if done.patients != 1 else ''} from "
+          f"{clinic.patients_dir}/ and {done.runs} run{'s' if done.runs != 1 else ''} from "
           + ", ".join(f"{d}/" for d in runs_dirs))
-    return 0
+    for skipped in done.skipped:
+        print(f"rehab-app: {skipped}", file=sys.stderr)
+    if done.skipped:
+        print(f"rehab-app: {len(done.skipped)} skipped: check "
+              f"{'it' if len(done.skipped) == 1 else 'them'}, then reindex again",
+              file=sys.stderr)
+    return EXIT_FAILED if done.skipped else EXIT_OK
 
 
 DEMO_PROFILES: tuple[dict[str, Any], ...] = (

@@ -21,9 +21,9 @@ from typing import TYPE_CHECKING
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from rehab_app.errors import MISSING, InvalidInputError, Problem
+from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
-from rehab_app.files import read_json_file
+from rehab_app.files import display_name, read_json_file
 from rehab_app.safety import SafetyConfig, over
 from rehab_app.validation import parse_model
 
@@ -82,9 +82,21 @@ def _load(path: pathlib.Path, version: tuple[int, int, int] | None) -> DevicePro
 
 
 def use(path: pathlib.Path | str) -> DeviceProfile:
-    """Make the profile at ``path`` the one in use, here and in child processes."""
-    profile = load(pathlib.Path(path).resolve())
-    os.environ[ENV] = str(pathlib.Path(path).resolve())
+    """Make the profile at ``path`` (``--device``) the one in use, here and in child
+    processes. A path that cannot be resolved (a loop of symbolic links) or a profile
+    that is refused is one :class:`InvalidInputError` naming ``--device``."""
+    try:
+        resolved = pathlib.Path(path).resolve()
+    except (OSError, RuntimeError):  # RuntimeError: Python before 3.13 on a link loop
+        raise InvalidInputError.single("--device", WHOLE, f"{display_name(str(path))} is a "
+                                       "loop of symbolic links: give a device profile "
+                                       "file") from None
+    try:
+        profile = load(resolved)
+    except InvalidInputError as exc:
+        raise InvalidInputError(exc.problems, source=f"--device {exc.source or path}") \
+            from None
+    os.environ[ENV] = str(resolved)
     return profile
 
 

@@ -134,3 +134,21 @@ def test_urdf_command_writes_a_subjects_urdf(tmp_path):
                      "--table", "de_leva", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "1.90 m, 95 kg, female, de_leva" in out.read_text()
+
+
+@pytest.mark.parametrize("kind", ["a loop of symbolic links", "missing"])
+def test_a_device_path_that_cannot_be_read_is_one_line_naming_the_option(tmp_path, capsys,
+                                                                         kind, monkeypatch):
+    from rehab_app import device
+    from rehab_app.cli import main
+
+    monkeypatch.delenv(device.ENV, raising=False)
+    path = tmp_path / "rig.device.json"
+    if kind != "missing":
+        (tmp_path / "other").symlink_to(path)
+        path.symlink_to(tmp_path / "other")
+    code = main(["validate", str(SESSIONS / "gentle-elbow.json"), "--device", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "internal error" not in err, err
+    assert err.startswith("rehab-app: error: --device") and "rig.device.json" in err, err
+    assert device.ENV not in __import__("os").environ  # the shipped profile stays in use

@@ -185,3 +185,74 @@ def test_killing_a_dask_worker_mid_sweep_loses_no_row_and_repeats_none(tmp_path,
     rows = folder.finish()
     assert [int(r["run"]) for r in rows] == list(range(24))  # each exactly once
     assert rows == local_rows
+
+
+def _garbage_server():
+    """A TCP server on 127.0.0.1 that answers every connection with bytes that are not
+    Dask's protocol; (port, stop)."""
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    server.settimeout(0.2)
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except TimeoutError:
+                continue
+            with conn:
+                conn.sendall(b"\xff" * 64 + b"HTTP/1.1 400 Bad Request\r\n\r\n" * 8)
+        server.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1], stop
+
+
+def _closed_port() -> int:
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as s:
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_a_scheduler_that_is_not_there_or_not_dask_is_one_line_naming_it(tmp_path):
+    port, stop = _garbage_server()
+    try:
+        for address, why in ((f"tcp://127.0.0.1:{_closed_port()}", "none answered"),
+                             (f"tcp://127.0.0.1:{port}", "does not speak Dask's protocol"),
+                             ("tcp://127.0.0.1:70000", "a port from 1 to 65535"),
+                             ("tcp://127.0.0.1", "tcp://HOST:PORT")):
+            out = tmp_path / str(len(address))
+            t0 = time.monotonic()
+            proc = subprocess.run(
+                [sys.executable, "-m", "rehab_app", "sweep", "--session", PAPER, "--subjects",
+                 "1", "--duration", "1", "--quiet", "--scheduler", address, "--out", str(out)],
+                cwd=REPO, capture_output=True, text=True, timeout=120)
+            assert time.monotonic() - t0 < 30.0  # 20 s of connecting, then an internal error
+            assert proc.returncode == 2, proc.stderr
+            assert proc.stderr.startswith(f"rehab-app: error: --scheduler = '{address}': ")
+            assert why in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+            assert not (out / "sweep.csv").exists()  # nothing begun: run it again as it was
+    finally:
+        stop.set()
+
+
+def test_a_scheduler_host_that_does_not_resolve_is_one_line(tmp_path, monkeypatch, capsys):
+    import socket
+
+    def resolver(host, *args, **kwargs):  # the answer of a resolver, none asked
+        if host.endswith(".invalid"):
+            raise socket.gaierror(socket.EAI_NONAME, "Name or service not known")
+        raise AssertionError(f"only the .invalid name is looked up here, not {host}")
+
+    monkeypatch.setattr(socket, "getaddrinfo", resolver)
+    code = main(["sweep", "--session", PAPER, "--subjects", "1", "--duration", "1", "--quiet",
+                 "--scheduler", "tcp://scheduler.invalid:8786", "--out", str(tmp_path / "s")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err == ("rehab-app: error: --scheduler = 'tcp://scheduler.invalid:8786': a host "
+                   "that resolves: scheduler.invalid does not (Name or service not known)\n")

@@ -115,10 +115,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     runs = sweeps.plan(bases, subjects, args.conditions, args.controllers, args.grid,
                        args.duration)
     columns = [*dict(runs[0].labels), *OUTCOME_COLUMNS]
-    folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume)
-    todo = [run for run in runs if run.index not in folder.done]
-    simulated = sum(run.duration_s for run in todo)
     with executor(args.scheduler, args.workers) as (pool, workers, where):
+        # The folder once the scheduler answers: a refused --scheduler leaves nothing.
+        folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume)
+        todo = [run for run in runs if run.index not in folder.done]
+        simulated = sum(run.duration_s for run in todo)
         info = {"sessions": [b.name for b in bases], "runs": len(runs),
                 "grid": {g.name: list(g.values) for g in args.grid},
                 "seed": args.seed, "where": where, "finished": False}

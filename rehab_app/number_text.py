@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 _NUMBER = re.compile(r"[+\-−]?(\d+(?:\.\d*|,\d+)?|\.\d+)(?:[eE][+\-−]?\d+)?", re.ASCII)
 _INTEGER = re.compile(r"[+\-−]?\d+", re.ASCII)
@@ -76,7 +77,7 @@ def show_number(value: float) -> str:
     return repr(value)
 
 
-def show_numbers(values: object) -> str:
+def show_numbers(values: Any) -> str:
     values = values if isinstance(values, list | tuple) else [values]
     return "; ".join(show_number(v) for v in values)
 

@@ -9,23 +9,15 @@ column, then its outcome and metrics (:data:`rehab_app.engine.sweep.OUTCOME_COLU
 
 Where the runs go: :func:`rehab_app.executors.executor` (local processes or Dask).
 
-The output folder (:class:`SweepFolder`): ``sweep.json`` names the plan (a digest of
-every run's complete session) and says whether the sweep finished; ``sweep.csv`` gets
-each batch's rows appended as they arrive, flushed to the disk, and is rewritten in run
-order at the end. ``resume`` reads the rows already there, checks the plan is the same,
-and runs only the others: a sweep killed at any moment continues where it stopped, and
-no row is written twice.
+The output folder: :class:`rehab_app.sweep_folder.SweepFolder`.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
 import json
 import math
-import os
 import pathlib
 import re
 from collections.abc import Callable, Sequence
@@ -36,6 +28,7 @@ import numpy as np
 from rehab_app.errors import InvalidInputError, Problem
 from rehab_app.number_text import read_integer, read_number
 from rehab_app.protocols import Session
+from rehab_app.sweep_folder import SweepFolder
 
 if TYPE_CHECKING:
     from rehab_app.engine.sweep import SweepRun
@@ -210,99 +203,6 @@ def plan_digest(runs: Sequence) -> str:
     return h.hexdigest()[:32]
 
 
-# -- the output folder ---------------------------------------------------------------------
-
-
-class SweepFolder:
-    """``sweep.csv`` written row by row, and ``sweep.json`` (see the module docstring)."""
-
-    def __init__(self, out: pathlib.Path, columns: Sequence[str], digest: str,
-                 resume: bool) -> None:
-        self.out = pathlib.Path(out)
-        self.csv_path = self.out / "sweep.csv"
-        self.json_path = self.out / "sweep.json"
-        self.columns = list(columns)
-        self.digest = digest
-        self.done: dict[int, dict[str, str]] = {}
-        self.out.mkdir(parents=True, exist_ok=True)
-        if resume:
-            self._read_existing()
-        elif self.csv_path.exists() or self.json_path.exists():
-            raise InvalidInputError.single(
-                "--out", str(self.out),
-                "a folder without a sweep (or --resume to continue the one there)")
-        self._write_header_if_new()
-
-    def _read_existing(self) -> None:
-        from rehab_app.files import read_json_file
-
-        if not self.json_path.exists():
-            raise InvalidInputError.single("--resume", str(self.out),
-                                           "a folder with a sweep.json to continue")
-        info = read_json_file(self.json_path)
-        if not isinstance(info, dict) or info.get("plan") != self.digest:
-            raise InvalidInputError.single(
-                "--resume", str(self.out),
-                "the same sweep: this folder's was made with other arguments or files")
-        if not self.csv_path.exists():
-            return
-        text = self.csv_path.read_text(encoding="utf-8")
-        complete = text if text.endswith("\n") else text[: text.rfind("\n") + 1]
-        reader = csv.DictReader(io.StringIO(complete))
-        if reader.fieldnames != self.columns:
-            raise InvalidInputError.single("--resume", str(self.csv_path),
-                                           "the columns of this sweep")
-        for row in reader:
-            self.done[int(row["run"])] = row
-        # Drop a half-written last line (the sweep was killed mid-write), keep the rest.
-        if complete != text:
-            from rehab_app.files import atomic_write_text
-
-            atomic_write_text(self.csv_path, complete)
-
-    def _write_header_if_new(self) -> None:
-        from rehab_app.files import atomic_write_text
-
-        if not self.csv_path.exists():
-            buffer = io.StringIO()
-            csv.writer(buffer, lineterminator="\n").writerow(self.columns)
-            atomic_write_text(self.csv_path, buffer.getvalue())
-
-    def write_info(self, **info: Any) -> None:
-        from rehab_app.files import write_json
-
-        write_json(self.json_path, {"plan": self.digest, **info})
-
-    def append(self, rows: Sequence[dict[str, Any]]) -> None:
-        """Append the rows not written yet, in one write, and flush them to the disk."""
-        fresh = [r for r in rows if int(r["run"]) not in self.done]
-        if not fresh:
-            return
-        buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=self.columns, lineterminator="\n",
-                                extrasaction="ignore")
-        writer.writerows(fresh)
-        with open(self.csv_path, "a", encoding="utf-8", newline="") as f:
-            f.write(buffer.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        for row in fresh:
-            self.done[int(row["run"])] = row
-
-    def finish(self) -> list[dict[str, str]]:
-        """Rewrite ``sweep.csv`` in run order (atomically); its rows as read back."""
-        from rehab_app.files import atomic_write_text
-
-        text = self.csv_path.read_text(encoding="utf-8")
-        rows = sorted(csv.DictReader(io.StringIO(text)), key=lambda r: int(r["run"]))
-        buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=self.columns, lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-        atomic_write_text(self.csv_path, buffer.getvalue())
-        return rows
-
-
 # -- the summary figure ----------------------------------------------------------------------
 
 
@@ -360,3 +260,7 @@ def summary_figure(rows: Sequence[dict[str, Any]], grids: Sequence[GridAxis],
     fig.suptitle(f"Sweep: {len(rows)} runs, {done} completed (× a run that did not)",
                  fontsize=10)
     return save_figure(fig, path)
+
+
+__all__ = ["GridAxis", "SweepFolder", "SweepSubject", "clinic_subjects", "generated_subjects",
+           "parse_grid", "plan", "plan_digest", "summary_figure"]

@@ -256,3 +256,49 @@ def test_a_scheduler_host_that_does_not_resolve_is_one_line(tmp_path, monkeypatc
     assert code == 2
     assert err == ("rehab-app: error: --scheduler = 'tcp://scheduler.invalid:8786': a host "
                    "that resolves: scheduler.invalid does not (Name or service not known)\n")
+
+
+def test_resume_drops_every_row_the_sweep_could_not_have_written_and_runs_it_again(tmp_path,
+                                                                                   capsys):
+    args = ["sweep", "--session", PAPER, "--subjects", "3", "--duration", "1", "--quiet",
+            "--workers", "1", "--out", str(tmp_path)]
+    assert main(args) == 0
+    capsys.readouterr()
+    good = _rows(tmp_path)
+    assert len(good) == 3 and all(r["rmse_deg_elbow"] for r in good)
+    rows = [dict(r) for r in good]
+    rows.append(dict(good[0], rmse_deg_elbow="0.5"))        # run 0 twice: which is true?
+    rows[1] = dict(rows[1], rmse_deg_shoulder="nan")         # never written: empty if none
+    rows[2] = dict(rows[2], height_m="1.99")                 # not the plan's subject 2
+    rows.append(dict(good[0], run="17"))                     # no run 17 in this plan
+    rows.append(dict(good[0], run="٠"))                      # not a run id
+    rows.append(dict(good[0], status="great"))               # not an outcome (run 0 again)
+    with open(tmp_path / "sweep.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(good[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    assert main([*args, "--resume"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert any("run 0: 2 rows" in line and "run 0 runs again" in line for line in err), err
+    expected = [("'1'", "rmse_deg_shoulder 'nan' is not a finite number", "run 1 runs again"),
+                ("'2'", "height_m is '1.99'", "run 2 runs again"),
+                ("'17'", "its run id is not one of this sweep's runs", "dropped"),
+                ("'٠'", "its run id is not one of this sweep's runs", "dropped"),
+                ("'0'", "status 'great' is not one of", "run 0 runs again")]
+    for run, why, then in expected:
+        assert any(f"(run {run}): {why}" in line and then in line for line in err), (run, err)
+    assert len(err) == 6  # every kept row was bad: nothing to resume from
+    assert _rows(tmp_path) == good  # each run once, as a fresh sweep writes it
+
+
+def test_a_row_as_the_sweep_writes_it_is_kept():
+    from rehab_app.sweep_folder import row_problem
+
+    labels = {"run": 0, "subject": 0, "alpha": None}
+    row = {"run": "0", "subject": "0", "alpha": "", "status": "error", "fault_reason": "x",
+           "warnings": "0", "stopped_at_s": "", "rmse_deg_elbow": "", "energy_j": "1e-05"}
+    assert row_problem(row, labels) is None  # an engine error: every metric empty
+    assert row_problem({**row, "status": "fault", "rmse_deg_elbow": "2.5"}, labels) is None
+    for change in ({"warnings": "-1"}, {"warnings": "1.5"}, {"energy_j": "inf"},
+                   {"energy_j": "1_0"}, {"alpha": "5.0"}, {"status": ""}):
+        assert row_problem({**row, **change}, labels) is not None, change

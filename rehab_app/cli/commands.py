@@ -117,7 +117,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     columns = [*dict(runs[0].labels), *OUTCOME_COLUMNS]
     with executor(args.scheduler, args.workers) as (pool, workers, where):
         # The folder once the scheduler answers: a refused --scheduler leaves nothing.
-        folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume)
+        folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume,
+                                    plan=[dict(run.labels) for run in runs])
+        for refused in folder.refused:
+            print(f"rehab-app: {folder.csv_path}: {refused}", file=sys.stderr)
         todo = [run for run in runs if run.index not in folder.done]
         simulated = sum(run.duration_s for run in todo)
         info = {"sessions": [b.name for b in bases], "runs": len(runs),

@@ -50,6 +50,7 @@ from rehab_app.patients import (
     patient_from_data,
     patient_to_json_data,
 )
+from rehab_app.run_folders import run_state
 from rehab_app.run_records import (
     NOTE_FILE,
     JointResult,
@@ -313,8 +314,13 @@ class Clinic:
             if not runs_dir.is_dir():
                 continue
             for folder in sorted(runs_dir.iterdir()):
-                if folder.is_dir() and self.index_run(folder) is not None:
+                if not folder.is_dir() or folder.name.startswith("."):
+                    continue
+                if self.index_run(folder) is not None:
                     count += 1
+                else:
+                    skipped.append(Skipped(folder, run_state(folder).problem
+                                           or "not a run folder"))
         skipped.sort(key=lambda s: str(s.path))
         return Reindexed(indexed, count, tuple(skipped))
 

@@ -23,7 +23,8 @@ from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file
 from rehab_app.metrics import Metrics
-from rehab_app.recording import load_samples, metrics_summary, read_run
+from rehab_app.recording import load_samples, metrics_summary
+from rehab_app.run_folders import run_state
 
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "t",
@@ -114,7 +115,7 @@ def read_run_record(run_dir: pathlib.Path | str) -> RunRecord:
             "(file)", "samples.csv",
             "must have the columns of a run; missing " + ", ".join(absent), source=samples_path,
         )
-    run = read_run(path)
+    run = run_state(path)  # as the lists show it: its files present and agreeing
     if run.damaged:
         raise _not_a_run(path, f"damaged: {run.problem}")
     metrics = run.metrics

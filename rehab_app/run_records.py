@@ -14,7 +14,7 @@ from typing import Any
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import read_json_file
-from rehab_app.recording import read_run
+from rehab_app.run_folders import run_state
 from rehab_app.session_files import session_from_data
 from rehab_app.trajectory import repetitions_done
 
@@ -88,13 +88,15 @@ def read_note(folder: pathlib.Path) -> str:
 
 
 def run_from_folder(folder: pathlib.Path) -> RunRecord | None:
-    """What the index holds of one run folder, read from its files."""
+    """What the index holds of one run folder, read from its files (``None``: its session
+    cannot be read); a damaged one (:func:`rehab_app.run_folders.run_state`) is indexed
+    as such, with why."""
     try:
         data = read_json_file(folder / "session.json")
         session = session_from_data(data["session"])
     except (InvalidInputError, KeyError, TypeError):
         return None
-    info = read_run(folder)
+    info = run_state(folder)
     metrics = info.metrics
     started = data.get("started_at") if isinstance(data.get("started_at"), str) else None
     if started is None:

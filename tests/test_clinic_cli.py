@@ -415,3 +415,38 @@ def test_reindex_keeps_the_databases_record_when_its_file_differs(cli):
     cli("patient", "edit", "P-0001", "--mass", "71")  # the file is written again
     code, _, err = cli("clinic", "reindex")
     assert (code, err) == (0, "")
+
+
+def test_reindex_indexes_a_damaged_run_as_damaged_and_names_a_folder_it_cannot_read(cli,
+                                                                                    tmp_path):
+    import os
+    import shutil
+
+    from rehab_app.engine.runner import run_session
+
+    cli("patient", "add", "--code", "P-0001", *BODY)
+    runs = tmp_path / "runs"
+    good = run_session(short_session(1.0, patient="P-0001"), runs_dir=runs,
+                       keep_samples=False).run_dir
+    fifo = runs / "b-samples-a-fifo"
+    shutil.copytree(good, fifo)
+    (fifo / "samples.csv").unlink()
+    os.mkfifo(fifo / "samples.csv")
+    short = runs / "c-a-row-short"
+    shutil.copytree(good, short)
+    lines = (short / "samples.csv").read_bytes().splitlines(keepends=True)
+    (short / "samples.csv").write_bytes(b"".join(lines[:-1]))
+    (runs / "a-no-session").mkdir()
+    (runs / "a-no-session" / "samples.csv").write_text("t\n")
+    code, out, err = cli("clinic", "reindex", "--runs", str(runs))
+    assert code == 1 and "and 3 runs from" in out
+    assert err.splitlines()[0].endswith("a-no-session: skipped: session.json is missing")
+    history = {r.folder.name: r for r in Clinic(cli.data).history("P-0001")}
+    assert history[good.name].status == "completed"
+    assert history[fifo.name].status == "damaged"
+    assert history[fifo.name].reason == "samples.csv is not a regular file (a pipe or a device?)"
+    assert history[short.name].status == "damaged"
+    assert "rows, metrics.json says" in history[short.name].reason
+    code, out, _ = cli("list", "--runs", str(runs), "--sessions", str(tmp_path / "none"),
+                       data_option=False)
+    assert code == 0 and out.count("damaged: ") == 3 and out.count(" completed ") == 1

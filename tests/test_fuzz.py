@@ -16,6 +16,7 @@ import copy
 import json
 import os
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -29,7 +30,7 @@ from rehab_app.dashboard.state import DashboardState
 from rehab_app.errors import InvalidInputError
 from rehab_app.files import MAX_JSON_BYTES, read_capped
 from rehab_app.protocols import Session, paper_reproduction
-from rehab_app.recording import list_runs, read_run
+from rehab_app.run_folders import list_run_folders, run_state
 from rehab_app.safety import loosening
 from rehab_app.session_files import load_session, session_to_json_data
 from tests.conftest import REPO, SESSIONS, short_session, slow_except
@@ -368,6 +369,7 @@ def test_the_dashboard_starts_with_special_files_in_its_folders(tmp_path):
     state.refresh_session_files()
     assert len(state.invalid_files) >= 4
     assert len(state.recent_runs(limit=None)) == len(DAMAGED)
+    assert all(run.damaged for run in state.recent_runs(limit=None))
 
 
 # -- damaged run folders ---------------------------------------------------------------------
@@ -396,6 +398,11 @@ def _write(name: str, content: str | bytes):
 def _special(name: str, kind: str):
     def make(run: pathlib.Path) -> None:
         target = run / name
+        if kind == "link":  # the same content, kept elsewhere
+            elsewhere = run.parent / f".{run.name}-{name}"
+            target.rename(elsewhere)
+            target.symlink_to(elsewhere)
+            return
         target.unlink()
         if kind == "fifo":
             os.mkfifo(target)
@@ -403,6 +410,21 @@ def _special(name: str, kind: str):
             target.symlink_to("/dev/zero")
         else:
             target.mkdir()
+    return make
+
+
+def _remove(name: str):
+    def make(run: pathlib.Path) -> None:
+        (run / name).unlink()
+    return make
+
+
+def _edit(name: str, change):
+    def make(run: pathlib.Path) -> None:
+        text = (run / name).read_text(encoding="utf-8")
+        edited = change(text)
+        assert edited != text, f"{name}: the damage changed nothing"
+        (run / name).write_text(edited, encoding="utf-8")
     return make
 
 
@@ -426,6 +448,17 @@ DAMAGED = {
     "samples: not UTF-8": _write("samples.csv", b"\xff\xfe\x00\x01"),
     "session: garbage": _write("session.json", "{]"),
     "session: a FIFO": _special("session.json", "fifo"),
+    "samples: missing": _remove("samples.csv"),
+    "samples: empty": _write("samples.csv", ""),
+    "samples: a folder": _special("samples.csv", "folder"),
+    "samples: a symbolic link": _special("samples.csv", "link"),
+    "samples: a row short": _edit("samples.csv", lambda text: text[:text.rstrip().rfind("\n")]
+                                   + "\n"),
+    "session: wrong schema": _edit("session.json", lambda text: text.replace(
+        '"format_version": 1', '"format_version": "one"', 1)),
+    "session: missing": _remove("session.json"),
+    "metrics: steps -5": _edit("metrics.json", lambda text: re.sub(r'"steps": \d+',
+                                                                    '"steps": -5', text)),
 }
 
 
@@ -446,17 +479,19 @@ def damaged_runs(folder: pathlib.Path) -> dict[str, pathlib.Path]:
 
 def test_damaged_run_folders_are_listed_as_damaged_with_why(tmp_path):
     runs = damaged_runs(tmp_path / "runs")
+    good = _good_run(tmp_path / "runs")
     for case, run in runs.items():
-        info = read_run(run)  # never raises
+        info = run_state(run)  # never raises, never blocks
         assert info.label, case
-        if case.startswith("metrics"):
-            assert info.damaged and info.status == "damaged", case
-            assert info.problem and "\n" not in info.problem and "\x1b" not in info.problem
-    assert len(list_runs(tmp_path / "runs")) == len(DAMAGED)
+        assert info.damaged and info.status == "damaged", case
+        assert info.problem and "\n" not in info.problem and "\x1b" not in info.problem
+    assert run_state(good).status == "completed" and not run_state(good).damaged
+    assert len(list_run_folders(tmp_path / "runs")) == len(DAMAGED) + 1
     proc = cli("list", "--runs", str(tmp_path / "runs"), "--runs-limit", "100",
                "--sessions", str(tmp_path / "none"), timeout=60)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.count("damaged:") == sum(c.startswith("metrics") for c in DAMAGED)
+    assert proc.stdout.count("damaged:") == len(DAMAGED)
+    assert proc.stdout.count(" completed ") + proc.stdout.count(" completed\n") == 1
     assert "\x1b" not in proc.stdout and "Traceback" not in proc.stderr
 
 

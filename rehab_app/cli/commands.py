@@ -227,7 +227,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from rehab_app.files import printable
-    from rehab_app.recording import list_runs
+    from rehab_app.run_folders import list_run_folders
     from rehab_app.session_files import list_sessions
 
     entries = list_sessions(args.sessions)
@@ -238,7 +238,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"  {entry.name:<{width}}  {printable(entry.session.summary())}")
         else:
             print(f"  {entry.name:<{width}}  INVALID: {entry.error}")
-    runs = list_runs(args.runs, limit=args.runs_limit)
+    runs = list_run_folders(args.runs, limit=args.runs_limit)
     if runs:
         print(f"Recent runs in {args.runs}/:")
         for run in runs:

@@ -13,7 +13,8 @@ import pathlib
 from rehab_app.clinic import Clinic
 from rehab_app.errors import InvalidInputError, SessionStateError, UnknownNameError
 from rehab_app.files import read_capped, sanitize_name
-from rehab_app.recording import RunInfo, list_runs
+from rehab_app.recording import RunInfo
+from rehab_app.run_folders import list_run_folders
 
 RUN_FILES = ("samples.csv", "metrics.json", "session.json")
 """Files of a run folder that can be downloaded."""
@@ -41,8 +42,9 @@ class RunShelf:
         self.runs_dir = runs_dir
 
     def recent(self, limit: int | None = 20) -> list[RunInfo]:
-        """Run folders, newest first."""
-        return list_runs(self.runs_dir, limit=limit)
+        """Run folders, newest first (damaged ones as such:
+        :func:`rehab_app.run_folders.run_state`)."""
+        return list_run_folders(self.runs_dir, limit=limit)
 
     def listed(self, name: str) -> RunInfo:
         """A listed run by the title the list shows, or by its folder's name."""
@@ -75,7 +77,7 @@ class RunShelf:
         patient's record if the clinic knows them.
 
         The run still being recorded (``running``) and a damaged run (see
-        :func:`rehab_app.recording.read_run`) are refused, saying why.
+        :func:`rehab_app.run_folders.run_state`) are refused, saying why.
         """
         from rehab_app.report import self_contained_html, write_report
 

@@ -450,3 +450,25 @@ def test_reindex_indexes_a_damaged_run_as_damaged_and_names_a_folder_it_cannot_r
     code, out, _ = cli("list", "--runs", str(runs), "--sessions", str(tmp_path / "none"),
                        data_option=False)
     assert code == 0 and out.count("damaged: ") == 3 and out.count(" completed ") == 1
+
+
+@pytest.mark.slow
+def test_a_run_recorded_while_the_database_is_locked_says_how_to_add_it(cli, tmp_path,
+                                                                        session_file):
+    import sqlite3
+
+    cli("patient", "add", "--code", "P-0001", *BODY, "--rom", "shoulder=-20:120",
+        "--rom", "elbow=0:130")
+    other = sqlite3.connect(cli.data / "clinic.sqlite3", isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        code, out, err = cli("run", str(session_file), "--patient", "P-0001", "--quiet",
+                             "--out", str(tmp_path / "runs"))
+    finally:
+        other.rollback()
+        other.close()
+    assert code == 1 and "recorded in" in out and "internal error" not in err
+    assert "P-0001's run is recorded in" in err and "rehab-app clinic reindex" in err
+    assert Clinic(cli.data).history("P-0001") == []
+    assert cli("clinic", "reindex", "--runs", str(tmp_path / "runs"))[0] == 0
+    assert len(Clinic(cli.data).history("P-0001")) == 1

@@ -12,7 +12,7 @@ import time
 from rehab_app.cli.options import EXIT_FAILED, EXIT_INVALID, EXIT_OK
 from rehab_app.cli.patients import find_patient
 from rehab_app.cli.signals import SIGNAL_REASONS, interrupts_deferred, signals_stop
-from rehab_app.errors import InvalidInputError
+from rehab_app.errors import ClinicBusyError, InvalidInputError
 from rehab_app.progress import TimeBar, progress_bar
 
 
@@ -62,7 +62,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if result.run_dir is not None:
         print(f"  recorded in {result.run_dir}")
         if clinic is not None:
-            indexed = clinic.index_run(result.run_dir)
+            try:
+                indexed = clinic.index_run(result.run_dir)
+            except ClinicBusyError:  # the run is recorded: only its index waits
+                raise ClinicBusyError(
+                    f"{session.patient}'s run is recorded in {result.run_dir} but not in "
+                    f"their history: another program is writing to the clinic database "
+                    f"{clinic.path}; add it later with rehab-app clinic reindex") from None
             print(f"  added to {session.patient}'s history in {clinic.data_dir}/"
                   if indexed is not None else
                   f"  not added to {session.patient}'s history: the run folder is unreadable")

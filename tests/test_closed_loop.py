@@ -57,7 +57,8 @@ def test_paper_law_chatters_at_1_khz_and_the_supervisor_stops_it(paper_session):
     assert result.status == Status.FAULT
     assert "chattering" in result.reason
     assert 12.0 < result.metrics.stopped_at_s < 25.0
-    assert max(result.metrics.rmse_steady_deg or [0.0]) < 0.1
+    assert result.metrics.rmse_steady_deg is not None, "no steady-state window was reached"
+    assert max(result.metrics.rmse_steady_deg) < 0.1
     gain = result.samples["switching_gain"]
     assert gain[int(5 / 0.001)] < gain[int(15 / 0.001)]  # still growing
 

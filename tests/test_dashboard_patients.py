@@ -659,8 +659,6 @@ def _with_one_run(root: pathlib.Path) -> pathlib.Path:
 
 @pytest.mark.slow
 def test_the_progress_report_is_downloaded_as_an_html_page(tmp_path):
-    pytest.importorskip("rehab_app.progress_report",
-                        reason="rehab_app/progress_report.py is not written yet")
     _with_one_run(tmp_path)
     with patients_dashboard(tmp_path, tabs=2) as (dashboard, operator, viewer):
         assert operator.view.history.report.disabled, "nobody chosen"
@@ -685,8 +683,6 @@ def test_the_progress_report_is_downloaded_as_an_html_page(tmp_path):
 
 @pytest.mark.slow
 def test_the_downloaded_progress_report_is_self_contained(tmp_path):
-    pytest.importorskip("rehab_app.progress_report",
-                        reason="rehab_app/progress_report.py is not written yet")
     _with_one_run(tmp_path)
     with patients_dashboard(tmp_path, tabs=1, patient="P-0001") as (dashboard, operator):
         assert dashboard.download_progress_report(operator.handle)

@@ -377,6 +377,10 @@ def running(state):
     state.connect(1)
     state.load(long_session(), "test", by=0)
     runner = state.start(by=0)
+    # Under load the session's process can start late: a session that did not start must
+    # fail here, saying so, not later in a test about something else.
+    assert runner.status is Status.RUNNING and runner.run_dir is not None, (
+        f"the session did not start: {runner.status.value}, {runner.reason}")
     yield state, runner
     state.emergency_stop(reason="test teardown")
     runner.wait(timeout=30)

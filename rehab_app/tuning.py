@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from rehab_app.controllers import CONFIGS, SAMPLING_MARGIN_MAX, Dimension
 from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
@@ -38,50 +39,14 @@ from rehab_app.protocols import Session
 TORQUE_SHARE = 0.8
 CHATTERING_SHARE = 0.5
 ERROR_SHARE = 0.5
-SAMPLING_MARGIN_MAX = 1.8
 REFINE_SHARE = 0.25
 """Share of the budget spent on the local refinement."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Dimension:
-    """A searched gain (both joints alike): its range and whether it is searched in log."""
-
-    name: str
-    low: float
-    high: float
-    log: bool = True
-
-    def value(self, u: float) -> float:
-        """The gain at ``u`` in [0, 1], to 4 significant digits (gains a person can read)."""
-        if self.log:
-            v = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
-        else:
-            v = self.low + u * (self.high - self.low)
-        return min(max(float(f"{v:.4g}"), self.low), self.high)
-
-    def unit(self, value: float) -> float:
-        if self.log:
-            return (math.log(value) - math.log(self.low)) / (math.log(self.high)
-                                                              - math.log(self.low))
-        return (value - self.low) / (self.high - self.low)
-
-
 SPACES: dict[str, tuple[Dimension, ...]] = {
-    "aitsmc": (Dimension("alpha", 1.0, 40.0), Dimension("beta", 0.5, 200.0),
-               Dimension("sampling_margin", 0.5, SAMPLING_MARGIN_MAX, log=False),
-               Dimension("gamma_theta", 1.0, 100.0), Dimension("gamma_H", 1.0, 100.0)),
-    "itsm": (Dimension("alpha", 1.0, 40.0), Dimension("beta", 0.5, 200.0),
-             Dimension("epsilon", 0.01, 1.0)),
-    "pd-gravity": (Dimension("kp_nm_per_rad", 20.0, 600.0),
-                   Dimension("kd_nms_per_rad", 1.0, 40.0)),
-    "computed-torque": (Dimension("natural_frequency_rad_s", 2.0, 40.0),
-                        Dimension("damping_ratio", 0.5, 2.0, log=False)),
-    "smc": (Dimension("lambda_per_s", 1.0, 40.0), Dimension("switching_nm", 0.5, 20.0),
-            Dimension("boundary_layer_rad_s", 0.005, 0.5)),
-}
-"""The gains searched per controller and their ranges (the paper's own law,
-``aitsmc-paper``, is for reproduction and is not tuned)."""
+    name: config.tuning for name, config in CONFIGS.items() if config.tuning}
+"""The gains searched per controller and their ranges, as each controller declares them
+(the paper's own law, ``aitsmc-paper``, is for reproduction and is not tuned)."""
 
 
 @dataclasses.dataclass(frozen=True)

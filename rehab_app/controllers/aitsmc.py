@@ -47,10 +47,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import field_validator
 
-from rehab_app.controllers.base import JointGain, PositiveGain, gain
+from rehab_app.controllers.base import JointGain, PositiveGain, gain, per_joint
 from rehab_app.controllers.itsm import Alpha, Beta, Epsilon, SurfaceGains
+from rehab_app.controllers.laws import ADAPTATIONS, N_PHI
 
 Adaptation = Literal["robust", "paper", "paper-literal"]
 
@@ -99,6 +101,20 @@ class AitsmcGains(SurfaceGains):
         if isinstance(value, tuple) and len(value) != 6:
             raise ValueError(f"must be one value or six (φ has 6 entries), got {len(value)}")
         return value
+
+    def write_record(self, rec: np.void, dt_s: float) -> None:
+        """The surface, then Γ·dt of eq. (36), the adaptation law and the robust law's
+        bounds."""
+        super().write_record(rec, dt_s)
+        rec["gamma_M_dt"] = per_joint(self.gamma_M) * dt_s
+        rec["gamma_C_dt"] = per_joint(self.gamma_C) * dt_s
+        rec["gamma_H_dt"] = per_joint(self.gamma_H) * dt_s
+        rec["gamma_theta_dt"] = per_joint(self.gamma_theta, N_PHI) * dt_s
+        rec["adaptation"] = ADAPTATIONS[self.adaptation]
+        rec["dead_zone"] = self.dead_zone
+        rec["theta_max"] = self.theta_max
+        rec["estimate_max"] = self.estimate_max
+        rec["sampling_margin"] = self.sampling_margin
 
 
 class PaperAitsmcGains(AitsmcGains):

@@ -13,11 +13,15 @@ are made from the models and a new gain needs no other declaration.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Annotated, Any, TypedDict, Unpack
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from pydantic.fields import FieldInfo
 from pydantic.json_schema import JsonDict
+
+from rehab_app.exoskeleton import JOINT_NAMES
 
 PositiveGain = Annotated[float, Field(gt=0.0, le=1e6)]
 NonNegativeGain = Annotated[float, Field(ge=0.0, le=1e6)]
@@ -76,3 +80,40 @@ class Gains(BaseModel):
     """Base of every controller's gains: immutable, no unknown fields, no NaN/inf."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+    def write_record(self, rec: np.void, dt_s: float) -> None:
+        """Write these gains into the law's record (a
+        :data:`~rehab_app.engine.kernels.controllers.CONTROLLER` record; SI units, the
+        derived values the law needs every step computed once here). Used at the start and
+        for live gain changes: the law's state is elsewhere."""
+        raise NotImplementedError(f"{type(self).__name__} does not say how its law reads it")
+
+
+def per_joint(value: float | tuple[float, ...], n: int = len(JOINT_NAMES)) -> np.ndarray:
+    """``value`` (one for all, or one each) broadcast to shape ``(n,)``."""
+    return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+
+
+@dataclasses.dataclass(frozen=True)
+class Dimension:
+    """A gain searched by tuning (both joints alike): its range and whether it is searched
+    in log."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = True
+
+    def value(self, u: float) -> float:
+        """The gain at ``u`` in [0, 1], to 4 significant digits (gains a person can read)."""
+        if self.log:
+            v = math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
+        else:
+            v = self.low + u * (self.high - self.low)
+        return min(max(float(f"{v:.4g}"), self.low), self.high)
+
+    def unit(self, value: float) -> float:
+        if self.log:
+            return (math.log(value) - math.log(self.low)) / (math.log(self.high)
+                                                              - math.log(self.low))
+        return (value - self.low) / (self.high - self.low)

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
+import numpy as np
 from pydantic import field_validator, model_validator
 
-from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain, gain
+from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain, gain, per_joint
 
 Alpha = Annotated[JointGain, gain("α", step=0.1,
                                   description="Weight of ∫sig(ė)^(q/p) in s, eq. (10)")]
@@ -59,6 +60,14 @@ class SurfaceGains(Gains):
             )
         return self
 
+    def write_record(self, rec: np.void, dt_s: float) -> None:
+        """The surface's exponents and weights, and the boundary layer."""
+        rec["a_de"] = self.q / self.p
+        rec["a_e"] = self.q / (2 * self.p - self.q)
+        rec["alpha"] = per_joint(self.alpha)
+        rec["beta"] = per_joint(self.beta)
+        rec["epsilon"] = self.epsilon
+
 
 class ItsmGains(SurfaceGains):
     """Theorem 1 with a known bound ``θ`` (eq. 17) and a nominal model."""
@@ -74,3 +83,7 @@ class ItsmGains(SurfaceGains):
         if len(value) != 6:
             raise ValueError(f"must have six entries (φ has 6), got {len(value)}")
         return value
+
+    def write_record(self, rec: np.void, dt_s: float) -> None:
+        super().write_record(rec, dt_s)
+        rec["theta"] = np.asarray(self.theta, dtype=float)

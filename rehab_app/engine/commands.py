@@ -65,7 +65,7 @@ def apply(command: Command, book: ArmBook, data: np.ndarray, model: np.ndarray) 
     elif kind is Kind.RESUME:
         data["pause_request"][i] = codes.RESUME
     elif kind is Kind.GAINS:
-        controller_gains(model["controller"][i], book.session.controller.name, arg, book.dt_s)
+        controller_gains(model["controller"][i], book.session.controller, arg, book.dt_s)
         arg = arg.model_dump_json()
     elif kind is Kind.NOTE:
         note_kind, detail = arg

@@ -33,12 +33,13 @@ class ControlLaw:
                  seed: int = 0) -> None:
         arm = arm if arm is not None else Arm()
         self.name = config.name
+        self.config = config
         self.dt_s = dt_s
         self._model = records(np.zeros(1, ck.CONTROLLER))
         self._state = records(np.zeros(1, ck.CONTROLLER_STATE))
         self._nominal = records(np.zeros(1, TWO_LINK))
         self.gains = config.gains
-        controller_gains(self._model[0], config.name, config.gains, dt_s)
+        controller_gains(self._model[0], config, config.gains, dt_s)
         self._model["m_min"] = smallest_motor_inertia(config.gains, arm)
         two_link(nominal_model(arm, config.mismatch, seed), self._nominal[0])
         self._u = np.zeros(2)
@@ -71,7 +72,7 @@ class ControlLaw:
 
     def set_gains(self, gains: Gains) -> None:
         """New gains between two steps; the state (integrals, estimates) is kept."""
-        controller_gains(self._model[0], self.name, gains, self.dt_s)
+        controller_gains(self._model[0], self.config, gains, self.dt_s)
         self.gains = gains
 
     def estimate_norm(self) -> float:

@@ -35,6 +35,7 @@ KERNEL_SOURCES: tuple[pathlib.Path, ...] = (
     ENGINE_DIR / "jit.py",
     ENGINE_DIR / "layout.py",
     *sorted((ENGINE_DIR / "kernels").glob("*.py")),
+    ENGINE_DIR.parent / "controllers" / "laws.py",  # the law codes the kernels dispatch on
 )
 """Every file whose code or constants end up in compiled kernels."""
 

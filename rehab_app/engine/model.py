@@ -16,16 +16,10 @@ import numpy as np
 import pinocchio as pin
 
 from rehab_app.arm import Arm
-from rehab_app.controllers import (
-    AitsmcGains,
-    ComputedTorqueGains,
-    ItsmGains,
-    PdGravityGains,
-    SmcGains,
-)
+from rehab_app.controllers import AitsmcGains, ControllerBase, Gains, gains_of
+from rehab_app.controllers.base import per_joint
 from rehab_app.controllers.nominal import nominal_model
 from rehab_app.device import limits_of
-from rehab_app.engine.kernels import controllers as ck
 from rehab_app.engine.kernels import human as hk
 from rehab_app.engine.kernels import plant as pk
 from rehab_app.engine.kernels.batch import ARM
@@ -48,15 +42,6 @@ _ESTIMATOR = {"low-pass": pk.LOW_PASS, "kalman": pk.KALMAN, "levant": pk.LEVANT}
 
 SAFE_STOP_MISMATCH = 0.2
 """Mass error of the safe stop's gravity model: it must hold any patient."""
-
-_ADAPTATION = {"robust": ck.ROBUST, "paper": ck.PAPER, "paper-literal": ck.PAPER_LITERAL}
-_KIND = {"aitsmc": ck.AITSMC, "aitsmc-paper": ck.AITSMC, "itsm": ck.ITSM,
-         "pd-gravity": ck.PD_GRAVITY, "computed-torque": ck.COMPUTED_TORQUE, "smc": ck.SMC}
-
-
-def per_joint(value: float | tuple[float, ...], n: int = len(JOINT_NAMES)) -> np.ndarray:
-    """``value`` broadcast to shape ``(n,)``."""
-    return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
 
 
 @functools.lru_cache(maxsize=64)
@@ -118,42 +103,17 @@ def two_link(model: pin.Model, rec: np.void) -> None:
     rec["viscous"] = np.asarray(model.damping, dtype=float)
 
 
-def controller_gains(rec: np.void, name: str, gains, dt_s: float) -> None:
-    """Fill the gains of a :data:`~rehab_app.engine.kernels.controllers.CONTROLLER` record
-    (also used for live gain changes: the controller's state is elsewhere)."""
-    rec["kind"] = _KIND[name]
+def controller_gains(rec: np.void, controller: ControllerBase, gains: Gains,
+                     dt_s: float) -> None:
+    """Fill a :data:`~rehab_app.engine.kernels.controllers.CONTROLLER` record with
+    ``gains`` for ``controller``'s law (also used for live gain changes: the controller's
+    state is elsewhere): the law's code, then what the gains write."""
+    expected = gains_of(controller)
+    if not isinstance(gains, expected):
+        raise TypeError(f"not the gains of controller {controller.name}: {gains!r}")
+    rec["kind"] = controller.law
     rec["dt_s"] = dt_s
-    if isinstance(gains, ItsmGains | AitsmcGains):
-        rec["a_de"] = gains.q / gains.p
-        rec["a_e"] = gains.q / (2 * gains.p - gains.q)
-        rec["alpha"] = per_joint(gains.alpha)
-        rec["beta"] = per_joint(gains.beta)
-        rec["epsilon"] = gains.epsilon
-    if isinstance(gains, AitsmcGains):
-        rec["gamma_M_dt"] = per_joint(gains.gamma_M) * dt_s
-        rec["gamma_C_dt"] = per_joint(gains.gamma_C) * dt_s
-        rec["gamma_H_dt"] = per_joint(gains.gamma_H) * dt_s
-        rec["gamma_theta_dt"] = per_joint(gains.gamma_theta, ck.N_PHI) * dt_s
-        rec["adaptation"] = _ADAPTATION[gains.adaptation]
-        rec["dead_zone"] = gains.dead_zone
-        rec["theta_max"] = gains.theta_max
-        rec["estimate_max"] = gains.estimate_max
-        rec["sampling_margin"] = gains.sampling_margin
-    elif isinstance(gains, ItsmGains):
-        rec["theta"] = np.asarray(gains.theta, dtype=float)
-    elif isinstance(gains, PdGravityGains):
-        rec["kp"] = per_joint(gains.kp_nm_per_rad)
-        rec["kd"] = per_joint(gains.kd_nms_per_rad)
-    elif isinstance(gains, ComputedTorqueGains):
-        wn = per_joint(gains.natural_frequency_rad_s)
-        rec["kp"] = wn**2
-        rec["kd"] = 2.0 * gains.damping_ratio * wn
-    elif isinstance(gains, SmcGains):
-        rec["lam"] = per_joint(gains.lambda_per_s)
-        rec["switching"] = per_joint(gains.switching_nm)
-        rec["phi"] = gains.boundary_layer_rad_s
-    else:
-        raise TypeError(f"not a controller's gains: {gains!r}")
+    gains.write_record(rec, dt_s)
 
 
 def _human(rec: np.void, condition) -> None:
@@ -275,7 +235,7 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     _human(r["human"], session.condition)
     _external(r["external"], session.plant.external)
     config = session.controller
-    controller_gains(r["controller"], config.name, config.gains, dt)
+    controller_gains(r["controller"], config, config.gains, dt)
     r["controller"]["m_min"] = smallest_motor_inertia(config.gains, arm)
     two_link(nominal_model(arm, config.mismatch, seed=session.seed), r["nominal"])
     _supervisor(r["supervisor"], session, arm)

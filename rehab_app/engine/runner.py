@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from rehab_app.arm import Arm
-from rehab_app.controllers import Gains, gains_type
+from rehab_app.controllers import Gains, gains_of
 from rehab_app.engine import commands, live
 from rehab_app.engine.arms import ArmBook
 from rehab_app.engine.arms import record_incomplete as record_incomplete
@@ -135,7 +135,7 @@ class Runner:
 
     def update_gains(self, gains: Gains, arm: int = 0, source: str = "") -> None:
         """New gains for an arm's running controller, applied between two steps."""
-        expected = gains_type(self.sessions[arm].controller.name)
+        expected = gains_of(self.sessions[arm].controller)
         if not isinstance(gains, expected):
             raise InvalidInputError.single(
                 "gains", type(gains).__name__, f"must be {expected.__name__} for this controller"

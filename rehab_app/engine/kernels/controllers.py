@@ -26,18 +26,21 @@ from __future__ import annotations
 
 import math
 
+from rehab_app.controllers.laws import (
+    AITSMC,
+    COMPUTED_TORQUE,
+    ITSM,
+    N_PHI,
+    PAPER_LITERAL,
+    PD_GRAVITY,
+    ROBUST,
+    SMC,
+)
 from rehab_app.engine.jit import kernel, struct
 from rehab_app.engine.kernels import dynamics
 from rehab_app.engine.kernels.maths import N_JOINTS, norm2, sig
 
 J = (N_JOINTS,)
-N_PHI = 6
-
-AITSMC, ITSM, PD_GRAVITY, COMPUTED_TORQUE, SMC = 1, 2, 3, 4, 5
-"""``kind`` codes (``aitsmc`` and ``aitsmc-paper`` are both ``AITSMC``)."""
-
-ROBUST, PAPER, PAPER_LITERAL = 0, 1, 2
-"""AITSMC ``adaptation`` codes."""
 
 CONTROLLER = struct(
     ("kind", "i8"),

@@ -13,20 +13,25 @@ import sys
 from collections.abc import Sequence
 
 from rehab_app.cli.options import EXIT_FAILED, EXIT_INVALID
+from rehab_app.cli.signals import interrupts_deferred
 from rehab_app.errors import InvalidInputError, RehabError
 from rehab_app.files import printable
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     try:
-        from rehab_app.cli.parser import build_parser
+        # Ctrl-C while the grammar and the device load is acted on once they have: raised
+        # inside an import's callbacks, a KeyboardInterrupt is swallowed there and the
+        # command would go on as if nothing had been pressed.
+        with interrupts_deferred():
+            from rehab_app.cli.parser import build_parser
 
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        if getattr(args, "device", None) is not None:
-            from rehab_app.device import use
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if getattr(args, "device", None) is not None:
+                from rehab_app.device import use
 
-            use(args.device)
+                use(args.device)
         return args.func(args)
     except InvalidInputError as exc:
         for line in exc.lines():

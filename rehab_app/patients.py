@@ -95,6 +95,8 @@ class RangeOfMotion(_Frozen):
             raise ValueError("must be a date YYYY-MM-DD") from None
         if day > _dt.date.today() + _dt.timedelta(days=1):
             raise ValueError("must not be in the future")
+        if day.year < 1900:
+            raise ValueError("must be a date from 1900 on")
         return day.isoformat()
 
     @model_validator(mode="after")
@@ -205,10 +207,10 @@ class Patient(_Frozen):
         return ", ".join(parts)
 
 
-def patient_from_data(data: Any, source: str | None = None) -> Patient:
+def patient_from_data(data: Any, source: str | None = None, prefix: str = "") -> Patient:
     """A validated :class:`Patient`; every problem is named by field
-    (:class:`InvalidInputError`)."""
-    return parse_model(Patient, data, source=source)
+    (:class:`InvalidInputError`; ``prefix``: where the record is in a file)."""
+    return parse_model(Patient, data, prefix=prefix, source=source)
 
 
 def patient_to_json_data(patient: Patient) -> dict[str, Any]:

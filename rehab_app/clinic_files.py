@@ -98,7 +98,7 @@ def _measurement(record: dict[str, Any], k: int, item: Any,
         patient = patient_from_data({**record, f"rom_{joint}": rom})
     except InvalidInputError as exc:
         raise InvalidInputError(
-            [Problem(p.field.replace(f"rom_{joint}", field, 1), p.value, p.allowed)
+            [p.at(p.field.replace(f"rom_{joint}", field, 1))
              for p in exc.problems], source=source) from None
     checked = patient.rom(joint)
     assert checked is not None  # it was just given

@@ -8,8 +8,8 @@ as it is; a traceback reaching a user is a bug.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
-from typing import Any
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, NamedTuple
 
 
 class RehabError(Exception):
@@ -53,15 +53,53 @@ class InvalidInputError(RehabError, ValueError):
         return [prefix + str(p) for p in self.problems]
 
 
+class Cause(NamedTuple):
+    """Why a value is refused, as data: a ``kind`` (pydantic's error type, or one of
+    ours, e.g. ``joint_limits``), its context (the bound, the limits, the joint…) and the
+    engineer's sentence made from them. Interfaces word a problem from the kind and the
+    context, never by reading the sentence."""
+
+    kind: str
+    ctx: Mapping[str, Any]
+    message: str
+
+
 class Problem:
-    """One invalid field: where it is, what it was, and what would be accepted."""
+    """One invalid field: where it is, what it was, and what would be accepted.
 
-    __slots__ = ("allowed", "field", "value")
+    ``allowed`` is the engineer's text; ``causes`` the same as data (one, or one per
+    member of a union that refused the value: "a number, or a pair")."""
 
-    def __init__(self, field: str, value: Any, allowed: str) -> None:
+    __slots__ = ("causes", "field", "value")
+
+    def __init__(self, field: str, value: Any, allowed: str, kind: str = "",
+                 ctx: Mapping[str, Any] | None = None) -> None:
         self.field = field
         self.value = value
-        self.allowed = allowed
+        self.causes: list[Cause] = [Cause(kind, dict(ctx or {}), allowed)]
+
+    @property
+    def allowed(self) -> str:
+        return ", or ".join(c.message for c in self.causes)
+
+    @property
+    def kind(self) -> str:
+        return self.causes[0].kind
+
+    @property
+    def ctx(self) -> Mapping[str, Any]:
+        return self.causes[0].ctx
+
+    def also(self, kind: str, ctx: Mapping[str, Any], message: str) -> None:
+        """Add another member's reason (a union's), unless it says the same."""
+        if all(c.message != message for c in self.causes):
+            self.causes.append(Cause(kind, dict(ctx), message))
+
+    def at(self, field: str) -> Problem:
+        """The same problem, of another field (its causes kept)."""
+        moved = Problem(field, self.value, "")
+        moved.causes = list(self.causes)
+        return moved
 
     def __str__(self) -> str:
         where = _printable(self.field or "(file)")
@@ -73,7 +111,7 @@ class Problem:
         return f"{where} = {_short_repr(self.value)}: {allowed}"
 
     def __repr__(self) -> str:
-        return f"Problem({self.field!r}, {self.value!r}, {self.allowed!r})"
+        return f"Problem({self.field!r}, {self.value!r}, {self.allowed!r}, {self.kind!r})"
 
 
 class _Missing:
@@ -93,10 +131,10 @@ class UnknownNameError(InvalidInputError):
     """A name (controller, condition, joint, protocol…) that is not one of the known ones."""
 
     def __init__(self, field: str, value: str, known: Iterable[str]) -> None:
-        known_list = ", ".join(sorted(known))
-        allowed = (f"must be one of: {known_list}" if known_list
+        names = sorted(known)
+        allowed = (f"must be one of: {', '.join(names)}" if names
                    else "is not known (there are none yet)")
-        super().__init__([Problem(field, value, allowed)])
+        super().__init__([Problem(field, value, allowed, "unknown_name", {"known": names})])
 
 
 class UnknownPatientError(UnknownNameError):
@@ -105,7 +143,8 @@ class UnknownPatientError(UnknownNameError):
 
     def __init__(self, field: str, code: str) -> None:
         InvalidInputError.__init__(self, [Problem(
-            field, WHOLE, f"no patient {code} (see `rehab-app patient list`)")])
+            field, WHOLE, f"no patient {code} (see `rehab-app patient list`)",
+            "unknown_patient", {"code": code})])
 
 
 class SessionStateError(RehabError, RuntimeError):

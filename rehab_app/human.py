@@ -34,6 +34,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from rehab_app.exoskeleton import JOINT_NAMES
+from rehab_app.validation import refusal
 
 # Anatomical range of motion (AAOS normal active ROM): shoulder extension 60° to
 # flexion 180°, elbow 0° to 150° flexion.
@@ -185,7 +186,8 @@ class Resisting(_Frozen):
     @classmethod
     def _ordered(cls, value: tuple[float, float]) -> tuple[float, float]:
         if value[0] > value[1]:
-            raise ValueError(f"must be [min, max] with min <= max, got {list(value)}")
+            raise refusal("unordered", f"must be [min, max] with min <= max, got {list(value)}",
+                          low=value[0], high=value[1])
         return value
 
     def summary(self) -> str:

@@ -34,7 +34,7 @@ from rehab_app.plant import PlantOptions
 from rehab_app.safety import SafetyConfig
 from rehab_app.session_checks import check_session
 from rehab_app.subject import Subject
-from rehab_app.validation import parse_model
+from rehab_app.validation import parse_model, refusal
 
 FORMAT_VERSION = 1
 
@@ -59,14 +59,14 @@ class JointMotion(_Frozen):
     def _check(self) -> JointMotion:
         a, b = self.range_deg
         if abs(b - a) < 1.0:
-            raise ValueError(
-                f"range_deg {list(self.range_deg)} must span at least 1° (use no motion to hold)"
-            )
+            raise refusal(
+                "range_span", f"range_deg {list(self.range_deg)} must span at least 1° (use "
+                "no motion to hold)", a=a, b=b, min=1.0)
         if 2.0 * self.ramp_s > self.active_s:
-            raise ValueError(
-                f"ramp_s {self.ramp_s:g} s is too long: the smooth start and end (2 × ramp_s) "
-                f"must fit in repetitions × cycle = {self.active_s:g} s"
-            )
+            raise refusal(
+                "ramp_too_long", f"ramp_s {self.ramp_s:g} s is too long: the smooth start and "
+                f"end (2 × ramp_s) must fit in repetitions × cycle = {self.active_s:g} s",
+                ramp_s=self.ramp_s, active_s=self.active_s)
         return self
 
     @property
@@ -97,7 +97,8 @@ class Protocol(_Frozen):
     @model_validator(mode="after")
     def _some_motion(self) -> Protocol:
         if self.shoulder is None and self.elbow is None:
-            raise ValueError("a protocol needs a motion for at least one joint (shoulder, elbow)")
+            raise refusal("no_motion",
+                          "a protocol needs a motion for at least one joint (shoulder, elbow)")
         return self
 
     def motions(self) -> tuple[JointMotion | None, ...]:

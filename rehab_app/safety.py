@@ -182,7 +182,8 @@ def loosening(device: SafetyConfig, session: SafetyConfig) -> list[Problem]:
                 problems.append(Problem(
                     f"{prefix}.{name}", list(value) if isinstance(value, tuple) else value,
                     f"must be {rule} the device's {shown!r} (a session may only tighten the "
-                    "device's limits; change the device profile to change them)"))
+                    "device's limits; change the device profile to change them)",
+                    "loosens_device", {"rule": rule, "bound": shown}))
     return problems
 
 

@@ -37,7 +37,8 @@ def check_session(session: Session) -> None:
             angles |= {f"protocol.{name}.range_deg[{k}]": v for k, v in enumerate(motion.range_deg)}
         problems += [
             Problem(field, value, f"must be within the {name} joint limits "
-                    f"[{joint.lower_deg:g}, {joint.upper_deg:g}] deg")
+                    f"[{joint.lower_deg:g}, {joint.upper_deg:g}] deg", "joint_limits",
+                    {"joint": name, "low_deg": joint.lower_deg, "high_deg": joint.upper_deg})
             for field, value in angles.items() if not joint.lower_deg <= value <= joint.upper_deg
         ]
     if problems:
@@ -58,7 +59,9 @@ def check_session(session: Session) -> None:
                 problems.append(Problem(
                     f"protocol.{name}.period_s", getattr(protocol, name).period_s,
                     f"gives a peak {what} of {values[i]:.1f}{unit}; the limit "
-                    f"(safety.{field}) is {limit:g}{unit}: {advice}"))
+                    f"(safety.{field}) is {limit:g}{unit}: {advice}", f"peak_{what}",
+                    {"joint": name, "peak": float(values[i]), "limit": limit,
+                     "unit": unit, "advice": advice}))
                 break
     if problems:
         raise InvalidInputError(problems)

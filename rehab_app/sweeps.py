@@ -139,7 +139,7 @@ def _with_gains(session: Session, controller: str | None, grid: dict[str, float]
     try:
         return session.with_changes(controller=data)
     except InvalidInputError as exc:
-        raise InvalidInputError([Problem(f"--grid ({where})", p.value, p.allowed)
+        raise InvalidInputError([p.at(f"--grid ({where})")
                                  for p in exc.problems]) from None
 
 

@@ -8,6 +8,7 @@ import json
 from typing import Any, TypeVar
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import PydanticCustomError
 
 from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
 
@@ -28,7 +29,7 @@ def pydantic_problems(exc: ValidationError, data: Any) -> list[Problem]:
             message = message.removeprefix(prefix)
         kind = err["type"]
         value = err.get("input", MISSING)
-        ctx = err.get("ctx", {})
+        ctx = {k: v for k, v in err.get("ctx", {}).items() if k != "error"}
         if kind == "missing":
             value, message = MISSING, "required field"
         elif kind == "extra_forbidden":
@@ -43,11 +44,17 @@ def pydantic_problems(exc: ValidationError, data: Any) -> list[Problem]:
             value = WHOLE
         message = message[:1].lower() + message[1:]
         if path in merged:
-            if message not in merged[path].allowed:
-                merged[path].allowed += f", or {message}"
+            merged[path].also(kind, ctx, message)
         else:
-            merged[path] = Problem(path, value, message)
+            merged[path] = Problem(path, value, message, kind, ctx)
     return list(merged.values())
+
+
+def refusal(kind: str, message: str, **ctx: Any) -> PydanticCustomError:
+    """A validator's refusal as pydantic reports it: ``kind`` and ``ctx`` (the values the
+    sentence is about) for interfaces to word it, ``message`` the engineer's sentence (it
+    is not a template: braces are not expected in it)."""
+    return PydanticCustomError(kind, message, ctx)
 
 
 def parse_model(model: type[BaseModelT], data: Any, prefix: str = "",

@@ -14,7 +14,9 @@ import pytest
 from rehab_app.controllers import CONTROLLER_NAMES
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.endings import clinical_reason
+from rehab_app.dashboard.library import BUILTIN_SESSION
 from rehab_app.dashboard.fields import FIELDS, JOINT_TITLES, Kind, field_for_problem
+from rehab_app.dashboard import messages
 from rehab_app.dashboard.messages import plain_problem, technical_problem
 from rehab_app.dashboard.server import SHUTDOWN_REASON
 from rehab_app.dashboard.state import ESTOP_REASON, STOP_REASON, DashboardState
@@ -23,7 +25,7 @@ from rehab_app.device import current
 from rehab_app.engine.kernels import safety as codes
 from rehab_app.engine.process import PARENT_GONE_REASON
 from rehab_app.engine.runner import SessionRunner, Status, record_incomplete
-from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
+from rehab_app.errors import MISSING, WHOLE, Cause, InvalidInputError, Problem
 from rehab_app.protocols import paper_reproduction
 from rehab_app.safety import SafetyConfig, fault_message
 from rehab_app.session_files import session_from_data, session_to_json_data
@@ -317,6 +319,65 @@ def test_an_unknown_setting_in_a_file_is_named_by_its_path():
         "'protocol.elbow.speed' is not a setting this software knows (remove it from the file)")
 
 
+# -- worded from the kind and the context, never from the validators' English ------------------
+
+
+def reworded(problem: Problem) -> Problem:
+    """``problem`` as another pydantic (or a rewritten validator) might word it: the same
+    kinds and contexts, other sentences."""
+    other = problem.at(problem.field)
+    other.causes = [Cause(c.kind, c.ctx, f"worded otherwise ({i})")
+                    for i, c in enumerate(problem.causes)]
+    return other
+
+
+FORM_CASES = [
+    *(({"controller.name": key.split(".")[0], key: value}) for key, value, _ in GAIN_CASES),
+    *(({f"elbow.{name}": value}) for name, value, _, _ in PROTOCOL_CASES),
+    {"aitsmc.q": 9}, {"elbow.from_deg": 20, "elbow.to_deg": 20.5},
+    {"elbow.period_s": 4, "elbow.repetitions": 1, "elbow.ramp_s": 30},
+    {"shoulder.moves": False, "elbow.moves": False}, {"elbow.to_deg": 170},
+    {"elbow.period_s": 2, "elbow.from_deg": 0, "elbow.to_deg": 40, "elbow.ramp_s": 0.2},
+    {"subject.mass_kg": "abc"}, {"subject.mass_kg": ""}, {"subject.mass_kg": "1,5.0"},
+    {"subject.mass_kg": "1e999"}, {"subject.mass_kg": "1e-400"},
+    *({"controller.name": "itsm", "itsm.theta": text} for text in ("1, 2", ";", "1; x")),
+    {"controller.name": "aitsmc", "aitsmc.gamma_theta": "1; 2"},
+    {"controller.name": "pd-gravity", "pd-gravity.kp_nm_per_rad": "1; 2; 3"},
+]
+FILE_CASES = [
+    {"protocol.elbow.period_s": MISSING}, {"protocol.elbow.repetitions": "10"},
+    {"protocol.elbow.period_s": True}, {"protocol.elbow.range_deg": [0, 1, 2]},
+    {"subject.mass_kg": math.inf}, {"controller.name": "pid"},
+    {"condition": {"kind": "resisting", "duration_s": [5, 1]}}, {"description": "x" * 3000},
+    {"protocol.elbow.speed": 3}, {"safety.velocity_limit_deg_s": 360.0},
+    {"protocol.start_posture_deg.elbow": 170.0}, {"protocol.elbow.repetitions": 2.5},
+    {"condition": {"duration_s": [1, 2]}},
+]
+UNREACHED = {"float_parsing", "int_parsing", "int_from_float", "iterable_type", "sequence_type",
+             "list_type", "less_than", "too_short", "not_whole", "peak_speed", "unknown_name"}
+"""Kinds worded for completeness that none of these inputs gets (``peak_speed`` has a
+test of its own): a new kind must be reached here or listed."""
+
+
+def test_sentences_come_from_the_kind_and_context_not_from_the_validators_wording(form):
+    """Every refusal these inputs get is worded the same when its sentences say
+    something else: an upgrade of pydantic that rewords its errors changes nothing."""
+    worded: set[str] = set()
+    for edits in FORM_CASES:
+        for problem, sentence in sentences(form, edits):
+            field = field_for_problem(problem.field, form.value("controller.name"))
+            assert plain_problem(reworded(problem), field) == sentence, (edits, sentence)
+            worded |= {c.kind for c in problem.causes} & set(messages._SENTENCES)
+        form.load(paper_reproduction(), BUILTIN_SESSION)
+    for changes in FILE_CASES:
+        for problem, sentence in file_problems(**changes):
+            field = field_for_problem(problem.field, "aitsmc")
+            assert plain_problem(reworded(problem), field) == sentence, (changes, sentence)
+            worded |= {c.kind for c in problem.causes} & set(messages._SENTENCES)
+    unchecked = set(messages._SENTENCES) - worded
+    assert unchecked <= UNREACHED, sorted(unchecked - UNREACHED)
+
+
 # -- whatever the problem ----------------------------------------------------------------------
 
 
@@ -335,44 +396,41 @@ ODD_PATHS = ["protocol.elbow.range_deg[1]", "subject.height_m", "", "controller.
              "a..b[", "protocol.knee.x_deg"]
 
 
-@pytest.mark.parametrize("allowed", [
-    "must be within the elbow joint limits [-5, 145] deg",
-    "gives a peak speed of 102.1°/s; the limit (safety.max_reference_speed_deg_s) is 90°/s",
-    "must be at most the device's [40.0, 25.0] (a session may only tighten the device's "
-    "limits; change the device profile to change them)",
-    "input should be greater than or equal to 1.4",
-    "input should be greater than 0, or input should be a valid array",
-    "p must be greater than q (got p=3, q=7)",
-    "input should be 'winter' or 'de_leva'",
-    "", "???",
-])
-def test_plain_problem_never_raises(allowed):
+ODD_CONTEXTS = [{}, {"joint": None, "low_deg": "a", "high_deg": [1]}, {"ge": math.nan},
+                {"peak": "x", "limit": None, "unit": 3}, {"expected": 5}, {"n": "many"}]
+
+
+@pytest.mark.parametrize("kind", [*sorted(messages._SENTENCES), "", "unheard_of"])
+def test_plain_problem_never_raises(kind):
+    """Whatever the kind, its context (missing or odd entries too), the value, the path
+    and the input: a sentence, never an exception."""
     for path in ODD_PATHS:
         for value in ODD_VALUES:
             for field in (None, field_for_problem(path, "aitsmc"), FIELDS["aitsmc.alpha"]):
-                sentence = plain_problem(Problem(path, value, allowed), field)
-                assert isinstance(sentence, str) and sentence, (path, value, field)
+                for ctx in ODD_CONTEXTS:
+                    problem = Problem(path, value, "???", kind, ctx)
+                    sentence = plain_problem(problem, field)
+                    assert isinstance(sentence, str) and sentence, (path, value, field)
 
 
 def test_odd_values_are_shown_quoted_and_short():
     field = FIELDS["subject.mass_kg"]
-    long = plain_problem(Problem("subject.mass_kg", "x" * 500, "input should be a valid number"),
-                         field)
+    long = plain_problem(Problem("subject.mass_kg", "x" * 500, "input should be a valid number",
+                                 "float_type"), field)
     assert long == f"Mass is '{'x' * 39}…': not a number"
-    odd = plain_problem(Problem("subject.mass_kg", object(), "input should be a valid number"),
-                        field)
+    odd = plain_problem(Problem("subject.mass_kg", object(), "input should be a valid number",
+                                "float_type"), field)
     assert odd.startswith("Mass is '<object object at ")
 
 
 def test_a_wording_that_fails_falls_back_to_the_generic_sentence(monkeypatch):
-    from rehab_app.dashboard import messages
+    def broken(context, ctx):
+        raise KeyError("a sentence with a bug")
 
-    def broken(context, match):
-        raise KeyError("a pattern with a bug")
-
-    monkeypatch.setattr(messages, "_PATTERNS", ((re.compile("joint limits"), broken),))
+    monkeypatch.setitem(messages._SENTENCES, "joint_limits", broken)
     problem = Problem("protocol.elbow.range_deg[1]", 170.0,
-                      "must be within the elbow joint limits [-5, 145] deg")
+                      "must be within the elbow joint limits [-5, 145] deg", "joint_limits",
+                      {"joint": "elbow", "low_deg": -5.0, "high_deg": 145.0})
     assert plain_problem(problem, FIELDS["elbow.to_deg"]) == (
         "Elbow 'To' is 170°: must be within the elbow joint limits [-5, 145] deg")
 

@@ -47,9 +47,11 @@ def test_escape_leaves_no_markup():
 def test_problems_go_to_their_input_in_plain_words_with_the_technical_line_kept():
     problems = (
         Problem("protocol.elbow.range_deg[1]", 170.0,
-                "must be within the elbow joint limits [-5, 145] deg"),
-        Problem("controller.gains.p", 8, "must be an odd integer"),
-        Problem("seed", -1, "input should be greater than or equal to 0"),
+                "must be within the elbow joint limits [-5, 145] deg", "joint_limits",
+                {"joint": "elbow", "low_deg": -5.0, "high_deg": 145.0}),
+        Problem("controller.gains.p", 8, "must be an odd integer", "odd_integer", {"value": 8}),
+        Problem("seed", -1, "input should be greater than or equal to 0", "greater_than_equal",
+                {"ge": 0}),
     )
     by_field, sections = field_problems(problems, "aitsmc")
     plain, technical = by_field["elbow.to_deg"]
@@ -62,8 +64,10 @@ def test_problems_go_to_their_input_in_plain_words_with_the_technical_line_kept(
 
 def test_a_unions_not_a_number_is_dropped_beside_the_error_of_its_item():
     problems = (
-        Problem("controller.gains.alpha", [0.0, 1.0], "input should be a valid number"),
-        Problem("controller.gains.alpha[0]", 0.0, "input should be greater than 0"),
+        Problem("controller.gains.alpha", [0.0, 1.0], "input should be a valid number",
+                "float_type"),
+        Problem("controller.gains.alpha[0]", 0.0, "input should be greater than 0",
+                "greater_than", {"gt": 0}),
     )
     by_field, _ = field_problems(problems, "aitsmc")
     plain, technical = by_field["aitsmc.alpha"]

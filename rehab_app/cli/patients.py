@@ -63,7 +63,7 @@ def _named_by_options(exc: InvalidInputError) -> InvalidInputError:
         head = p.field.partition(".")[0]
         option = OPTION_OF_FIELD.get(head)
         field = f"{option} ({p.field})" if option else p.field
-        problems.append(Problem(field, p.value, p.allowed))
+        problems.append(p.at(field))
     return InvalidInputError(problems, source=exc.source)
 
 

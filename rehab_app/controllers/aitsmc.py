@@ -53,6 +53,7 @@ from pydantic import field_validator
 from rehab_app.controllers.base import JointGain, PositiveGain, gain, per_joint
 from rehab_app.controllers.itsm import Alpha, Beta, Epsilon, SurfaceGains
 from rehab_app.controllers.laws import ADAPTATIONS, N_PHI
+from rehab_app.validation import refusal
 
 Adaptation = Literal["robust", "paper", "paper-literal"]
 
@@ -99,7 +100,9 @@ class AitsmcGains(SurfaceGains):
     @classmethod
     def _six(cls, value):
         if isinstance(value, tuple) and len(value) != 6:
-            raise ValueError(f"must be one value or six (φ has 6 entries), got {len(value)}")
+            raise refusal("one_or_entries",
+                          f"must be one value or six (φ has 6 entries), got {len(value)}",
+                          want="six", n=len(value))
         return value
 
     def write_record(self, rec: np.void, dt_s: float) -> None:

@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import field_validator, model_validator
 
 from rehab_app.controllers.base import Gains, JointGain, NonNegativeGain, gain, per_joint
+from rehab_app.validation import refusal
 
 Alpha = Annotated[JointGain, gain("α", step=0.1,
                                   description="Weight of ∫sig(ė)^(q/p) in s, eq. (10)")]
@@ -44,20 +45,19 @@ class SurfaceGains(Gains):
     @classmethod
     def _odd(cls, value: int) -> int:
         if value % 2 == 0:
-            raise ValueError(
-                f"must be an odd integer (got {value}): sig(x)^(q/p) is the real x^(q/p) "
-                "only for odd p and q"
-            )
+            raise refusal(
+                "odd_integer", f"must be an odd integer (got {value}): sig(x)^(q/p) is the "
+                "real x^(q/p) only for odd p and q", value=value)
         return value
 
     @model_validator(mode="after")
     def _p_greater_than_q(self):
         if not self.p > self.q:
-            raise ValueError(
-                f"p must be greater than q (got p={self.p}, q={self.q}): the exponents "
-                "q/p and q/(2p−q) must lie in (0, 1) for finite-time convergence; the "
-                "paper's 'p = 7, q = 9' is a known erratum, use p = 9, q = 7"
-            )
+            raise refusal(
+                "p_not_above_q", f"p must be greater than q (got p={self.p}, q={self.q}): the "
+                "exponents q/p and q/(2p−q) must lie in (0, 1) for finite-time convergence; "
+                "the paper's 'p = 7, q = 9' is a known erratum, use p = 9, q = 7",
+                p=self.p, q=self.q, erratum="p = 7, q = 9", use="p = 9, q = 7")
         return self
 
     def write_record(self, rec: np.void, dt_s: float) -> None:
@@ -81,7 +81,8 @@ class ItsmGains(SurfaceGains):
     @classmethod
     def _six(cls, value):
         if len(value) != 6:
-            raise ValueError(f"must have six entries (φ has 6), got {len(value)}")
+            raise refusal("entries", f"must have six entries (φ has 6), got {len(value)}",
+                          want="six", n=len(value))
         return value
 
     def write_record(self, rec: np.void, dt_s: float) -> None:

@@ -16,7 +16,13 @@ from typing import Any
 from rehab_app.dashboard.fields import Field, Kind
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.number_text import read_number, read_numbers, show_number, show_numbers
+from rehab_app.number_text import (
+    NumberTextError,
+    read_number,
+    read_numbers,
+    show_number,
+    show_numbers,
+)
 
 TEXT_KINDS = (Kind.NUMBER, Kind.INTEGER, Kind.PER_JOINT, Kind.NUMBERS)
 """Kinds whose input is a text box read as number(s)."""
@@ -75,15 +81,16 @@ def to_json(field: Field, text: Any, problems: list[Problem]) -> Any:
                 value = int(value)
             return value
         numbers = read_numbers(text)
-    except ValueError as exc:
-        problems.append(Problem(field.path, text, str(exc)))
+    except NumberTextError as exc:
+        problems.append(Problem(field.path, text, str(exc), exc.kind, {"hint": exc.hint}))
         return _UNREADABLE
     if field.kind is Kind.PER_JOINT:
         if len(numbers) == 1:
             return numbers[0]
         if len(numbers) != len(JOINT_NAMES):
             problems.append(Problem(field.path, text, "must be one value, or one per joint "
-                                    "(shoulder; elbow)"))
+                                    f"({'; '.join(JOINT_NAMES)})", "one_per_joint",
+                                    {"joints": JOINT_NAMES}))
             return _UNREADABLE
         return numbers if numbers[0] != numbers[1] else numbers[0]
     return numbers[0] if len(numbers) == 1 else numbers

@@ -11,9 +11,12 @@ screen, the value as typed, with its unit, and what would be accepted:
 :func:`technical_problem` keeps the engineer's line for a tooltip (the end of a session
 is worded by :mod:`rehab_app.dashboard.endings`).
 
-The sentences are made by recognising the validators' messages (see ``_PATTERNS``);
-anything not recognised still gets a readable sentence built around the original text,
-and no function here raises. Everything returned is plain text: escape
+The sentences are made from what a problem is, as data: each of its causes has a kind
+(pydantic's error type, such as ``greater_than_equal``, or one of ours, such as
+``joint_limits``) and a context (the bound, the limits, the joint), and ``_SENTENCES`` words
+each kind from its context; the validators' English is never read, so that a new pydantic
+wording changes nothing here. A kind not in the table still gets a readable sentence built
+around the engineer's text, and no function here raises. Everything returned is plain text: escape
 it (:func:`rehab_app.dashboard.text.escape`) before it goes into markdown.
 
 Inputs, settings, numbers and units are named as :mod:`rehab_app.dashboard.wording`
@@ -23,12 +26,11 @@ names them.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from rehab_app.dashboard.fields import FIELDS, Field, Kind
 from rehab_app.dashboard.wording import (
-    MINUS,
     WHOLE_RANGES,
     bare_label,
     field_unit,
@@ -40,18 +42,14 @@ from rehab_app.dashboard.wording import (
     quantity,
     shown_value,
 )
-from rehab_app.errors import WHOLE, Problem
+from rehab_app.errors import WHOLE, Cause, Problem
 from rehab_app.exoskeleton import JOINT_NAMES
-
-_NUMBER = r"[-+−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_LIST = rf"\[\s*{_NUMBER}(?:\s*,\s*{_NUMBER})*\s*\]"
-
 
 # -- problems --------------------------------------------------------------------------------
 
 
 class _Context:
-    """What every pattern's sentence is made of."""
+    """What every sentence is made of."""
 
     def __init__(self, problem: Problem, field: Field | None) -> None:
         self.problem = problem
@@ -77,259 +75,268 @@ class _Context:
             return self.name
         return f"{self.name} is {self.shown}"
 
-    def q(self, text: str) -> str:
-        """A number from the validator's text, with this input's unit."""
-        return quantity(_to_number(text), self.unit)
+
+Ctx = Mapping[str, Any]
+Sentence = Callable[[_Context, Ctx], str]
 
 
-def _to_number(text: str) -> Any:
-    try:
-        x = float(text.replace(MINUS, "-"))
-    except ValueError:
-        return text
-    return int(x) if x.is_integer() and abs(x) < 1e15 else x
-
-
-def _numbers_in(text: str) -> Any:
-    """``"[40.0, 25.0]"`` → ``[40, 25]``; ``"120.0"`` → ``120``."""
-    found = [_to_number(n) for n in re.findall(_NUMBER, text)]
-    if text.strip().startswith("["):
-        return found
-    return found[0] if len(found) == 1 else text
-
-
-def _not_a_number(c: _Context, m: re.Match) -> str:
+def _not_a_number(c: _Context, ctx: Ctx) -> str:
     if c.value is None or (isinstance(c.value, str) and not c.value.strip()):
         return f"{c.name} is empty: type a number"
-    if isinstance(c.value, str) and re.fullmatch(_NUMBER, c.value.strip()):
+    if isinstance(c.value, str) and _looks_like_a_number(c.value):
         return f"{c.subject}: a number is needed, not text (write it without quotes)"
     if isinstance(c.value, list | tuple):
         return f"{c.subject}: one number is needed"
     return f"{c.subject}: not a number"
 
 
-def _finite(c: _Context, m: re.Match) -> str:
+_NUMBER = re.compile(r"[-+−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def _looks_like_a_number(text: str) -> bool:
+    """A number written in JSON as text (``"10"``)."""
+    return _NUMBER.fullmatch(text.strip()) is not None
+
+
+def _finite(c: _Context, ctx: Ctx) -> str:
     return f"{c.subject}: a finite number is needed"
 
 
-def _integer(c: _Context, m: re.Match) -> str:
+def _integer(c: _Context, ctx: Ctx) -> str:
     if is_real(c.value):
         return f"{c.subject}: a whole number is needed"
-    return _not_a_number(c, m)
+    return _not_a_number(c, ctx)
 
 
-def _odd(c: _Context, m: re.Match) -> str:
+def _odd(c: _Context, ctx: Ctx) -> str:
     return f"{c.subject}; an odd whole number (1, 3, 5…)"
 
 
-def _bound(phrase: str) -> Callable[[_Context, re.Match], str]:
-    def sentence(c: _Context, m: re.Match) -> str:
+def _bound(phrase: str, key: str) -> Sentence:
+    def sentence(c: _Context, ctx: Ctx) -> str:
         whole = WHOLE_RANGES.get(c.path)
         if whole is not None and phrase in ("at least", "at most"):
             lo, hi = whole
             return f"{c.subject}; between {quantity(lo, c.unit)} and {quantity(hi, c.unit)}"
-        return f"{c.subject}; {phrase} {c.q(m['x'])}"
+        return f"{c.subject}; {phrase} {quantity(ctx[key], c.unit)}"
     return sentence
 
 
-def _between(c: _Context, m: re.Match) -> str:
-    return f"{c.subject}; between {c.q(m['lo'])} and {c.q(m['hi'])}"
+def _joint_limits(c: _Context, ctx: Ctx) -> str:
+    return (f"{c.subject}; this {ctx['joint']} moves between {quantity(ctx['low_deg'], '°')} "
+            f"and {quantity(ctx['high_deg'], '°')}")
 
 
-def _joint_limits(c: _Context, m: re.Match) -> str:
-    joint = m["joint"]
-    return (f"{c.subject}; this {joint} moves between {quantity(_to_number(m['lo']), '°')} "
-            f"and {quantity(_to_number(m['hi']), '°')}")
-
-
-def _rounded_above(peak: str, limit: str) -> str:
+def _rounded_above(peak: float, limit: float) -> str:
     """The peak in whole units, unless rounding would hide that it is over the limit."""
-    x, lim = float(peak), float(limit)
+    x = round(float(peak), 1)
     whole = round(x)
-    return number(whole) if whole > lim else number(x)
+    return number(whole) if whole > limit else number(x)
 
 
-def _peak(verb: str, unit: str, comparison: str) -> Callable[[_Context, re.Match], str]:
-    def sentence(c: _Context, m: re.Match) -> str:
+def _peak(verb: str, comparison: str) -> Sentence:
+    def sentence(c: _Context, ctx: Ctx) -> str:
         joint = c.joint.lower() or "joint"
-        advice = f": {m['advice']}" if m["advice"] else ""
+        unit = ctx["unit"]
+        advice = f": {ctx['advice']}" if ctx.get("advice") else ""
         return (f"{c.subject}; at this range the {joint} would {verb} "
-                f"{_rounded_above(m['peak'], m['limit'])}{unit}, {comparison} the "
-                f"{number(_to_number(m['limit']))}{unit} allowed{advice}")
+                f"{_rounded_above(ctx['peak'], ctx['limit'])}{unit}, {comparison} the "
+                f"{number(ctx['limit'])}{unit} allowed{advice}")
     return sentence
 
 
-def _device_limit(c: _Context, m: re.Match) -> str:
-    rule = {"at most": "at most", "at least": "at least", "exactly": "only"}[m["rule"]]
-    bound = _numbers_in(m["bound"])
-    shown = (shown_value(bound, c.unit, c.field, c.path) if not isinstance(bound, str)
-             else bound)
-    return (f"{c.subject}; this device allows {rule} {shown}: a session may only tighten "
-            "the device's limits (change them in the device profile)")
+def _device_limit(c: _Context, ctx: Ctx) -> str:
+    rule = {"at most": "at most", "at least": "at least", "exactly": "only"}[ctx["rule"]]
+    return (f"{c.subject}; this device allows {rule} "
+            f"{shown_value(ctx['bound'], c.unit, c.field, c.path)}: a session may only "
+            "tighten the device's limits (change them in the device profile)")
 
 
-def _span(c: _Context, m: re.Match) -> str:
+def _span(c: _Context, ctx: Ctx) -> str:
     joint = c.joint or "joint"
     fields = {k: FIELDS.get(f"{joint.lower()}.{k}") for k in ("from_deg", "to_deg", "moves")}
     start = input_name(fields["from_deg"]) if fields["from_deg"] else f"{joint} 'From'"
     end = bare_label(fields["to_deg"].label) if fields["to_deg"] else "To"
     moves = bare_label(fields["moves"].label) if fields["moves"] else "Moves"
-    return (f"{start} is {quantity(_to_number(m['a']), '°')} and '{end}' is "
-            f"{quantity(_to_number(m['b']), '°')}; they must be at least "
-            f"{quantity(_to_number(m['min']), '°')} apart (untick '{moves}' to hold the "
+    return (f"{start} is {quantity(ctx['a'], '°')} and '{end}' is "
+            f"{quantity(ctx['b'], '°')}; they must be at least "
+            f"{quantity(ctx['min'], '°')} apart (untick '{moves}' to hold the "
             f"{joint.lower()} still)")
 
 
-def _ramp(c: _Context, m: re.Match) -> str:
+def _ramp(c: _Context, ctx: Ctx) -> str:
     joint = c.joint or "joint"
     ramp = FIELDS.get(f"{joint.lower()}.ramp_s")
     name = input_name(ramp) if ramp is not None else f"{joint} 'Ramp'"
-    return (f"{name} is {quantity(_to_number(m['ramp']), 's')}; the smooth start and end "
-            f"(twice the ramp) must fit in the {quantity(_to_number(m['active']), 's')} of "
+    return (f"{name} is {quantity(ctx['ramp_s'], 's')}; the smooth start and end "
+            f"(twice the ramp) must fit in the {quantity(ctx['active_s'], 's')} of "
             "movement (repetitions × cycle)")
 
 
-def _no_motion(c: _Context, m: re.Match) -> str:
+def _no_motion(c: _Context, ctx: Ctx) -> str:
     joints = [f"the {j}" for j in JOINT_NAMES]
     either = ", ".join(joints[:-1]) + f", {joints[-1]}" if len(joints) > 1 else joints[0]
     return f"No joint moves: tick 'Moves' for {either} or both"
 
 
-def _p_and_q(c: _Context, m: re.Match) -> str:
-    hint = re.search(r"the paper's '([^']*)' is a known erratum, use ([^;]*)$", m["rest"])
-    text = f"p is {number(int(m['p']))} and q is {number(int(m['q']))}; p must be greater than q"
-    if hint:
-        text += f" (the paper's '{hint.group(1)}' is a known erratum: use {hint.group(2)})"
+def _p_and_q(c: _Context, ctx: Ctx) -> str:
+    text = (f"p is {number(int(ctx['p']))} and q is {number(int(ctx['q']))}; p must be "
+            "greater than q")
+    if ctx.get("erratum"):
+        text += f" (the paper's '{ctx['erratum']}' is a known erratum: use {ctx['use']})"
     return text
 
 
-def _choices(c: _Context, m: re.Match) -> str:
-    options = re.findall(r"'([^']*)'", m["options"])
-    if not options:
-        return _generic(c)
-    listed = options[0] if len(options) == 1 else ", ".join(options[:-1]) + f" or {options[-1]}"
-    return f"{c.subject}: choose {listed}"
-
-
-def _count(want_phrase: str) -> Callable[[_Context, re.Match], str]:
-    def sentence(c: _Context, m: re.Match) -> str:
-        n = int(m["n"])
-        got = f"{n} value" + ("" if n == 1 else "s")
-        return f"{c.name} has {got}; {want_phrase.format(**m.groupdict())} needed"
+def _choices(key: str) -> Sentence:
+    def sentence(c: _Context, ctx: Ctx) -> str:
+        options = ctx[key]
+        if isinstance(options, str):  # pydantic's "'a', 'b' or 'c'"
+            options = re.findall(r"'([^']*)'", options)
+        options = [str(o) for o in options]
+        if not options:
+            return _generic(c)
+        listed = (options[0] if len(options) == 1
+                  else ", ".join(options[:-1]) + f" or {options[-1]}")
+        return f"{c.subject}: choose {listed}"
     return sentence
 
 
-def _items(c: _Context, m: re.Match) -> str:
-    n = int(m["n"])
-    return f"{c.name} has {n} value{'' if n == 1 else 's'}; at {m['side']} {m['want']}"
+def _count(want_phrase: str) -> Sentence:
+    def sentence(c: _Context, ctx: Ctx) -> str:
+        n = int(ctx["n"])
+        got = f"{n} value" + ("" if n == 1 else "s")
+        return f"{c.name} has {got}; {want_phrase.format(want=ctx['want'])} needed"
+    return sentence
 
 
-def _ordered(c: _Context, m: re.Match) -> str:
+def _items(side: str, key: str) -> Sentence:
+    def sentence(c: _Context, ctx: Ctx) -> str:
+        n = int(ctx["actual_length"])
+        return f"{c.name} has {n} value{'' if n == 1 else 's'}; at {side} {ctx[key]}"
+    return sentence
+
+
+def _ordered(c: _Context, ctx: Ctx) -> str:
     return f"{c.subject}; the smaller value comes first"
 
 
-def _too_long(c: _Context, m: re.Match) -> str:
-    return f"{c.name} is too long: at most {m['n']} characters"
+def _too_long(c: _Context, ctx: Ctx) -> str:
+    return f"{c.name} is too long: at most {ctx['max_length']} characters"
 
 
-def _list_needed(c: _Context, m: re.Match) -> str:
+def _list_needed(c: _Context, ctx: Ctx) -> str:
     count = re.search(r"\((\w+) values\)", c.field.label) if c.field is not None else None
     if count:
         return f"{c.subject}: {count.group(1)} values are needed"
     return f"{c.subject}: a list of numbers is needed"
 
 
-def _list_text(c: _Context, m: re.Match) -> str:
+def _list_text(c: _Context, ctx: Ctx) -> str:
     if isinstance(c.value, str) and not c.value.strip():
-        return f"{c.name} is empty: type one number, or several separated by {m['sep']}"
-    comma = " (a comma is read as a decimal point)" if "decimal point" in m.string else ""
-    return f"{c.subject}: not numbers separated by {m['sep']}{comma}"
+        return f"{c.name} is empty: type one number, or several separated by ';'"
+    return f"{c.subject}: not numbers separated by ';'"
 
 
-def _form_text(c: _Context, m: re.Match) -> str:
-    """The form's own messages about typed text ("is not a number: use a decimal point
-    or a decimal comma, not both")."""
-    if m["what"] is None or c.value is None or (
-            isinstance(c.value, str) and not c.value.strip()):
-        return f"{c.name} is empty: type a number"
-    rest = m["rest"].removeprefix(":").strip()
-    return f"{c.subject}: {m['what']}" + (f" ({rest})" if rest else "")
+def _ambiguous_list(c: _Context, ctx: Ctx) -> str:
+    return (f"{c.subject}: separate the values with ';' and write decimals with a point "
+            "(0.5; 2)")
 
 
-def _one_per_joint(c: _Context, m: re.Match) -> str:
-    return f"{c.subject}: give one value, or one per joint ({m['joints']})"
+def _typed(what: str, rest: str = "") -> Sentence:
+    """The form's own refusals of typed text (:mod:`rehab_app.number_text`)."""
+    def sentence(c: _Context, ctx: Ctx) -> str:
+        if c.value is None or (isinstance(c.value, str) and not c.value.strip()):
+            return f"{c.name} is empty: type a number"
+        more = rest or ctx.get("hint", "")
+        return f"{c.subject}: {what}" + (f" ({more})" if more else "")
+    return sentence
 
 
-def _required(c: _Context, m: re.Match) -> str:
-    why = f" ({m['why']})" if m["why"] else ""
+def _one_per_joint(c: _Context, ctx: Ctx) -> str:
+    return f"{c.subject}: give one value, or one per joint ({'; '.join(ctx['joints'])})"
+
+
+def _required(c: _Context, ctx: Ctx) -> str:
+    why = f" ({ctx['discriminator']} selects the kind)" if ctx.get("discriminator") else ""
     return f"{c.name} is missing: it is required{why}"
 
 
-def _unknown(c: _Context, m: re.Match) -> str:
+def _unknown(c: _Context, ctx: Ctx) -> str:
     return f"'{c.path}' is not a setting this software knows (remove it from the file)"
 
 
-_PATTERNS: tuple[tuple[re.Pattern[str], Callable[[_Context, re.Match], str]], ...] = tuple(
-    (re.compile(pattern), sentence) for pattern, sentence in (
-        (r"must be within the (?P<joint>\w+) joint limits "
-         rf"\[(?P<lo>{_NUMBER}), (?P<hi>{_NUMBER})\] deg", _joint_limits),
-        (rf"gives a peak speed of (?P<peak>{_NUMBER})°/s; the limit (?:\([^)]*\) )?is "
-         rf"(?P<limit>{_NUMBER})°/s(?:: (?P<advice>.*))?$", _peak("move at", "°/s", "faster than")),
-        (rf"gives a peak acceleration of (?P<peak>{_NUMBER})°/s²; the limit (?:\([^)]*\) )?is "
-         rf"(?P<limit>{_NUMBER})°/s²(?:: (?P<advice>.*))?$",
-         _peak("accelerate at", "°/s²", "more than")),
-        (r"must be (?P<rule>at most|at least|exactly) the device's "
-         rf"(?P<bound>{_LIST}|{_NUMBER}) \(a session may only tighten", _device_limit),
-        (rf"range_deg \[(?P<a>{_NUMBER}), (?P<b>{_NUMBER})\] must span at least "
-         rf"(?P<min>{_NUMBER})°", _span),
-        (rf"ramp_s (?P<ramp>{_NUMBER}) s is too long: .*= (?P<active>{_NUMBER}) s", _ramp),
-        (r"a protocol needs a motion for at least one joint", _no_motion),
-        (r"p must be greater than q \(got p=(?P<p>-?\d+), q=(?P<q>-?\d+)\)(?P<rest>.*)$",
-         _p_and_q),
-        (r"must be an odd integer", _odd),
-        (rf"^(?:input should be |must be )?greater than or equal to (?P<x>{_NUMBER})$",
-         _bound("at least")),
-        (rf"^(?:input should be |must be )?less than or equal to (?P<x>{_NUMBER})$",
-         _bound("at most")),
-        (rf"^(?:input should be |must be )?greater than (?P<x>{_NUMBER})$", _bound("more than")),
-        (rf"^(?:input should be |must be )?less than (?P<x>{_NUMBER})$", _bound("less than")),
-        (rf"must be in \[(?P<lo>{_NUMBER}), (?P<hi>{_NUMBER})\]", _between),
-        (r"^input should be a valid integer", _integer),
-        (r"^input should be a finite number", _finite),
-        (r"^input should be a valid number", _not_a_number),
-        (r"^input should be a valid (?:array|list|tuple)", _list_needed),
-        (r"^must be numbers separated by (?P<sep>commas|';')", _list_text),
-        (r"^is not a list of numbers: separate them with (?P<sep>';')", _list_text),
-        (r"^is empty: type a number, or several separated by (?P<sep>';')", _list_text),
-        (r"^(?:is empty|is (?P<what>not a number|too large a number))(?P<rest>.*)$", _form_text),
-        (r"^must be one value, or one per joint \((?P<joints>[^)]*)\)", _one_per_joint),
-        (r"must have (?P<want>\w+) entries.*got (?P<n>\d+)", _count("{want} are")),
-        (r"must be one value or (?P<want>\w+) .*got (?P<n>\d+)", _count("one or {want} are")),
-        (r"should have at (?P<side>most|least) (?P<want>\d+) items?.*, not (?P<n>\d+)", _items),
-        (r"string should have at most (?P<n>\d+) characters", _too_long),
-        (r"must be \[min, max\] with min <= max", _ordered),
-        (r"^(?:input should be (?=')|must be one of: ?)(?P<options>'.*)$", _choices),
-        (r"^required field(?: \((?P<why>.*)\))?$", _required),
-        (r"^unknown field", _unknown),
-    )
-)
-"""The validators' messages this module words, most specific first (the texts are in
-:mod:`rehab_app.protocols`, :mod:`rehab_app.safety`, the controllers' gains, the form
-and pydantic's own)."""
+_NUMBER_TYPES = frozenset({"float_type", "float_parsing", "int_type", "int_parsing",
+                           "int_from_float", "finite_number", "bool_type"})
+_LIST_TYPES = frozenset({"list_type", "tuple_type", "sequence_type", "iterable_type"})
+
+_SENTENCES: dict[str, Sentence] = {
+    # pydantic's own error types (https://docs.pydantic.dev/latest/errors/validation_errors/)
+    "greater_than_equal": _bound("at least", "ge"),
+    "less_than_equal": _bound("at most", "le"),
+    "greater_than": _bound("more than", "gt"),
+    "less_than": _bound("less than", "lt"),
+    "int_type": _integer,
+    "int_parsing": _integer,
+    "int_from_float": _integer,
+    "finite_number": _finite,
+    "float_type": _not_a_number,
+    "float_parsing": _not_a_number,
+    **{kind: _list_needed for kind in _LIST_TYPES},
+    "too_long": _items("most", "max_length"),
+    "too_short": _items("least", "min_length"),
+    "string_too_long": _too_long,
+    "literal_error": _choices("expected"),
+    "union_tag_invalid": _choices("expected_tags"),
+    "missing": _required,
+    "union_tag_not_found": _required,
+    "extra_forbidden": _unknown,
+    # this software's validators (rehab_app.validation.refusal, and Problems made directly)
+    "joint_limits": _joint_limits,
+    "peak_speed": _peak("move at", "faster than"),
+    "peak_acceleration": _peak("accelerate at", "more than"),
+    "loosens_device": _device_limit,
+    "range_span": _span,
+    "ramp_too_long": _ramp,
+    "no_motion": _no_motion,
+    "p_not_above_q": _p_and_q,
+    "odd_integer": _odd,
+    "entries": _count("{want} are"),
+    "one_or_entries": _count("one or {want} are"),
+    "unordered": _ordered,
+    "unknown_name": _choices("known"),
+    # the form's reading of typed numbers (rehab_app.number_text)
+    "empty": _typed("a number is needed"),
+    "not_a_number": _typed("not a number"),
+    "not_whole": _typed("not a whole number"),
+    "mixed_separators": _typed("not a number", "use a decimal point or a decimal comma, "
+                                               "not both"),
+    "too_large": _typed("too large a number"),
+    "too_small": _typed("too small a number"),
+    "empty_list": _list_text,
+    "not_a_list": _list_text,
+    "ambiguous_list": _ambiguous_list,
+    "one_per_joint": _one_per_joint,
+}
+"""Each kind of refusal worded from its context."""
 
 
-def _alternatives(allowed: str, value: Any) -> list[str]:
-    """The parts of a union's merged message (``A, or B``) that are about ``value``: a
-    number's bound, not "should be a valid array" (and the reverse for a list)."""
-    parts = [p.strip() for p in re.split(r", or (?=input should )", allowed)]
-    if len(parts) == 1:
-        return parts
-    about_lists = re.compile(r"valid (?:array|list|tuple)")
-    if isinstance(value, list | tuple):
-        kept = [p for p in parts if not re.search(r"valid number", p)]
+def _relevant(problem: Problem) -> list[Cause]:
+    """The causes of a union's refusal that are about its value: a number's bound, not
+    "a list is needed" (and the reverse for a list)."""
+    causes = list(problem.causes)
+    if len(causes) == 1:
+        return causes
+    if isinstance(problem.value, list | tuple):
+        kept = [c for c in causes if c.kind not in _NUMBER_TYPES]
     else:
-        kept = [p for p in parts if not about_lists.search(p)]
-    return kept or parts
+        kept = [c for c in causes if c.kind not in _LIST_TYPES]
+    return kept or causes
+
+
+def is_type_refusal(problem: Problem) -> bool:
+    """Whether ``problem`` only says its value is not a number (a union's echo beside
+    the refusal of one of its items)."""
+    return any(c.kind in _NUMBER_TYPES for c in problem.causes)
 
 
 def _generic(c: _Context) -> str:
@@ -349,7 +356,8 @@ def plain_problem(problem: Problem, field: Field | None) -> str:
     after the input's name and value.
 
     >>> plain_problem(Problem("protocol.elbow.range_deg[1]", 170.0,
-    ...     "must be within the elbow joint limits [-5, 145] deg"), FIELDS["elbow.to_deg"])
+    ...     "must be within the elbow joint limits [-5, 145] deg", "joint_limits",
+    ...     {"joint": "elbow", "low_deg": -5.0, "high_deg": 145.0}), FIELDS["elbow.to_deg"])
     "Elbow 'To' is 170°; this elbow moves between −5° and 145°"
     """
     try:
@@ -357,11 +365,10 @@ def plain_problem(problem: Problem, field: Field | None) -> str:
     except Exception:  # a Problem built by hand with odd contents
         return technical_problem(problem)
     try:
-        for allowed in _alternatives(str(problem.allowed), problem.value):
-            for pattern, sentence in _PATTERNS:
-                found = pattern.search(allowed)
-                if found:
-                    return sentence(context, found)
+        for cause in _relevant(problem):
+            sentence = _SENTENCES.get(cause.kind)
+            if sentence is not None:
+                return sentence(context, cause.ctx)
         return _generic(context)
     except Exception:  # never let wording hide the problem itself
         try:
@@ -379,4 +386,4 @@ def technical_problem(problem: Problem) -> str:
         return repr(problem)
 
 
-__all__ = ["plain_problem", "technical_problem"]
+__all__ = ["is_type_refusal", "plain_problem", "technical_problem"]

@@ -17,7 +17,7 @@ import numpy as np
 from rehab_app.dashboard.control import Latch, Takeover, client_name
 from rehab_app.dashboard.endings import clinical_reason
 from rehab_app.dashboard.fields import field_for_problem
-from rehab_app.dashboard.messages import plain_problem
+from rehab_app.dashboard.messages import is_type_refusal, plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
@@ -74,7 +74,7 @@ def field_problems(problems: tuple[Problem, ...],
     paths = [p.field for p in problems]
     for problem in problems:
         # A union's "not a number" next to an error about one of its items is noise.
-        if "valid number" in problem.allowed and any(
+        if is_type_refusal(problem) and any(
             other.startswith(problem.field + "[") for other in paths
         ):
             continue

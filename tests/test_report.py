@@ -46,7 +46,7 @@ def assert_figures_exist(run_dir: pathlib.Path, page: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def completed_run(tmp_path_factory) -> pathlib.Path:
-    session = short_session(2.0, description="Flexion <b>&</b> extension")
+    session = short_session(4.0, description="Flexion <b>&</b> extension")  # the protocol's
     result = run_session(session, runs_dir=tmp_path_factory.mktemp("runs"), keep_samples=False)
     assert result.status == Status.COMPLETED
     return result.run_dir
@@ -339,7 +339,7 @@ def test_a_demo_run_says_so_and_has_no_note(completed_run):
     rows = clinical_rows(page)
     assert rows["Patient"] == "Demo run (no patient)"
     assert rows["Therapist&#x27;s note"] == "<span class='muted'>No note</span>"
-    assert achieved_rows(page)["elbow"][0] == "0 / 1"  # 2 s of a 4 s cycle
+    assert achieved_rows(page)["elbow"][0] == "1 / 1"  # the whole 4 s cycle
 
 
 @pytest.mark.slow

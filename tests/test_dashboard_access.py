@@ -30,12 +30,14 @@ from rehab_app.dashboard.access import (
     Gate,
     check_token,
     is_loopback,
+    new_token,
+    token_bits,
 )
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.errors import InvalidInputError
 from tests.dashboard_helpers import CHROMIUM, CHROMIUM_ARGS, free_port, require_chromium
 
-TOKEN = "t0ken-for-the-tests-0123456789"
+TOKEN = "kZ3q-Rw8xTv1_Lp6Yb0nJm4Hd9Fs2Gc7Qe5"
 PORT = 8123
 
 
@@ -80,6 +82,26 @@ def test_the_link_sets_a_cookie_and_redirects_to_the_page_without_the_token(gate
     assert gate.check(request(Cookie=f"other=1; {cookie()}"), PORT) is None
 
 
+@pytest.mark.parametrize("path", [
+    "/\\evil.example", "//evil.example", "/%5Cevil.example", "/%2F%2Fevil.example",
+    "/\\/evil.example", "/./\\evil.example", "/a//evil.example", "/%0d%0aSet-Cookie:x",
+    "http://evil.example/", "evil.example", "/@evil.example",
+])
+def test_the_link_redirects_only_to_a_path_of_this_server(gate, path):
+    """``/\\evil.example`` is ``//evil.example`` to a browser: another server. Whatever
+    the link's path, the redirect stays here (the page, for anything but a plain path)."""
+    response = gate.check(request(f"{path}?token={TOKEN}&websocket=ws%3A%2F%2Fx"), PORT)
+    assert response.status_code == 302
+    assert response.headers["Location"] == "/?websocket=ws%3A%2F%2Fx"
+
+
+def test_a_plain_path_of_this_server_is_kept_by_the_redirect(gate):
+    response = gate.check(request(f"/index.html?token={TOKEN}"), PORT)
+    assert response.headers["Location"] == "/index.html"
+    response = gate.check(request(f"/assets/x-1.js?token={TOKEN}#frag"), PORT)
+    assert response.headers["Location"] == "/assets/x-1.js"
+
+
 @pytest.mark.parametrize("presented", [
     {"path": "/?token=wrong-token-0123456789"},
     {"path": f"/?token={TOKEN}x"},
@@ -112,6 +134,26 @@ def test_the_pages_own_websocket_and_a_script_with_the_token_go_through(gate):
 def test_a_loopback_server_answers_only_to_this_machines_names(gate, host):
     """A DNS-rebound name reaching 127.0.0.1 is refused, token or not."""
     assert gate.check(request(f"/?token={TOKEN}", host=host), PORT).status_code == 403
+
+
+@pytest.mark.parametrize("host", [
+    "evil.example@127.0.0.1:8123", "127.0.0.1:8123@evil.example", "user:pw@localhost:8123",
+    "127.0.0.1:8123/evil.example", "127.0.0.1:99999", "127.0.0.1:8123:8123", "127.0.0.1:",
+    " 127.0.0.1:8123", "127.0.0.1:8123 evil.example", "[::1", "::1:8123", "localhost.",
+])
+def test_a_host_header_that_is_not_exactly_a_name_and_a_port_is_refused(gate, host):
+    """``evil.example@127.0.0.1`` names 127.0.0.1 to a URL parser, but it is no host name:
+    nothing but ``name[:port]`` is read as this machine."""
+    response = gate.check(request(f"/?token={TOKEN}", host=host), PORT)
+    assert response.status_code == 403
+    assert b"not a host name" in response.body
+
+
+def test_a_server_on_the_network_refuses_a_malformed_host_too():
+    gate = Gate(Access(TOKEN, "0.0.0.0"))
+    for host in ("evil.example@clinic-pc.local:8123", "clinic-pc.local:8123/x", ""):
+        assert gate.check(request(host=host, Cookie=cookie()), PORT).status_code == 403
+    assert gate.check(request(host="[fe80::1]:8123", Cookie=cookie()), PORT) is None
 
 
 @pytest.mark.parametrize("host", ["localhost:8123", "127.0.0.1:8123", "[::1]:8123",
@@ -147,9 +189,38 @@ def test_no_token_is_refused_off_loopback_and_tokens_are_checked():
     assert Access.from_options("127.0.0.1", environ={TOKEN_ENV: TOKEN}).token == TOKEN
     with pytest.raises(InvalidInputError, match=TOKEN_ENV):
         Access.from_options("127.0.0.1", environ={TOKEN_ENV: "short"})
+    assert not TOKEN.isalnum()
     first = Access.from_options("127.0.0.1", environ={}).token
     second = Access.from_options("127.0.0.1", environ={}).token
     assert first != second and len(first) >= 43  # 256 random bits per launch
+
+
+@pytest.mark.parametrize("weak", [
+    "a" * 16, "a" * 256, "ab" * 20, "abcdefghijklmnop" * 4, "0123456789abcdefghijklmnopqrstuv",
+    "aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaab", "azzazaazzaazazazazzazaazzaazazazazzazaazzaazazaz",
+    "password-password-password", "t0ken-for-the-tests-0123456789", "Abcdefghijklmnopqrstuvwxyz0",
+])
+def test_a_chosen_token_that_is_easy_to_guess_is_refused_saying_what_is_required(weak):
+    with pytest.raises(InvalidInputError, match="--token: must be hard to guess: at least 128 "
+                                                "bits") as info:
+        Access.from_options("127.0.0.1", token=weak)
+    assert weak not in str(info.value)  # a secret is never echoed
+    assert "secrets.token_urlsafe(32)" in str(info.value)
+    with pytest.raises(InvalidInputError, match=f"{TOKEN_ENV}: must be hard to guess"):
+        Access.from_options("127.0.0.1", environ={TOKEN_ENV: weak})
+
+
+def test_random_tokens_are_hard_enough_to_guess():
+    import random
+    import string
+
+    rng = random.Random(7)
+    letters_digits = string.ascii_letters + string.digits
+    for _ in range(300):
+        assert token_bits(new_token()) >= 128
+        chosen = "".join(rng.choice(letters_digits) for _ in range(40))
+        assert Access.from_options("127.0.0.1", token=chosen).token == chosen
+    assert token_bits("a" * 16) < 8 and token_bits("ab" * 50) < 8
 
 
 @pytest.mark.parametrize(("host", "loopback"), [

@@ -160,7 +160,7 @@ def test_serving_on_all_interfaces_warns_and_still_wants_the_token(folders):
 
 @pytest.mark.slow
 def test_the_token_can_be_chosen_in_the_environment_or_switched_off_on_loopback(folders):
-    token = "a-token-chosen-by-the-clinic"
+    token = "clinic-Xq4vR9tL2mB7wK3zN8pF5jD1hS6gY0c"
     served = Served("--port", "0", *folders, env={"REHAB_APP_TOKEN": token})
     try:
         url = served.url()
@@ -184,6 +184,8 @@ def test_the_token_can_be_chosen_in_the_environment_or_switched_off_on_loopback(
 @pytest.mark.parametrize(("args", "expected"), [
     (["--host", "0.0.0.0", "--no-token"], "--no-token = True: is only allowed with a loopback"),
     pytest.param(["--token", "short"], "--token: must be 16–256 characters",
+                 marks=pytest.mark.slow),
+    pytest.param(["--token", "a" * 16], "--token: must be hard to guess: at least 128 bits",
                  marks=pytest.mark.slow),
     pytest.param(["--token", "a-long-enough-token", "--no-token"],
                  "--no-token = True: cannot go with", marks=pytest.mark.slow),

@@ -146,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     device_option(serve)
     serve.add_argument("--token", metavar="TOKEN",
                        help="access token to use instead of a random one (16–256 letters, "
-                       "digits, . _ ~ -); REHAB_APP_TOKEN in the environment does the same "
+                       "digits, . _ ~ -, hard to guess: at least 128 bits, e.g. 40 random "
+                       "letters and digits); REHAB_APP_TOKEN in the environment does the same "
                        "without showing it to other users of the machine")
     serve.add_argument("--no-token", action="store_true",
                        help="no access token (only with a loopback --host: every program "

@@ -36,6 +36,7 @@ import hmac
 import http
 import http.cookies
 import ipaddress
+import math
 import os
 import re
 import secrets
@@ -51,6 +52,19 @@ TOKEN_ENV = "REHAB_APP_TOKEN"
 
 TOKEN_PATTERN = re.compile(r"[A-Za-z0-9._~-]{16,256}")
 """A token is 16–256 URL-safe characters (it goes into URLs and a cookie unescaped)."""
+
+TOKEN_BITS = 128
+"""The least a chosen token must hold, by :func:`token_bits` (a random one holds 256)."""
+
+HOST_PATTERN = re.compile(
+    r"(?P<name>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?)"
+    r"(?::(?P<port>[0-9]{1,5}))?")
+"""A ``Host`` header as RFC 9110 has it for this server: a name or an IPv4 address, or an
+IPv6 address in brackets, then an optional port; nothing else (no user part, no path)."""
+
+REDIRECT_PATH = re.compile(r"/|(?:/[A-Za-z0-9._~-]+)+/?")
+"""A path the link may be redirected to: on this server, so never ``//host`` (nor
+``/\\host``, which browsers read the same way) and nothing escaped."""
 
 SECURITY_HEADERS = {
     "X-Frame-Options": "DENY",
@@ -87,13 +101,56 @@ def new_token() -> str:
     return secrets.token_urlsafe(32)
 
 
+TOKEN_CLASSES = (26, 26, 10, 4)
+"""How many characters a token may draw from: lower-case, upper-case, digits, ``._~-``."""
+
+
+def token_bits(token: str) -> float:
+    """A low estimate of the secret in ``token``, in bits: log2 of its alphabet for each
+    of its characters that is not predictable from the one before.
+
+    - A token that repeats a shorter one (``abcabcabc``) counts as that shorter one; a
+      character that repeats the previous one or follows it in sequence (``aa``, ``ab``,
+      ``98``) counts for nothing.
+    - The alphabet is that of the kinds of character it uses (lower-case, upper-case,
+      digits, ``._~-``: :data:`TOKEN_CLASSES`), but no larger than the number of
+      different characters in it says: ``n`` characters drawn at random from ``A`` hold
+      about ``A (1 - exp(-n / A))`` different ones, so a long token of few different
+      characters is drawn from few.
+    """
+    period = next(p for p in range(1, len(token) + 1)
+                  if all(token[i] == token[i - p] for i in range(p, len(token))))
+    unit = token[:period]
+    new = sum(1 for i, c in enumerate(unit) if i == 0 or abs(ord(c) - ord(unit[i - 1])) > 1)
+    kinds = (str.islower, str.isupper, str.isdigit, lambda c: c in "._~-")
+    alphabet = float(sum(size for size, kind in zip(TOKEN_CLASSES, kinds, strict=True)
+                         if any(kind(c) for c in unit)))
+    different = len(set(unit))
+    if different < len(unit):  # else it could be any alphabet: the kinds' is the bound
+        low, high = float(different), alphabet
+        for _ in range(60):  # the alphabet in which n draws give that many, by bisection
+            mid = (low + high) / 2
+            low, high = (mid, high) if mid * -math.expm1(-len(unit) / mid) < different \
+                else (low, mid)
+        alphabet = min(alphabet, high)
+    return new * math.log2(alphabet) if alphabet > 1 else 0.0
+
+
 def check_token(token: str, field: str = "--token") -> str:
-    """``token`` if it can be a token, else :class:`InvalidInputError` naming ``field``."""
+    """``token`` if it can be a token, else :class:`InvalidInputError` naming ``field``
+    (the token itself is never shown: it is a secret)."""
     if not isinstance(token, str) or not TOKEN_PATTERN.fullmatch(token):
         got = f"{len(token)} characters" if isinstance(token, str) else type(token).__name__
         raise InvalidInputError.single(
             field, WHOLE, "must be 16–256 characters, each a letter, a digit or one of "
             f". _ ~ - (got {got}, not shown)")
+    bits = token_bits(token)
+    if bits < TOKEN_BITS:
+        raise InvalidInputError.single(
+            field, WHOLE, f"must be hard to guess: at least {TOKEN_BITS} bits of randomness, "
+            f"e.g. 40 random letters and digits (this one has about {bits:.0f}, not shown; "
+            "make one with: python -c \"import secrets; print(secrets.token_urlsafe(32))\", "
+            "or leave it out for a new random one per launch)")
     return token
 
 
@@ -179,7 +236,9 @@ class Gate:
     def check(self, request: Any, port: int) -> Any:
         """A refusal or a redirect for ``request``, or ``None`` to let it through."""
         host = _header(request, "Host") or ""
-        hostname = urllib.parse.urlsplit(f"//{host}").hostname or ""
+        hostname = _hostname(host)
+        if hostname is None:
+            return self._refuse(request, f"host {host!r} is not a host name")
         if is_loopback(self.access.host) and not is_loopback(hostname):
             return self._refuse(request, f"host {host!r} is not this machine")
         websocket = (_header(request, "Upgrade") or "").lower() == "websocket"
@@ -220,9 +279,21 @@ class Gate:
         return Response(status.value, status.phrase, headers, body)
 
 
+def _hostname(host: str) -> str | None:
+    """The name in a ``Host`` header (brackets kept off an IPv6 address), or ``None`` if
+    it is not exactly a name and an optional port (``evil.example@127.0.0.1`` is not)."""
+    match = HOST_PATTERN.fullmatch(host)
+    if match is None or (match["port"] is not None and not 0 < int(match["port"]) <= 65535):
+        return None
+    return match["name"].strip("[]")
+
+
 def _split(path: str) -> tuple[str, dict[str, str]]:
-    parts = urllib.parse.urlsplit(path)
-    return parts.path or "/", dict(urllib.parse.parse_qsl(parts.query, keep_blank_values=True))
+    """The path of a request (``/`` unless it is a plain path of this server, see
+    :data:`REDIRECT_PATH`) and its query."""
+    raw, _, query = path.partition("#")[0].partition("?")
+    return (raw if REDIRECT_PATH.fullmatch(raw) else "/",
+            dict(urllib.parse.parse_qsl(query, keep_blank_values=True)))
 
 
 def _same(a: str, b: str) -> bool:
@@ -298,4 +369,5 @@ __all__ = [
     "guarded",
     "is_loopback",
     "new_token",
+    "token_bits",
 ]

@@ -25,8 +25,8 @@ loop between the controller and the plant:
   critical (hardware), beyond ``lag_fault_s`` a fault. A simulated patient waits for the
   simulation, so a simulated plant only warns;
 - **an operator watching** (live sessions on the dashboard,
-  :mod:`rehab_app.dashboard.state`): with no operator screen connected for
-  ``operator_timeout_s``, the session is stopped.
+  :mod:`rehab_app.dashboard.state`): with no operator screen connected, or the operator
+  screen's heartbeat silent, for ``operator_timeout_s``, the session is stopped.
 
 A fault, an emergency stop or a Stop hands the arm to the safe stop: decelerate to rest
 within ``safe_stop.decel_s`` and hold the posture with a gravity-compensated PD, inside
@@ -118,8 +118,8 @@ class SafetyConfig(_Frozen):
         AT_MOST, gt=0.0, le=10_000.0, description="Protocol check: peak reference acceleration")
     operator_timeout_s: float | None = _limit(
         AT_MOST, ge=1.0, le=60.0,
-        description="Dashboard watchdog: a live session with no operator screen connected "
-        "for this long is stopped safely")
+        description="Dashboard watchdog: a live session with no operator screen connected, "
+        "or whose operator screen sends no heartbeat, for this long is stopped safely")
     safe_stop: SafeStopConfig = SafeStopConfig()
 
     def unset(self, prefix: str = "safety") -> list[str]:

@@ -6,6 +6,10 @@ Importing this skips the importing test module when Playwright is not installed.
 
 from __future__ import annotations
 
+import os
+import pathlib
+import signal
+
 import pytest
 
 from tests.dashboard_helpers import (
@@ -79,3 +83,58 @@ def screenshot(page, name: str) -> None:
     page.wait_for_function("() => document.getAnimations().length === 0")
     ARTIFACTS.mkdir(exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / name))
+
+
+# -- the browser's processes --------------------------------------------------------------------
+
+
+def _children() -> dict[int, list[int]]:
+    """Every process's children, from /proc."""
+    children: dict[int, list[int]] = {}
+    for entry in pathlib.Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:  # the parent is the 2nd field after the command's closing parenthesis
+            parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue  # gone meanwhile
+        children.setdefault(parent, []).append(int(entry.name))
+    return children
+
+
+def process_tree(root: int) -> set[int]:
+    """``root`` and all its descendants."""
+    children, found, todo = _children(), set(), [root]
+    while todo:
+        pid = todo.pop()
+        if pid not in found:
+            found.add(pid)
+            todo.extend(children.get(pid, ()))
+    return found
+
+
+def launch_own(browser):
+    """Another Chromium, of the same Playwright as ``browser``, and the process id of its
+    main process (found as the one process started by the launch whose parent was not)."""
+    before = process_tree(os.getpid())
+    other = browser.browser_type.launch(executable_path=str(CHROMIUM), headless=True,
+                                        args=CHROMIUM_ARGS)
+    new = process_tree(os.getpid()) - before
+    children = _children()
+    roots = [pid for pid in new if not any(pid in children.get(p, ()) for p in new)]
+    if len(roots) != 1:
+        other.close()
+        raise AssertionError(f"cannot tell the new browser's process among {sorted(new)}")
+    return other, roots[0]
+
+
+def signal_tree(root: int, signum: signal.Signals) -> set[int]:
+    """Send ``signum`` to ``root`` and its descendants (a suspended or resumed machine);
+    returns the processes signalled."""
+    tree = process_tree(root)
+    for pid in tree:
+        try:
+            os.kill(pid, signum)
+        except ProcessLookupError:
+            pass
+    return tree

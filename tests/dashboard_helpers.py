@@ -204,10 +204,14 @@ class Tab:
     Tabs must be opened one after the other (the new client id is the one that appears).
     The tab is ready once its view has been shown (unless ``wait_for_view`` is false:
     then once viser counts it as connected).
+
+    Once its view is there, the tab sends the page's heartbeat, as the page's script does
+    (:mod:`rehab_app.dashboard.heartbeat`), until it is closed or :meth:`go_silent` (a
+    frozen page: the socket stays open); ``heartbeat=False``: it never sends one.
     """
 
     def __init__(self, dashboard: Any, timeout_s: float = CONNECT_TIMEOUT_S,
-                 wait_for_view: bool = True) -> None:
+                 wait_for_view: bool = True, heartbeat: bool = True) -> None:
         import msgspec
         import viser
         from websockets.sync.client import connect
@@ -220,8 +224,13 @@ class Tab:
         self.downloads: list[tuple[str, bytes]] = []
         self.errors: list[BaseException] = []
         self._lock = threading.Lock()
+        self._send_lock = threading.Lock()
         self._closed = False
         self._syncs = 0
+        self._silent = threading.Event()
+        self._heart: threading.Thread | None = None
+        self.beats = 0
+        """Heartbeats sent so far."""
         before = set(dashboard.server.get_clients())
         token = dashboard.access.token
         query = f"?token={token}" if token is not None else ""
@@ -247,6 +256,30 @@ class Tab:
         # first show is under way, and settling waits for it.
         wait_until(lambda: view.safety.role.content, timeout_s, what="the view to be shown")
         dashboard.settle()
+        if heartbeat:
+            self._heart = threading.Thread(target=self._beat, args=(uuid_of(view.heartbeat),),
+                                           name="test-tab-heartbeat", daemon=True)
+            self._heart.start()
+
+    def _beat(self, uuid: str) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        from rehab_app.dashboard.heartbeat import HEARTBEAT_PERIOD_S
+
+        while not self._silent.is_set():
+            self.beats += 1
+            try:
+                self.send({"type": "GuiUpdateMessage", "uuid": uuid,
+                           "updates": {"value": str(self.beats)}})
+            except ConnectionClosed:
+                return
+            self._silent.wait(HEARTBEAT_PERIOD_S)
+
+    def go_silent(self) -> None:
+        """Stop sending heartbeats, the socket left open (a frozen or suspended page)."""
+        self._silent.set()
+        if self._heart is not None:
+            self._heart.join(timeout=30.0)
 
     def _record(self, handle: Any) -> None:
         notify, download = handle.add_notification, handle.send_file_download
@@ -381,7 +414,8 @@ class Tab:
     # -- what the tab does ----------------------------------------------------------------
 
     def send(self, message: dict[str, Any]) -> None:
-        self._ws.send(self._encode(message))
+        with self._send_lock:
+            self._ws.send(self._encode(message))
 
     def click(self, button: Any) -> None:
         """Click a button (a handle of this tab's GUI, or a uuid from :meth:`modals`)."""
@@ -398,6 +432,7 @@ class Tab:
         if self._closed:
             return
         self._closed = True
+        self.go_silent()
         self._ws.close()
         self._reader.join(timeout=timeout_s)
         if self.dashboard.closed:

@@ -15,7 +15,9 @@ to ``test-artifacts/``.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 
 import pytest
 
@@ -424,6 +426,57 @@ def test_the_watchdog_stops_a_session_whose_operator_screen_is_gone(browser, pag
     assert result.reason == "no operator screen connected for 2 s"
     expect(page.get_by_text("operator screen", exact=False).first).to_be_visible()
     live.state.take_control(min(live.views))
+
+
+def test_a_live_screen_keeps_its_session_and_a_suspended_browser_is_stopped(browser, page,
+                                                                            live):
+    """The operator's screen, in a Chromium of its own, keeps a session running past the
+    watchdog's time (the device's 5 s) by its heartbeat alone; then every process of that
+    Chromium is suspended (SIGSTOP: a frozen machine, its sockets still open) and the
+    session is stopped within the watchdog's time + 2 s, saying why."""
+    import signal
+    import time
+
+    session = quick_session().with_changes(
+        protocol=Protocol(elbow=JointMotion(range_deg=(20.0, 60.0), period_s=4.0,
+                                            repetitions=10, ramp_s=1.0)))
+    own, pid = browser_helpers.launch_own(browser)
+    stopped: set[int] = set()
+    try:
+        operator = browser_helpers.open_page(own, live.link, VIEWPORT)
+        operator_id = max(live.views)
+        live.state.take_control(operator_id)
+        live.state.answer_takeover(live.state.operator, hand_over=True, asked=operator_id)
+        wait_until(lambda: live.state.operator == operator_id, what="the hand-over")
+        live.state.load(session, "heartbeat test")
+        button(operator, "Start").click()
+        wait_until(lambda: live.state.runner is not None
+                   and live.state.runner.status == Status.RUNNING, what="the session to run")
+        runner = live.state.runner
+        timeout = live.state.operator_timeout_s()
+        assert timeout == 5.0
+        time.sleep(timeout + 2.0)
+        assert runner.status == Status.RUNNING, "the screen's heartbeat keeps it running"
+        expect(page.get_by_text("not responding", exact=False)).to_have_count(0)
+        stopped = browser_helpers.signal_tree(pid, signal.SIGSTOP)
+        suspended_at = time.monotonic()
+        wait_until(lambda: runner.status != Status.RUNNING, timeout + 10.0,
+                   what="the watchdog")
+        stopped_after = time.monotonic() - suspended_at
+        print(f"stopped {stopped_after:.2f} s after the browser was suspended")
+        assert operator_id in live.server.get_clients(), "its socket is still open"
+        assert stopped_after <= timeout + 2.0
+        result = runner.wait(timeout=60)
+        assert result is not None and result.status == Status.STOPPED
+        assert result.reason == "operator screen not responding for 5 s"
+        expect(page.get_by_text("The operator screen stopped responding",
+                                exact=False).first).to_be_visible()
+        screenshot(page, "dashboard-watchdog-not-responding.png")
+    finally:
+        for pid_stopped in stopped:  # resumed, then closed
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid_stopped, signal.SIGCONT)
+        own.close()
 
 
 def test_tune_for_this_patient_in_the_engineer_view(page, live):

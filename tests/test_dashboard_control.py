@@ -303,7 +303,44 @@ def test_the_watchdog_counts_from_when_the_operator_left_until_a_tab_operates():
     assert control.watchdog_expired(35.0, timeout_s=5.0)
     control.connect(2, now=36.0)
     assert control.without_operator_s(100.0) is None
+    control.alive(2, now=99.0)  # its heartbeat (see the next test)
     assert not control.watchdog_expired(100.0, timeout_s=5.0)
+
+
+def test_a_connected_operator_screen_that_sends_no_heartbeat_is_not_alive():
+    """A screen proves it is alive by its heartbeat; before the first, it has the
+    timeout's grace from connecting. A viewer's heartbeats keep nothing alive."""
+    control = Control()
+    control.connect(0, now=10.0)
+    control.connect(1, now=10.0)
+    assert control.operator_silent_s(14.0) == pytest.approx(4.0)
+    assert control.watchdog(14.9, timeout_s=5.0) is None, "the grace of a page loading"
+    assert control.watchdog(15.0, timeout_s=5.0) == "operator screen not responding for 5 s"
+    control.alive(0, 15.0)
+    assert control.watchdog(19.9, timeout_s=5.0) is None
+    for t in range(16, 40):
+        control.alive(1, float(t))
+    assert control.watchdog(20.0, timeout_s=5.0) == "operator screen not responding for 5 s"
+    assert control.watchdog_expired(20.0, timeout_s=5.0)
+    control.alive(0, 21.0)
+    control.alive(0, 20.5)  # a late one does not move it back
+    assert control.operator_silent_s(25.0) == pytest.approx(4.0)
+    control.alive(7, 30.0)
+    assert 7 not in control.seen, "a tab that is not connected has no heartbeat"
+    control.disconnect(0, now=22.0)
+    assert 0 not in control.seen and control.operator_silent_s(22.0) is None
+    assert control.watchdog(27.0, timeout_s=5.0) == "no operator screen connected for 5 s"
+
+
+def test_a_silent_tab_given_control_is_not_alive_either():
+    control = Control()
+    control.connect(0, now=10.0)
+    control.connect(1, now=10.0)
+    control.alive(1, 12.0)
+    control.disconnect(0, now=13.0)
+    assert control.take_control(1, now=14.0)
+    assert control.watchdog(16.9, timeout_s=5.0) is None
+    assert control.watchdog(17.0, timeout_s=5.0) == "operator screen not responding for 5 s"
 
 
 def test_the_watchdogs_timeout_is_the_devices_or_the_sessions_tighter_one(tmp_path, clock):
@@ -364,8 +401,10 @@ def test_a_session_with_no_operator_screen_is_stopped_after_the_timeout(
     state.connect(1)
     runner = state.start(by=0)
     try:
-        clock.advance(60.0)
-        assert state.supervise() is None, "the operator is connected"
+        for _ in range(120):
+            clock.advance(0.5)
+            state.heartbeat(0)
+            assert state.supervise() is None, "the operator is connected and alive"
         state.disconnect(0)
         clock.advance(timeout_s - 0.5)
         assert state.supervise() is None
@@ -405,6 +444,40 @@ def test_the_watchdog_stops_a_session_once(tmp_path, clock):
 
 
 @pytest.mark.slow
+def test_a_session_whose_operator_screen_goes_silent_is_stopped_after_the_timeout(state,
+                                                                                 clock):
+    """The operator's screen stays connected but sends no more heartbeats (a frozen tab, a
+    suspended laptop): after the timeout the session stops, its record saying so; the
+    viewers' heartbeats keep nothing alive."""
+    state.load(long_session(), "test", by=0)
+    runner = state.start(by=0)
+    try:
+        for _ in range(20):  # 10 s of heartbeats: alive
+            clock.advance(0.5)
+            state.heartbeat(0)
+            assert state.supervise() is None
+        for _ in range(9):
+            clock.advance(0.5)
+            state.heartbeat(1)
+            state.heartbeat(2)
+            assert state.supervise() is None
+        assert state.operator_silent_s() == pytest.approx(4.5)
+        assert state.without_operator_s() is None, "it is connected"
+        assert runner.status == Status.RUNNING
+        clock.advance(0.5)
+        reason = "operator screen not responding for 5 s"
+        assert state.supervise() == reason
+        result = runner.wait(timeout=30)
+        assert result is not None and result.status == Status.STOPPED
+        metrics = read_run(runner.run_dir).metrics
+        assert metrics.status == "stopped" and metrics.stop_reason == reason
+        assert ("stop", "watchdog", reason) in events(runner)
+        assert state.supervise() is None and state.operator_silent_s() is None
+    finally:
+        state.close("test teardown", wait_s=30)
+
+
+@pytest.mark.slow
 def test_a_tab_taking_control_before_the_timeout_keeps_the_session_running(state, clock):
     state.load(long_session(), "test", by=0)
     runner = state.start(by=0)
@@ -413,8 +486,10 @@ def test_a_tab_taking_control_before_the_timeout_keeps_the_session_running(state
         clock.advance(4.0)
         assert state.supervise() is None
         assert state.take_control(1) is True
-        clock.advance(60.0)
-        assert state.supervise() is None
+        for _ in range(120):
+            clock.advance(0.5)
+            state.heartbeat(1)
+            assert state.supervise() is None
         assert state.without_operator_s() is None
         assert runner.status == Status.RUNNING
         assert state.stop(by=1) is True
@@ -445,6 +520,7 @@ def test_the_record_names_the_screen_of_every_command_and_change_of_control(stat
         wait_until(lambda: runner.status == Status.RUNNING, what="the resume")
         assert state.take_control(0) is False  # screen 1 asks back; screen 2 is silent
         clock.advance(TAKEOVER_TIMEOUT_S)
+        state.heartbeat(0)
         state.supervise()
         assert state.operator == 0
         assert state.stop(by=0)

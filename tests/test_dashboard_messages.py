@@ -525,6 +525,8 @@ DISK_FULL = record_incomplete(OSError(errno.ENOSPC, "No space left on device"))
      "or the plant's settings are beyond what it can compute."),
     ("no operator screen connected for 5 s", "stopped",
      "The operator screen was lost, so the arm was stopped safely."),
+    ("operator screen not responding for 5 s", "stopped",
+     "The operator screen stopped responding, so the arm was stopped safely."),
     (STOP_REASON, "stopped", "Stopped from the dashboard: the arm was brought to rest and held."),
     (ESTOP_REASON, "stopped", "Emergency stop: the arm was stopped at once and is held."),
     (SHUTDOWN_REASON, "stopped", "The dashboard was shut down, so the session was stopped "

@@ -31,7 +31,7 @@ from rehab_app.dashboard.access import is_loopback
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S
 from rehab_app.dashboard.desk import DEMO
 from rehab_app.dashboard.plots import WINDOW_S
-from rehab_app.dashboard.server import SHARE_REFUSED, check_bindable, url_of
+from rehab_app.dashboard.server import SHARE_REFUSED, TICK_HZ, check_bindable, url_of
 from rehab_app.dashboard.view import ClientView
 from rehab_app.engine.runner import Status
 from rehab_app.errors import InvalidInputError
@@ -902,6 +902,38 @@ def test_the_watchdog_stops_a_session_left_without_an_operator(two_tabs):
     status = viewer.view.safety.status.content
     assert "The operator screen was lost" in status and reason in status
     assert "No operator screen" not in status, "the warning ends with the run"
+
+
+@pytest.mark.slow
+def test_the_watchdog_stops_a_session_whose_operator_screen_is_connected_but_silent(tmp_path):
+    """The operator's screen keeps its socket open but sends nothing more (a frozen tab, a
+    suspended laptop, a cable pulled before TCP notices; the ``websockets`` library would
+    still answer pings): heartbeats kept the session running past the watchdog's time
+    (the device's 5 s), and once they stop the session is stopped within that time + 2 s,
+    its record saying why. The viewer's heartbeats keep nothing alive."""
+    with dashboard_with_tabs(tmp_path, tick_hz=TICK_HZ) as (dashboard, operator, viewer):
+        runner = start_from(dashboard, operator)
+        timeout = dashboard.state.operator_timeout_s()
+        assert timeout == 5.0
+        time.sleep(timeout + 1.5)
+        assert runner.status == Status.RUNNING, "heartbeats keep it alive"
+        assert "not responding" not in viewer.view.safety.status.content
+        operator.go_silent()
+        silent_at = time.monotonic()
+        wait_until(lambda: "Operator screen not responding" in viewer.view.safety.status.content,
+                   timeout, what="the viewer to be warned")
+        wait_until(lambda: runner.status != Status.RUNNING, timeout + 10.0, what="the watchdog")
+        stopped_after = time.monotonic() - silent_at
+        assert operator.client_id in dashboard.server.get_clients(), "it is still connected"
+        assert timeout - 1.0 < stopped_after <= timeout + 2.0
+        assert runner.wait(timeout=RUN_TIMEOUT_S) is not None
+        reason = "operator screen not responding for 5 s"
+        assert runner.result.status == Status.STOPPED and runner.result.reason == reason
+        metrics = read_run(runner.run_dir).metrics
+        assert metrics.status == "stopped" and metrics.stop_reason == reason
+        assert ["stop", "watchdog"] in [[e["kind"], e["source"]] for e in metrics.events]
+        wait_until(lambda: "stopped responding" in viewer.view.safety.status.content,
+                   RUN_TIMEOUT_S, what="the ending on the viewer")
 
 
 @pytest.mark.slow

@@ -109,6 +109,14 @@ def test_the_watchdog_warning_counts_down():
     assert "stops in 0 s" in watchdog_text(7.0, 5.0)
 
 
+def test_a_silent_operator_screen_is_shown_as_not_responding_once_it_missed_heartbeats():
+    assert watchdog_text(None, 5.0, silent_s=0.4) == "", "between two heartbeats"
+    assert watchdog_text(None, 5.0, silent_s=1.4) == ""
+    warning = watchdog_text(None, 5.0, silent_s=1.6)
+    assert "Operator screen not responding" in warning and "stops in 4 s" in warning
+    assert "No operator screen" in watchdog_text(1.0, 5.0, silent_s=3.0), "gone says gone"
+
+
 def test_progress_names_each_joints_repetition_and_the_time_left():
     session = paper_reproduction()
     text = progress_text(snapshot(Status.RUNNING, protocol_t_s=12.0), session)

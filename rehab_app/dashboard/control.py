@@ -6,9 +6,14 @@
   emergency stop. A viewer takes control at once if there is no operator; otherwise the
   operator is asked and either hands over or keeps control; an operator who does not
   answer within :data:`TAKEOVER_TIMEOUT_S` (the screen left unattended) hands over.
-- **The watchdog.** While a session runs with no operator tab connected, the time since
-  the operator left is counted; past the session's ``operator_timeout_s`` the dashboard
-  stops the session (:meth:`Control.watchdog_expired`).
+- **The watchdog.** A screen that is connected is not yet alive: a frozen tab, a
+  suspended laptop or a pulled cable keep the socket open for a while. The page's script
+  proves it is alive with a heartbeat (:mod:`rehab_app.dashboard.heartbeat`), and each
+  tab's last sign of life is kept: its heartbeat, or, before the first, when it connected
+  (the grace a page needs to load). While a session runs, the time since the operator
+  left, or since the operator's last sign of life, is counted; past the session's
+  ``operator_timeout_s`` the dashboard stops the session (:meth:`Control.watchdog`), saying
+  which. A viewer's heartbeat keeps nothing alive but that viewer.
 - **The emergency stop latches.** Pressing it (with or without a session) latches a
   state that only the operator can clear, with **Acknowledge emergency stop**, once the
   arm is at rest: until then nothing can be started.
@@ -20,11 +25,19 @@ calls it under its lock and turns refusals into messages.
 from __future__ import annotations
 
 import dataclasses
+import threading
 
 from rehab_app.errors import SessionStateError
 
 TAKEOVER_TIMEOUT_S = 10.0
 """An operator who does not answer a request for control within this long hands over."""
+
+SILENT_WARNING_S = 1.5
+"""An operator screen silent this long (three heartbeats missed) is shown as not
+responding to the other screens."""
+
+GONE = "no operator screen connected"
+SILENT = "operator screen not responding"
 
 
 def client_name(client_id: int | None) -> str:
@@ -59,6 +72,10 @@ class Control:
         self.latch: Latch | None = None
         self.operator_left_at: float | None = None
         """When the last operator tab left (monotonic s); ``None`` while one is connected."""
+        self.seen: dict[int, float] = {}
+        """Each connected tab's last sign of life (monotonic s): its last heartbeat, or
+        when it connected."""
+        self._seen_lock = threading.Lock()  # heartbeats do not wait for the state's lock
 
     # -- tabs ---------------------------------------------------------------------------------
 
@@ -66,6 +83,7 @@ class Control:
         """A tab connected; returns whether it became the operator (nobody operated)."""
         if client not in self.clients:
             self.clients.append(client)
+            self.alive(client, now)
         if self.operator is None:
             self._hand_to(client)
             return True
@@ -74,6 +92,8 @@ class Control:
     def disconnect(self, client: int, now: float) -> None:
         if client in self.clients:
             self.clients.remove(client)
+        with self._seen_lock:
+            self.seen.pop(client, None)
         if self.takeover is not None and self.takeover.by == client:
             self.takeover = None
         if self.operator == client:
@@ -83,6 +103,13 @@ class Control:
             self.operator_left_at = now
             if pending is not None and pending.by in self.clients:
                 self._hand_to(pending.by)  # it asked, and is there
+
+    def alive(self, client: int, now: float) -> None:
+        """A sign of life from ``client`` (its heartbeat): safe to call without the
+        state's lock, from any thread; a tab that is not connected is ignored."""
+        with self._seen_lock:
+            if client in self.clients:
+                self.seen[client] = max(now, self.seen.get(client, now))
 
     def is_operator(self, client: int | None) -> bool:
         """``None`` is a caller that is not a browser (a test, a script): always allowed."""
@@ -151,9 +178,29 @@ class Control:
             return None
         return now - self.operator_left_at
 
+    def operator_silent_s(self, now: float) -> float | None:
+        """How long the operator tab has given no sign of life, or ``None`` if none
+        operates."""
+        operator = self.operator
+        if operator is None:
+            return None
+        with self._seen_lock:
+            seen = self.seen.get(operator)
+        return 0.0 if seen is None else max(0.0, now - seen)
+
+    def watchdog(self, now: float, timeout_s: float) -> str | None:
+        """Why a running session must stop now (the operator left, or its screen has
+        been silent, for ``timeout_s``), or ``None``."""
+        gone = self.without_operator_s(now)
+        if gone is not None and gone >= timeout_s:
+            return f"{GONE} for {timeout_s:g} s"
+        silent = self.operator_silent_s(now)
+        if silent is not None and silent >= timeout_s:
+            return f"{SILENT} for {timeout_s:g} s"
+        return None
+
     def watchdog_expired(self, now: float, timeout_s: float) -> bool:
-        waited = self.without_operator_s(now)
-        return waited is not None and waited >= timeout_s
+        return self.watchdog(now, timeout_s) is not None
 
     # -- the emergency stop -------------------------------------------------------------------
 
@@ -178,4 +225,5 @@ class Control:
                                     "emergency stop before starting again")
 
 
-__all__ = ["TAKEOVER_TIMEOUT_S", "Control", "Latch", "Takeover", "client_name"]
+__all__ = ["GONE", "SILENT", "SILENT_WARNING_S", "TAKEOVER_TIMEOUT_S", "Control", "Latch",
+           "Takeover", "client_name"]

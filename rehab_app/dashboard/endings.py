@@ -19,6 +19,8 @@ from rehab_app.exoskeleton import JOINT_NAMES
 _ENDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
     (re.compile(pattern, re.IGNORECASE), headline) for pattern, headline in (
         (r"no operator screen", "The operator screen was lost, so the arm was stopped safely."),
+        (r"operator screen not responding",
+         "The operator screen stopped responding, so the arm was stopped safely."),
         (r"could not be brought to rest",
          "The arm could not be brought to rest because of a software error: check the patient "
          "and the device, and please report it."),

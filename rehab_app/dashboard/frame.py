@@ -126,7 +126,8 @@ class Frames:
                                      state.pause_requested, latch)
                     if desk.chosen or snapshot is not None or latch is not None
                     else "**Choose a patient** (or the demo) to start"),
-            watchdog=text.watchdog_text(without, state.operator_timeout_s()),
+            watchdog=text.watchdog_text(without, state.operator_timeout_s(),
+                                        state.operator_silent_s()),
             progress=0.0 if snapshot is None else round(100.0 * snapshot.progress, 1),
             progress_text=("" if runner is None or snapshot is None
                            else text.progress_text(snapshot, runner.session)),

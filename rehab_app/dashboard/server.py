@@ -212,6 +212,9 @@ class Dashboard(Commands):
             return
         with self._tick_lock:
             view.show(self.frames.make(runs=True))
+        # The page can send its first heartbeat only once it has its screen, which may
+        # have taken a while to build: its grace counts from now.
+        self.state.heartbeat(client_id)
 
     def tab_disconnected(self, client: viser.ClientHandle) -> None:
         """A tab left: drop its view (viser calls this, in its thread pool)."""

@@ -133,6 +133,12 @@ class DashboardState(FormState, TuningState, ClinicState):
             if self.control.connect(client, self.clock()):
                 self._note("control", f"{client_name(client)} operates", by=client)
 
+    def heartbeat(self, client: int) -> None:
+        """A sign of life from ``client``'s page (see :mod:`.control`). It takes no lock
+        but the heartbeats' own, so that it is never held up by a command (viser calls it
+        on its event loop)."""
+        self.control.alive(client, self.clock())
+
     def disconnect(self, client: int) -> None:
         with self._lock:
             was = self.control.operator == client
@@ -270,8 +276,8 @@ class DashboardState(FormState, TuningState, ClinicState):
 
     def supervise(self) -> str | None:
         """Called often (the UI tick): grant requests for control left unanswered, and
-        stop a session that has had no operator tab for too long. Returns the reason
-        if it stopped one."""
+        stop a session that has had no operator tab, or whose operator tab has been
+        silent, for too long. Returns the reason if it stopped one."""
         with self._lock:
             now = self.clock()
             new = self.control.expire(now)
@@ -288,10 +294,9 @@ class DashboardState(FormState, TuningState, ClinicState):
                     self._form.show_subject(self.desk.patient.subject())  # edited elsewhere
             if not self.locked:
                 return None
-            timeout = self.operator_timeout_s()
-            if not self.control.watchdog_expired(now, timeout):
+            reason = self.control.watchdog(now, self.operator_timeout_s())
+            if reason is None:
                 return None
-            reason = f"no operator screen connected for {timeout:g} s"
             return reason if self.live.watchdog_stop(reason) else None
 
     def without_operator_s(self) -> float | None:
@@ -300,6 +305,14 @@ class DashboardState(FormState, TuningState, ClinicState):
             if not self.locked:
                 return None
             return self.control.without_operator_s(self.clock())
+
+    def operator_silent_s(self) -> float | None:
+        """How long the operator tab of a running session has been silent, or ``None``
+        (no session runs, or nobody operates)."""
+        with self._lock:
+            if not self.locked:
+                return None
+            return self.control.operator_silent_s(self.clock())
 
     @property
     def torque_limit(self) -> np.ndarray:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rehab_app.dashboard.control import Latch, Takeover, client_name
+from rehab_app.dashboard.control import SILENT_WARNING_S, Latch, Takeover, client_name
 from rehab_app.dashboard.endings import clinical_reason
 from rehab_app.dashboard.fields import field_for_problem
 from rehab_app.dashboard.messages import plain_problem
@@ -148,13 +148,19 @@ def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
     return "  \n".join(lines)
 
 
-def watchdog_text(without_operator_s: float | None, timeout_s: float) -> str:
-    """The warning while a running session has no operator screen."""
-    if without_operator_s is None:
-        return ""
-    left = max(0.0, timeout_s - without_operator_s)
-    return colored(f"**No operator screen**: the session stops in {math.ceil(left):d} s "
-                   "unless a screen takes control", RED)
+def watchdog_text(without_operator_s: float | None, timeout_s: float,
+                  silent_s: float | None = None) -> str:
+    """The warning while a running session has no operator screen, or one that has been
+    silent for :data:`~rehab_app.dashboard.control.SILENT_WARNING_S` or more."""
+    if without_operator_s is not None:
+        left = max(0.0, timeout_s - without_operator_s)
+        return colored(f"**No operator screen**: the session stops in {math.ceil(left):d} s "
+                       "unless a screen takes control", RED)
+    if silent_s is not None and silent_s >= SILENT_WARNING_S:
+        left = max(0.0, timeout_s - silent_s)
+        return colored(f"**Operator screen not responding**: the session stops in "
+                       f"{math.ceil(left):d} s unless it responds again", RED)
+    return ""
 
 
 def repetitions(protocol: Protocol, t_s: float) -> dict[str, tuple[int, int]]:

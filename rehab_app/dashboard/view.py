@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import viser
 
 from rehab_app.clinic import read_note
-from rehab_app.dashboard import dialogs, panels, text
+from rehab_app.dashboard import dialogs, heartbeat, panels, text
 from rehab_app.dashboard.commands import Commands
 from rehab_app.dashboard.control import Takeover
 from rehab_app.dashboard.fields import PROTOCOL_FIELDS, SUBJECT_FIELDS
@@ -69,6 +69,8 @@ class ClientView:
         self.results = panels.add_results_panel(gui)
         view_folder, self.engineer_view = panels.add_view_panel(gui)
         self.layout.listen(gui, view_folder)
+        self.heartbeat = heartbeat.listen(gui, view_folder,
+                                          lambda: dashboard.state.heartbeat(self.id))
         self.inputs: panels.Inputs = {**self.session_panel.inputs,
                                       **self.protocol_panel.inputs, **self.gains_panel.inputs}
         self.errors = {**self.session_panel.errors, **self.protocol_panel.errors,

@@ -11,12 +11,35 @@
 // - The tab's title stays "rehab_app".
 // - The window's width (CSS pixels) goes to the dashboard through a hidden input, which
 //   places the plots by it (rehab_app/dashboard/layout.py).
+// - A heartbeat every HEARTBEAT_MS, a new value of another hidden input, tells the
+//   dashboard this screen is alive (rehab_app/dashboard/heartbeat.py): timed by a worker
+//   of its own (a hidden tab's timers are slowed, a worker's are not), sent from this
+//   thread (a stuck page sends none), and handed straight to the worker that holds
+//   viser's websocket (viser's input throttle keeps only the newest message it holds
+//   back: a heartbeat there could replace a keystroke or a click).
 (() => {
   "use strict";
   const ESTOP = "Emergency stop";
   const ERROR = ".rehab-field-error";
   const WINDOW_WIDTH = "Window width (px)";
+  const HEARTBEAT = "Screen heartbeat";
+  const HEARTBEAT_MS = 500;
   const setValue = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
+
+  // viser's websocket lives in a worker it makes when the page starts (after this
+  // script): each worker is watched, and the one that says "connected" is the socket's.
+  const NativeWorker = window.Worker;
+  let socket = null;
+  window.Worker = class extends NativeWorker {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener("message", (event) => {
+        const kind = event.data && event.data.type;
+        if (kind === "connected") socket = this;
+        else if (kind === "closed" && socket === this) socket = null;
+      });
+    }
+  };
 
   function emergencyStop() {
     return Array.from(document.querySelectorAll("button")).find(
@@ -77,13 +100,22 @@
     }
   }
 
-  function reportWidth() {
+  // The hidden inputs labelled `text` (one per screen), each hidden.
+  function hiddenInputs(text) {
+    const found = [];
     for (const label of document.querySelectorAll("label[for]")) {
-      if (label.textContent.trim() !== WINDOW_WIDTH) continue;
+      if (label.textContent.trim() !== text) continue;
       const row = label.closest(".mantine-Flex-root");
       const input = row && row.querySelector("input");
       if (!input) continue;
       wrapperOf(row).style.display = "none";
+      found.push({ input, uuid: label.htmlFor });
+    }
+    return found;
+  }
+
+  function reportWidth() {
+    for (const { input } of hiddenInputs(WINDOW_WIDTH)) {
       const width = String(window.innerWidth);
       if (input.value !== width) { // typed as a user would: React sees the change
         setValue.call(input, width);
@@ -91,6 +123,20 @@
       }
     }
   }
+
+  let beats = 0;
+  function heartbeat() {
+    if (socket === null) return;
+    for (const { uuid } of hiddenInputs(HEARTBEAT)) {
+      beats += 1; // a new value each time: the dashboard hears only changes
+      socket.postMessage({ type: "send", message: {
+        type: "GuiUpdateMessage", uuid, updates: { value: String(beats) } } });
+    }
+  }
+
+  const ticker = new NativeWorker(URL.createObjectURL(new Blob(
+    [`setInterval(() => postMessage(0), ${HEARTBEAT_MS});`], { type: "text/javascript" })));
+  ticker.onmessage = heartbeat;
 
   function tidy() {
     const button = emergencyStop();

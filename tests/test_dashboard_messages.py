@@ -592,6 +592,8 @@ DISK_FULL = record_incomplete(OSError(errno.ENOSPC, "No space left on device"))
     (f"{_fault(codes.REST_NOT_CONFIRMED, 1, 1.4, 0.035)} (safe stop after: duration reached)",
      "fault", "The arm was still moving while its sensors read it at rest (a sensor fault?): "
      "check the patient and the device."),
+    ("operator screen not responding for 5 s", "stopped",
+     "The operator screen stopped responding, so the arm was stopped safely."),
     (STOP_REASON, "stopped", "Stopped from the dashboard: the arm was brought to rest and held."),
     (ESTOP_REASON, "stopped", "Emergency stop: the arm was stopped at once and is held."),
     (SHUTDOWN_REASON, "stopped", "The dashboard was shut down, so the session was stopped "

@@ -25,8 +25,8 @@ loop between the controller and the plant:
   critical (hardware), beyond ``lag_fault_s`` a fault. A simulated patient waits for the
   simulation, so a simulated plant only warns;
 - **an operator watching** (live sessions on the dashboard,
-  :mod:`rehab_app.dashboard.state`): with no operator screen connected for
-  ``operator_timeout_s``, the session is stopped.
+  :mod:`rehab_app.dashboard.state`): with no operator screen connected, or the operator
+  screen's heartbeat silent, for ``operator_timeout_s``, the session is stopped.
 
 A fault, an emergency stop or a Stop hands the arm to the safe stop: decelerate to rest
 within ``safe_stop.decel_s`` and hold the posture with a gravity-compensated PD, inside
@@ -118,8 +118,8 @@ class SafetyConfig(_Frozen):
         AT_MOST, gt=0.0, le=10_000.0, description="Protocol check: peak reference acceleration")
     operator_timeout_s: float | None = _limit(
         AT_MOST, ge=1.0, le=60.0,
-        description="Dashboard watchdog: a live session with no operator screen connected "
-        "for this long is stopped safely")
+        description="Dashboard watchdog: a live session with no operator screen connected, "
+        "or whose operator screen sends no heartbeat, for this long is stopped safely")
     safe_stop: SafeStopConfig = SafeStopConfig()
 
     def unset(self, prefix: str = "safety") -> list[str]:
@@ -182,7 +182,8 @@ def loosening(device: SafetyConfig, session: SafetyConfig) -> list[Problem]:
                 problems.append(Problem(
                     f"{prefix}.{name}", list(value) if isinstance(value, tuple) else value,
                     f"must be {rule} the device's {shown!r} (a session may only tighten the "
-                    "device's limits; change the device profile to change them)"))
+                    "device's limits; change the device profile to change them)",
+                    "loosens_device", {"rule": rule, "bound": shown}))
     return problems
 
 
@@ -195,7 +196,8 @@ def torque_limits(config: SafetyConfig, effort_nm: np.ndarray) -> np.ndarray:
 
 
 URGENT_FAULTS = frozenset({codes.NONFINITE_STATE, codes.RANGE_OF_MOTION, codes.SPEED,
-                           codes.ACCELERATION, codes.NOT_AT_REST, codes.SIMULATION_UNSTABLE})
+                           codes.ACCELERATION, codes.NOT_AT_REST, codes.SIMULATION_UNSTABLE,
+                           codes.REST_NOT_CONFIRMED})
 """Faults that get the emergency deceleration: the arm is already where or how it must
 not be."""
 
@@ -241,6 +243,10 @@ def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
     if code == codes.NOT_AT_REST:
         return (f"not brought to rest: {joint} still at {deg(value):.1f}°/s after the safe "
                 f"stop's {config.safe_stop.max_duration_s:g} s (at rest below {deg(limit):g}°/s)")
+    if code == codes.REST_NOT_CONFIRMED:
+        return (f"not brought to rest: the simulated {joint} still moves at "
+                f"{deg(value):.1f}°/s while its sensors read it at rest (below "
+                f"{deg(limit):g}°/s): the sensors cannot be trusted")
     if code == codes.SIMULATION_UNSTABLE:
         return (f"simulation unstable: the {joint} diverged ({value:.3g} rad/s); the patient "
                 "or plant parameters are beyond what the step can integrate")

@@ -57,7 +57,8 @@ def test_paper_law_chatters_at_1_khz_and_the_supervisor_stops_it(paper_session):
     assert result.status == Status.FAULT
     assert "chattering" in result.reason
     assert 12.0 < result.metrics.stopped_at_s < 25.0
-    assert max(result.metrics.rmse_steady_deg or [0.0]) < 0.1
+    assert result.metrics.rmse_steady_deg is not None, "no steady-state window was reached"
+    assert max(result.metrics.rmse_steady_deg) < 0.1
     gain = result.samples["switching_gain"]
     assert gain[int(5 / 0.001)] < gain[int(15 / 0.001)]  # still growing
 
@@ -95,7 +96,7 @@ def test_robust_aitsmc_copes_with_a_high_resolution_noisy_encoder(paper_session)
                         runs_dir=None, keep_samples=False)
     ideal = run_session(paper_session.with_changes(duration_s=21.0), runs_dir=None,
                         keep_samples=False)
-    assert noisy.status == Status.COMPLETED, noisy.reason
+    assert noisy.ran_as_planned, noisy.reason
     assert max(noisy.metrics.rmse_steady_deg) <= 0.01
     assert min(noisy.metrics.chattering_rms_nm) > 10 * max(
         ideal.metrics.chattering_rms_nm)

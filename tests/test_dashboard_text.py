@@ -8,6 +8,8 @@ import numpy as np
 
 from rehab_app.dashboard.control import Latch, Takeover
 from rehab_app.dashboard.text import (
+    GREEN,
+    ORANGE,
     RED,
     escape,
     field_problems,
@@ -47,9 +49,11 @@ def test_escape_leaves_no_markup():
 def test_problems_go_to_their_input_in_plain_words_with_the_technical_line_kept():
     problems = (
         Problem("protocol.elbow.range_deg[1]", 170.0,
-                "must be within the elbow joint limits [-5, 145] deg"),
-        Problem("controller.gains.p", 8, "must be an odd integer"),
-        Problem("seed", -1, "input should be greater than or equal to 0"),
+                "must be within the elbow joint limits [-5, 145] deg", "joint_limits",
+                {"joint": "elbow", "low_deg": -5.0, "high_deg": 145.0}),
+        Problem("controller.gains.p", 8, "must be an odd integer", "odd_integer", {"value": 8}),
+        Problem("seed", -1, "input should be greater than or equal to 0", "greater_than_equal",
+                {"ge": 0}),
     )
     by_field, sections = field_problems(problems, "aitsmc")
     plain, technical = by_field["elbow.to_deg"]
@@ -62,8 +66,10 @@ def test_problems_go_to_their_input_in_plain_words_with_the_technical_line_kept(
 
 def test_a_unions_not_a_number_is_dropped_beside_the_error_of_its_item():
     problems = (
-        Problem("controller.gains.alpha", [0.0, 1.0], "input should be a valid number"),
-        Problem("controller.gains.alpha[0]", 0.0, "input should be greater than 0"),
+        Problem("controller.gains.alpha", [0.0, 1.0], "input should be a valid number",
+                "float_type"),
+        Problem("controller.gains.alpha[0]", 0.0, "input should be greater than 0",
+                "greater_than", {"gt": 0}),
     )
     by_field, _ = field_problems(problems, "aitsmc")
     plain, technical = by_field["aitsmc.alpha"]
@@ -91,6 +97,10 @@ def test_status_lines():
     assert "did not follow" in fault and RED in fault
     assert "<details>" in fault and "&lt;b&gt;" in fault and "<b>" not in fault.split("**")[0]
     assert "20250101-120000-paper" in fault
+    # The duration the session was given was reached: the expected end, in green.
+    finished = status_text(snapshot(Status.STOPPED, "duration reached"), True)
+    assert "duration it was given was reached" in finished and GREEN in finished
+    assert ORANGE in status_text(snapshot(Status.STOPPED, "stopped by the user"), True)
 
 
 def test_a_latched_emergency_stop_comes_first_and_says_what_to_do():
@@ -107,6 +117,14 @@ def test_the_watchdog_warning_counts_down():
     assert watchdog_text(None, 5.0) == ""
     assert "stops in 4 s" in watchdog_text(1.2, 5.0)
     assert "stops in 0 s" in watchdog_text(7.0, 5.0)
+
+
+def test_a_silent_operator_screen_is_shown_as_not_responding_once_it_missed_heartbeats():
+    assert watchdog_text(None, 5.0, silent_s=0.4) == "", "between two heartbeats"
+    assert watchdog_text(None, 5.0, silent_s=1.4) == ""
+    warning = watchdog_text(None, 5.0, silent_s=1.6)
+    assert "Operator screen not responding" in warning and "stops in 4 s" in warning
+    assert "No operator screen" in watchdog_text(1.0, 5.0, silent_s=3.0), "gone says gone"
 
 
 def test_progress_names_each_joints_repetition_and_the_time_left():

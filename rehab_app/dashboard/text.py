@@ -14,14 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from rehab_app.dashboard.control import Latch, Takeover, client_name
+from rehab_app.dashboard.control import SILENT_WARNING_S, Latch, Takeover, client_name
 from rehab_app.dashboard.endings import clinical_reason
 from rehab_app.dashboard.fields import field_for_problem
-from rehab_app.dashboard.messages import plain_problem
+from rehab_app.dashboard.messages import is_type_refusal, plain_problem
 from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import Problem
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.metrics import Metrics, PerJoint
+from rehab_app.metrics import Metrics, PerJoint, ran_as_planned
 from rehab_app.protocols import Protocol, Session
 from rehab_app.recording import RunInfo
 
@@ -74,7 +74,7 @@ def field_problems(problems: tuple[Problem, ...],
     paths = [p.field for p in problems]
     for problem in problems:
         # A union's "not a number" next to an error about one of its items is noise.
-        if "valid number" in problem.allowed and any(
+        if is_type_refusal(problem) and any(
             other.startswith(problem.field + "[") for other in paths
         ):
             continue
@@ -135,7 +135,8 @@ def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
         return "  \n".join(lines)
     headline, detail = clinical_reason(snapshot.reason, status.value)
     if latch is None or "emergency stop" not in (snapshot.reason or "").lower():
-        color = STATUS_COLORS.get(status)
+        planned = ran_as_planned(status.value, snapshot.reason)  # e.g. its duration reached
+        color = GREEN if planned else STATUS_COLORS.get(status)
         text = f"**{escape(headline)}**"
         lines.append(colored(text, color) if color else text)
     technical = []
@@ -148,13 +149,19 @@ def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
     return "  \n".join(lines)
 
 
-def watchdog_text(without_operator_s: float | None, timeout_s: float) -> str:
-    """The warning while a running session has no operator screen."""
-    if without_operator_s is None:
-        return ""
-    left = max(0.0, timeout_s - without_operator_s)
-    return colored(f"**No operator screen**: the session stops in {math.ceil(left):d} s "
-                   "unless a screen takes control", RED)
+def watchdog_text(without_operator_s: float | None, timeout_s: float,
+                  silent_s: float | None = None) -> str:
+    """The warning while a running session has no operator screen, or one that has been
+    silent for :data:`~rehab_app.dashboard.control.SILENT_WARNING_S` or more."""
+    if without_operator_s is not None:
+        left = max(0.0, timeout_s - without_operator_s)
+        return colored(f"**No operator screen**: the session stops in {math.ceil(left):d} s "
+                       "unless a screen takes control", RED)
+    if silent_s is not None and silent_s >= SILENT_WARNING_S:
+        left = max(0.0, timeout_s - silent_s)
+        return colored(f"**Operator screen not responding**: the session stops in "
+                       f"{math.ceil(left):d} s unless it responds again", RED)
+    return ""
 
 
 def repetitions(protocol: Protocol, t_s: float) -> dict[str, tuple[int, int]]:

@@ -20,7 +20,7 @@ from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.model import first_cycle_s
 from rehab_app.engine.results import Event, SessionResult, Status
 from rehab_app.exoskeleton import JOINT_NAMES
-from rehab_app.metrics import Metrics
+from rehab_app.metrics import DURATION_REACHED, Metrics
 from rehab_app.protocols import Session
 from rehab_app.recording import RunRecorder, metrics_summary, new_run_dir
 from rehab_app.safety import fault_message
@@ -30,8 +30,13 @@ _ASKED_FOR = frozenset({fault_codes.STOP_REQUESTED, fault_codes.EMERGENCY_STOP_R
                         fault_codes.EXTERNAL_FAULT})
 """Fault codes of a safe stop that was asked for (its reason is the request's)."""
 
-_ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNSTABLE})
+_ENDING_A_STOP = frozenset({fault_codes.NOT_AT_REST, fault_codes.SIMULATION_UNSTABLE,
+                            fault_codes.REST_NOT_CONFIRMED})
 """Faults that can end a safe stop already under way."""
+
+
+PROTOCOL_ENDED_MOVING = "the protocol ended with the arm moving: safe stop to rest"
+"""The event of a completed protocol whose arm was not at rest at its end."""
 
 
 def record_incomplete(exc: Exception) -> str:
@@ -104,6 +109,12 @@ class ArmBook:
         if key[0] in _ASKED_FOR:
             self.reason = self.stop_reason
             self.stopped_at_s = key[1]
+        elif key[0] == fault_codes.DURATION_REACHED:
+            self.reason = DURATION_REACHED
+            self.stopped_at_s = key[1]
+            self.events.append(Event(key[1], "stop", DURATION_REACHED))
+        elif key[0] == fault_codes.PROTOCOL_ENDED_MOVING:  # completed once at rest
+            self.events.append(Event(key[1], "stop", PROTOCOL_ENDED_MOVING))
         elif key[0] in _ENDING_A_STOP and self.reason is not None:
             # The stop under way could not finish: say both.
             message = fault_message(fault, self.limits, self.dt_s)
@@ -124,15 +135,25 @@ class ArmBook:
         """End the arm with ``status`` after ``steps`` steps in ``wall_s`` of wall time:
         finish its record (``metrics.json`` from ``record``, the kernel's metrics, with the
         fields of ``more``) and make its result (with the kept rows if ``keep``)."""
-        self.events.append(Event(steps * self.dt_s, "end", status.value))
-        metrics = self._metrics(status, steps, wall_s, record, more)
+        t_end = steps * self.dt_s
         if self.recorder is not None:
             try:
+                self.recorder.close_samples()
+            except Exception as exc:  # e.g. disk full at the last rows: metrics.json says so
+                if self.record_error is None:
+                    self.record_error = record_incomplete(exc)
+                    self.events.append(Event(t_end, "record", self.record_error))
+        self._reason_with_record(status)
+        self.events.append(Event(t_end, "end", status.value))
+        if self.record_error and self.recorder is not None:
+            more = {**more, "samples_recorded": self.recorder.rows_on_disk}
+        metrics = self._metrics(status, steps, wall_s, record, more)
+        if self.recorder is not None:
+            try:  # into the space reserved when the run started
                 self.recorder.finish(metrics)
-            except Exception as exc:  # e.g. disk full: the result still says what happened
+            except Exception as exc:  # the result still says what happened
                 self.record_error = self.record_error or record_incomplete(exc)
-        if self.record_error and self.record_error not in (self.reason or ""):
-            self.reason = f"{self.reason or status.value}; {self.record_error}"
+        self._reason_with_record(status)
         samples = None
         if keep:
             rows = np.vstack(self.kept) if self.kept else np.empty((0, LAYOUT.width))
@@ -141,6 +162,11 @@ class ArmBook:
         self.result = SessionResult(self.session, status, self.reason, metrics, self.run_dir,
                                     samples, tuple(self.events))
         return self.result
+
+    def _reason_with_record(self, status: Status) -> None:
+        """The reason, with the record's failure if it failed and does not say so yet."""
+        if self.record_error and self.record_error not in (self.reason or ""):
+            self.reason = f"{self.reason or status.value}; {self.record_error}"
 
     def _metrics(self, status: Status, steps: int, wall_s: float, record: np.void,
                  more: dict[str, Any]) -> Metrics:

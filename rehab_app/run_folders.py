@@ -5,7 +5,8 @@ A run is listed with the status its ``metrics.json`` records only if its three f
 there, each a regular file (not a folder, a FIFO, a device or a symbolic link: nothing is
 opened that could block or lead elsewhere), and agree: ``session.json`` is a valid session
 of its format, ``samples.csv`` has the header of the columns ``session.json`` names, and
-its rows are as many as the metrics' ``steps``. Otherwise it is listed as ``damaged``,
+its rows are as many as the metrics' ``steps`` (or their ``samples_recorded``: a run whose
+disk filled up says how many rows it kept). Otherwise it is listed as ``damaged``,
 with why (:attr:`rehab_app.recording.RunInfo.problem`). A run still being recorded, or
 interrupted (``incomplete``, or no ``metrics.json`` yet), is listed as such: its rows may
 be fewer than any count, and its samples may not have been begun.
@@ -78,11 +79,19 @@ def damage(folder: pathlib.Path, metrics: Metrics) -> str | None:
     if running:
         return None
     steps = metrics.steps
-    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
+    if not _count_of_rows(steps):
         return f"metrics.json: steps {steps!r} is not a count of rows"
-    if rows != steps:
-        return f"samples.csv has {rows} rows, metrics.json says {steps} steps"
+    recorded = metrics.extra.get("samples_recorded", steps)  # fewer: the disk was full
+    if not _count_of_rows(recorded) or recorded > steps:
+        return f"metrics.json: samples_recorded {recorded!r} is not a count of rows"
+    if rows != recorded:
+        return (f"samples.csv has {rows} rows, metrics.json says {recorded} "
+                + ("steps" if recorded == steps else "recorded"))
     return None
+
+
+def _count_of_rows(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def _not_regular(path: pathlib.Path) -> str | None:

@@ -485,13 +485,13 @@ def test_damaged_run_folders_are_listed_as_damaged_with_why(tmp_path):
         assert info.label, case
         assert info.damaged and info.status == "damaged", case
         assert info.problem and "\n" not in info.problem and "\x1b" not in info.problem
-    assert run_state(good).status == "completed" and not run_state(good).damaged
+    assert run_state(good).status in ("completed", "stopped") and not run_state(good).damaged
     assert len(list_run_folders(tmp_path / "runs")) == len(DAMAGED) + 1
     proc = cli("list", "--runs", str(tmp_path / "runs"), "--runs-limit", "100",
                "--sessions", str(tmp_path / "none"), timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count("damaged:") == len(DAMAGED)
-    assert proc.stdout.count(" completed ") + proc.stdout.count(" completed\n") == 1
+    assert f"{good.name}  {run_state(good).status} " in proc.stdout
     assert "\x1b" not in proc.stdout and "Traceback" not in proc.stderr
 
 

@@ -16,7 +16,7 @@ import dataclasses
 import pathlib
 from typing import Any
 
-from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.errors import InvalidInputError
 from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.files import display_name, read_json_file
 from rehab_app.patients import Patient, RangeOfMotion, patient_from_data, patient_to_json_data

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.errors import InvalidInputError
 from rehab_app.metrics import row_ran_as_planned
 from rehab_app.number_text import read_integer, read_number
 from rehab_app.protocols import Session

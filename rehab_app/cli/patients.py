@@ -16,7 +16,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.errors import InvalidInputError
 
 OPTION_OF_FIELD = {
     "code": "--code", "display_name": "--name", "birth_year": "--birth-year", "sex": "--sex",

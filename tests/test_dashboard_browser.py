@@ -9,7 +9,9 @@ while the tab is built slowly, and on a screen of pixel ratio 2), choosing a pro
 gain in the engineer view, invalid and decimal-comma values, an upload with several
 problems, then two screens: the viewer cannot start, Escape on the viewer latches the
 emergency stop for both, the operator acknowledges, the viewer takes control, and the
-watchdog stops a session whose operator screen was closed. Screenshots of each state go
+watchdog stops a session whose operator screen was closed, and one whose screen, still
+connected, went silent (its Chromium suspended, or its page's script hung) after its
+heartbeat had kept the session running. Screenshots of each state go
 to ``test-artifacts/``.
 """
 
@@ -18,6 +20,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
+import time
+from typing import Any
 
 import pytest
 
@@ -428,55 +433,80 @@ def test_the_watchdog_stops_a_session_whose_operator_screen_is_gone(browser, pag
     live.state.take_control(min(live.views))
 
 
+def operate_a_long_session(live, operator) -> tuple[int, Any]:
+    """The screen ``operator`` (a page just opened) takes control and starts a session of
+    40 s; returns its client id and the runner once it runs."""
+    operator_id = max(live.views)
+    live.state.take_control(operator_id)  # the first screen is asked, and hands over
+    live.state.answer_takeover(live.state.operator, hand_over=True, asked=operator_id)
+    wait_until(lambda: live.state.operator == operator_id, what="the hand-over")
+    live.state.load(quick_session().with_changes(
+        protocol=Protocol(elbow=JointMotion(range_deg=(20.0, 60.0), period_s=4.0,
+                                            repetitions=10, ramp_s=1.0))), "heartbeat test")
+    button(operator, "Start").click()
+    wait_until(lambda: live.state.runner is not None
+               and live.state.runner.status == Status.RUNNING, what="the session to run")
+    return operator_id, live.state.runner
+
+
+def stopped_for_silence(live, page, operator_id: int, runner, since: float) -> float:
+    """Wait for the watchdog to stop ``runner`` because its operator screen (still
+    connected) went silent at ``since``; returns how long after that it was stopped."""
+    timeout = live.state.operator_timeout_s()
+    wait_until(lambda: runner.status != Status.RUNNING, timeout + 10.0, what="the watchdog")
+    stopped_after = time.monotonic() - since
+    print(f"stopped {stopped_after:.2f} s after the operator screen went silent")
+    assert operator_id in live.server.get_clients(), "its socket is still open"
+    assert stopped_after <= timeout + 2.0
+    result = runner.wait(timeout=60)
+    assert result is not None and result.status == Status.STOPPED
+    assert result.reason == f"operator screen not responding for {timeout:g} s"
+    expect(page.get_by_text("The operator screen stopped responding",
+                            exact=False).first).to_be_visible()
+    return stopped_after
+
+
 def test_a_live_screen_keeps_its_session_and_a_suspended_browser_is_stopped(browser, page,
                                                                             live):
     """The operator's screen, in a Chromium of its own, keeps a session running past the
     watchdog's time (the device's 5 s) by its heartbeat alone; then every process of that
     Chromium is suspended (SIGSTOP: a frozen machine, its sockets still open) and the
     session is stopped within the watchdog's time + 2 s, saying why."""
-    import signal
-    import time
-
-    session = quick_session().with_changes(
-        protocol=Protocol(elbow=JointMotion(range_deg=(20.0, 60.0), period_s=4.0,
-                                            repetitions=10, ramp_s=1.0)))
     own, pid = browser_helpers.launch_own(browser)
     stopped: set[int] = set()
     try:
         operator = browser_helpers.open_page(own, live.link, VIEWPORT)
-        operator_id = max(live.views)
-        live.state.take_control(operator_id)
-        live.state.answer_takeover(live.state.operator, hand_over=True, asked=operator_id)
-        wait_until(lambda: live.state.operator == operator_id, what="the hand-over")
-        live.state.load(session, "heartbeat test")
-        button(operator, "Start").click()
-        wait_until(lambda: live.state.runner is not None
-                   and live.state.runner.status == Status.RUNNING, what="the session to run")
-        runner = live.state.runner
+        operator_id, runner = operate_a_long_session(live, operator)
         timeout = live.state.operator_timeout_s()
         assert timeout == 5.0
         time.sleep(timeout + 2.0)
         assert runner.status == Status.RUNNING, "the screen's heartbeat keeps it running"
         expect(page.get_by_text("not responding", exact=False)).to_have_count(0)
         stopped = browser_helpers.signal_tree(pid, signal.SIGSTOP)
-        suspended_at = time.monotonic()
-        wait_until(lambda: runner.status != Status.RUNNING, timeout + 10.0,
-                   what="the watchdog")
-        stopped_after = time.monotonic() - suspended_at
-        print(f"stopped {stopped_after:.2f} s after the browser was suspended")
-        assert operator_id in live.server.get_clients(), "its socket is still open"
-        assert stopped_after <= timeout + 2.0
-        result = runner.wait(timeout=60)
-        assert result is not None and result.status == Status.STOPPED
-        assert result.reason == "operator screen not responding for 5 s"
-        expect(page.get_by_text("The operator screen stopped responding",
-                                exact=False).first).to_be_visible()
+        stopped_for_silence(live, page, operator_id, runner, time.monotonic())
         screenshot(page, "dashboard-watchdog-not-responding.png")
     finally:
         for pid_stopped in stopped:  # resumed, then closed
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid_stopped, signal.SIGCONT)
         own.close()
+
+
+def test_a_hung_operator_page_is_stopped_though_viser_still_answers_for_it(browser, page,
+                                                                           live):
+    """The operator page's script hangs (a loop that does not return: the tab is frozen,
+    its buttons dead), while viser's websocket worker, a thread of its own, still reads
+    and answers: the heartbeat goes through the page's thread, so it stops, and the
+    session is stopped within the watchdog's time + 2 s."""
+    operator = open_page(browser, live)
+    try:
+        operator_id, runner = operate_a_long_session(live, operator)
+        hang_s = live.state.operator_timeout_s() + 10.0
+        operator.evaluate("(ms) => { setTimeout(() => { const end = Date.now() + ms; "
+                          "while (Date.now() < end) {} }, 0); }", hang_s * 1000)
+        stopped_for_silence(live, page, operator_id, runner, time.monotonic())
+    finally:
+        operator.close()
 
 
 def test_tune_for_this_patient_in_the_engineer_view(page, live):

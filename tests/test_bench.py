@@ -16,7 +16,7 @@ import pytest
 from rehab_app.bench.common import csv_text, markdown_table
 from rehab_app.bench.controller_summary import fault_kind
 from rehab_app.bench.controllers import CSV_COLUMNS, ControllersParams, make_runs
-from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min
+from rehab_app.bench.live import LiveResult, lag_drift_ms_per_min, measure_one
 from rehab_app.bench.precision import PrecisionParams
 from rehab_app.bench.speed import SpeedParams, make_targets, measure_headless
 from rehab_app.bench.workload import speed_session
@@ -319,3 +319,14 @@ def test_precision_benchmark_writes_the_table_the_estimators_and_the_population(
     assert "| aitsmc | 0.001° + 0.0005° noise | 1.69 m / 73 kg |" in page
     assert (tmp_path / "precision.csv").read_text().count("\n") == 18 + 10 + 4 + 1
     assert "# Precision benchmark" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_the_live_benchmark_runs_a_window_longer_than_the_watchdogs_time():
+    """A client connected before the benchmark's own screen operates first and sends no
+    heartbeat: the benchmark takes control and keeps its screen alive, so the session
+    runs the whole window (7 s here, past the device's 5 s) instead of being stopped."""
+    result = measure_one(1, window_s=7.0)
+    assert result.error is None, result.error
+    assert result.status == "ran the whole window", result.status
+    assert result.measured_s >= 7.0

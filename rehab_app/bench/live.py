@@ -91,18 +91,32 @@ class DashboardServer:
                                    data_dir=folder / "clinic", patient=DEMO)
         self.kind = f"rehab_app dashboard (UI tick {TICK_HZ:g} Hz, session recorded)"
         self.url = self.dashboard.link.replace("http://", "ws://")
+        self._closed = threading.Event()
 
     def connected_clients(self) -> int:
         return len(self.dashboard.server.get_clients())
 
     def start_session(self):
-        # The benchmark watches as a screen that stays connected (no websocket is opened:
-        # the client count is unchanged); with no screen at all, the dashboard's watchdog
-        # would stop the session after 5 s.
-        self.dashboard.state.connect(BENCH_SCREEN)
-        return self.dashboard.state.start()
+        # The benchmark watches as a screen of its own (no websocket is opened: the client
+        # count is unchanged) that operates and sends a page's heartbeat: the clients
+        # connected before it send none, and the dashboard's watchdog would stop the
+        # session after 5 s without an operator screen alive.
+        state = self.dashboard.state
+        state.connect(BENCH_SCREEN)
+        if state.operator != BENCH_SCREEN:
+            state.take_control(BENCH_SCREEN)
+            state.answer_takeover(state.operator, hand_over=True, asked=BENCH_SCREEN)
+        threading.Thread(target=self._heartbeat, name="bench-heartbeat", daemon=True).start()
+        return state.start()
+
+    def _heartbeat(self) -> None:
+        from rehab_app.dashboard.heartbeat import HEARTBEAT_PERIOD_S
+
+        while not self._closed.wait(HEARTBEAT_PERIOD_S):
+            self.dashboard.state.heartbeat(BENCH_SCREEN)
 
     def close(self) -> None:
+        self._closed.set()
         with contextlib.redirect_stdout(io.StringIO()):
             self.dashboard.close(reason="benchmark: measurement window over")
 

@@ -322,8 +322,10 @@ def test_a_viewer_watches_cannot_start_and_its_escape_key_latches_the_emergency_
     browser, page, live, quick
 ):
     page.get_by_role("tab", name="Elbow").click()
-    type_into(page, "Repetitions", "10")  # 40 s: long enough to be stopped
-    wait_until(lambda: live.state.value("elbow.repetitions") == "10", what="10 repetitions")
+    # 120 s: still running when the viewer presses Escape, however busy the machine (the
+    # screenshots, the engineer view and the gain change take 40 s and more under load).
+    type_into(page, "Repetitions", "30")
+    wait_until(lambda: live.state.value("elbow.repetitions") == "30", what="30 repetitions")
     viewer = open_page(browser, live)
     try:
         operator, watcher = f"screen {live.state.operator + 1}", f"screen {max(live.views) + 1}"

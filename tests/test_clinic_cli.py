@@ -118,6 +118,14 @@ def test_duplicate_code_is_refused_and_nothing_changes(cli):
         (["--rom-date", "2020-01-01"], ["--rom-date", "--rom"]),
         (["--rom", "elbow=0:90", "--rom-date", "2999-01-01"], ["--rom-date", "future"]),
         (["--rom", "elbow=0:90", "--rom-date", "1.1.2020"], ["--rom-date", "YYYY-MM-DD"]),
+        (["--rom", "elbow=0:90", "--rom-date", "0001-01-01"],
+         ["--rom-date", "0001-01-01", "not before 1900"]),
+        (["--rom", "elbow=0:90", "--rom-date", "1899-12-31"], ["--rom-date", "1900-01-01"]),
+        (["--rom", "elbow=1_0:100"], ["--rom", "elbow=1_0:100", "numbers"]),
+        (["--rom", "elbow=١٠:100"], ["--rom", "numbers"]),
+        (["--birth-year", "١٩٥٠"], ["--birth-year", "not a year"]),
+        (["--birth-year", "19_50"], ["--birth-year", "not a year"]),
+        (["--margin", "1_0"], ["--margin", "'1_0'", "no '_'"]),
         (["--margin", "40"], ["--margin", "40", "[0, 30]"]),
         (["--code", "p1"], ["--code", "'p1'", "capital letters"]),
         (["--side", "middle"], ["--side", "'middle'", "right, left, both"]),
@@ -140,6 +148,10 @@ def test_bad_options_are_refused_naming_the_field(cli, args, expected):
         (["--height", "3", "--mass", "70", "--sex", "male"], ["--height", "3", "[1.40, 2.10] m"]),
         (["--height", "nan", "--mass", "70", "--sex", "male"], ["--height", "nan"]),
         (["--height", "1.7", "--mass", "500", "--sex", "male"], ["--mass", "500", "[35, 150]"]),
+        (["--height", "1.7", "--mass", "٧٠", "--sex", "male"],
+         ["--mass", "'٧٠'", "is not a number", "0-9"]),
+        (["--height", "１.７", "--mass", "70", "--sex", "male"], ["--height", "0-9"]),
+        (["--height", "1.7", "--mass", "7_0", "--sex", "male"], ["--mass", "'7_0'", "'_'"]),
         (["--height", "1.7", "--mass", "70", "--sex", "other"], ["--sex", "female, male"]),
         (["--mass", "70", "--sex", "male"], ["--height"]),
     ],
@@ -159,7 +171,9 @@ def test_unknown_codes_and_empty_edits(cli):
     for command in (["show", "P-0009"], ["edit", "P-0009", "--mass", "60"],
                     ["report", "P-0009", "--out", str(cli.data.parent / "out")]):
         code, _, err = cli("patient", *command)
-        assert code == 2 and "'P-0009'" in err and "P-0002, P-0003" in err, command
+        assert code == 2, command
+        assert err == "rehab-app: error: CODE: no patient P-0009 (see `rehab-app patient " \
+            "list`)\n", command  # not every code of the clinic
     code, _, err = cli("patient", "edit", "P-0002")
     assert code == 2 and "nothing to change" in err
     code, _, err = cli("patient", "edit", "P-0002", "--height", "2.5")
@@ -217,7 +231,8 @@ def test_run_for_an_unknown_patient_or_unrecorded_is_refused(cli, tmp_path, sess
     runs = tmp_path / "runs"
     cli("patient", "add", "--code", "P-0001", *BODY)
     code, _, err = cli("run", str(session_file), "--patient", "P-0404", "--out", str(runs))
-    assert code == 2 and "--patient" in err and "P-0001" in err
+    assert code == 2 and "--patient" in err and "no patient P-0404" in err
+    assert "P-0001" not in err
     code, _, err = cli("run", str(session_file), "--patient", "P-0001", "--no-record")
     assert code == 2 and "--no-record" in err
     assert not runs.exists()
@@ -293,3 +308,169 @@ def test_serve_is_given_the_data_folder(cli, monkeypatch):
 def test_every_clinic_command_has_help(cli, args):
     code, out, _ = cli(*args, "--help", data_option=False)
     assert code == 0 and "usage: rehab-app" in out
+
+
+@pytest.mark.slow
+def test_a_locked_database_is_one_line_saying_so_not_a_bug(cli):
+    import sqlite3
+    import time
+
+    cli("patient", "add", "--code", "P-0001", *BODY)
+    other = sqlite3.connect(cli.data / "clinic.sqlite3", isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")  # another program writing, and not finishing
+    try:
+        t0 = time.monotonic()
+        code, out, err = cli("patient", "add", *BODY)
+        assert time.monotonic() - t0 < 15.0
+    finally:
+        other.rollback()
+        other.close()
+    assert code == 1 and out == ""
+    assert "another program is writing to the clinic database" in err
+    assert "try again" in err and "internal error" not in err and len(err.splitlines()) == 1
+    assert [p.code for p in Clinic(cli.data).patients()] == ["P-0001"]
+    assert sorted(p.name for p in (cli.data / "patients").iterdir()) == ["P-0001.json"]
+
+
+def test_a_code_beyond_the_numbering_does_not_stop_adding_without_code(cli):
+    assert cli("patient", "add", "--code", "P-99999999999999", *BODY)[0] == 0
+    code, out, err = cli("patient", "add", *BODY)
+    assert (code, out.strip()) == (0, "P-0001"), err
+
+
+def test_a_code_that_is_not_text_is_one_line_naming_it(cli):
+    cli("patient", "add", "--code", "P-0002", *BODY)
+    bad = b"\xff".decode("utf-8", "surrogateescape")  # what Python makes of $'\xff'
+    for command in (["show", bad], ["edit", bad, "--mass", "60"]):
+        code, _, err = cli("patient", *command)
+        assert code == 2 and "internal error" not in err and len(err.splitlines()) == 1
+        assert "CODE" in err and "\\xff" in err and "capital letters" in err
+
+
+def test_the_command_line_reads_numbers_as_the_dashboard_does():
+    from rehab_app.cli import options
+    from rehab_app.dashboard import field_values
+    from rehab_app.number_text import read_number
+
+    assert field_values.read_number is read_number  # one parser, not two that drift apart
+    parse = options.bounded(35.0, 150.0, "kg", 0)
+    for text in ("70", "70.5", "70,5", " 7e1 "):
+        assert parse(text) == read_number(text)
+    for text in ("٧٠", "7_0", "７０", "inf", "70 kg"):
+        with pytest.raises(ValueError):
+            read_number(text)
+        with pytest.raises(Exception, match="is not a number"):
+            parse(text)
+
+
+def _tamper(path, change):
+    data = json.loads(path.read_text(encoding="utf-8"))
+    change(data)
+    path.write_text(json.dumps(data), encoding="utf-8")
+
+
+@pytest.mark.parametrize("fresh_database", [False, True])
+def test_reindex_checks_every_patient_file_and_says_what_it_skipped(cli, fresh_database):
+    for n in range(1, 6):
+        assert cli("patient", "add", "--code", f"P-000{n}", *BODY, "--name", f"Real {n}",
+                   "--rom", "elbow=5:130", "--rom-date", "2024-03-01")[0] == 0
+    files = cli.data / "patients"
+    one = json.loads((files / "P-0001.json").read_text(encoding="utf-8"))
+    impostor = {**one, "patient": {**one["patient"], "display_name": "IMPOSTOR"}}
+    (files / "P-0002.json").write_text(json.dumps(impostor), encoding="utf-8")  # names P-0002
+    _tamper(files / "P-0003.json", lambda d: d["rom_measurements"].append(
+        {"joint": "elbow", "from_deg": 130.0, "to_deg": 5.0, "measured_on": "2024-04-01"}))
+    text = (files / "P-0004.json").read_text(encoding="utf-8")
+    (files / "P-0004.json").write_text(text[:len(text) // 2], encoding="utf-8")  # truncated
+    _tamper(files / "P-0005.json", lambda d: d["patient"].update(mass_kg=900.0))
+    if fresh_database:
+        for path in cli.data.glob("clinic.sqlite3*"):
+            path.unlink()
+    code, out, err = cli("clinic", "reindex", "--runs", str(cli.data.parent / "runs"))
+    assert code == 1 and "indexed 1 patient " in out
+    lines = err.splitlines()
+    assert len(lines) == 5 and "4 skipped" in lines[-1]
+    for line, (name, why) in zip(lines, [
+            ("P-0002.json", "patient.code = 'P-0001': must be 'P-0002', the file's name"),
+            ("P-0003.json", "rom_measurements[1]: from_deg 130 must be at least 1° below"),
+            ("P-0004.json", "must be valid JSON"),
+            ("P-0005.json", "patient.mass_kg = 900.0")], strict=False):
+        assert f"{name}: skipped: " in line and why in line, line
+    clinic = Clinic(cli.data)
+    if fresh_database:  # only what passed every check
+        assert [p.code for p in clinic.patients()] == ["P-0001"]
+    else:  # nothing written over: every record as it was
+        assert [p.display_name for p in clinic.patients()] == [f"Real {n}" for n in range(1, 6)]
+        assert clinic.rom_history("P-0003") == [("2024-03-01", "elbow", 5.0, 130.0)]
+    assert clinic.patient("P-0001").display_name == "Real 1"
+
+
+def test_reindex_keeps_the_databases_record_when_its_file_differs(cli):
+    cli("patient", "add", "--code", "P-0001", *BODY, "--name", "Real")
+    path = cli.data / "patients" / "P-0001.json"
+    _tamper(path, lambda d: d["patient"].update(display_name="Changed behind its back"))
+    code, _, err = cli("clinic", "reindex")
+    assert code == 1 and "P-0001.json: skipped: differs from the record the database " in err
+    assert Clinic(cli.data).patient("P-0001").display_name == "Real"
+    cli("patient", "edit", "P-0001", "--mass", "71")  # the file is written again
+    code, _, err = cli("clinic", "reindex")
+    assert (code, err) == (0, "")
+
+
+def test_reindex_indexes_a_damaged_run_as_damaged_and_names_a_folder_it_cannot_read(cli,
+                                                                                    tmp_path):
+    import os
+    import shutil
+
+    from rehab_app.engine.runner import run_session
+    from rehab_app.recording import read_run
+
+    cli("patient", "add", "--code", "P-0001", *BODY)
+    runs = tmp_path / "runs"
+    good = run_session(short_session(1.0, patient="P-0001"), runs_dir=runs,
+                       keep_samples=False).run_dir
+    fifo = runs / "b-samples-a-fifo"
+    shutil.copytree(good, fifo)
+    (fifo / "samples.csv").unlink()
+    os.mkfifo(fifo / "samples.csv")
+    short = runs / "c-a-row-short"
+    shutil.copytree(good, short)
+    lines = (short / "samples.csv").read_bytes().splitlines(keepends=True)
+    (short / "samples.csv").write_bytes(b"".join(lines[:-1]))
+    (runs / "a-no-session").mkdir()
+    (runs / "a-no-session" / "samples.csv").write_text("t\n")
+    code, out, err = cli("clinic", "reindex", "--runs", str(runs))
+    assert code == 1 and "and 3 runs from" in out
+    assert err.splitlines()[0].endswith("a-no-session: skipped: session.json is missing")
+    history = {r.folder.name: r for r in Clinic(cli.data).history("P-0001")}
+    assert history[good.name].status == read_run(good).status != "damaged"  # as recorded
+    assert history[fifo.name].status == "damaged"
+    assert history[fifo.name].reason == "samples.csv is not a regular file (a pipe or a device?)"
+    assert history[short.name].status == "damaged"
+    assert "rows, metrics.json says" in history[short.name].reason
+    code, out, _ = cli("list", "--runs", str(runs), "--sessions", str(tmp_path / "none"),
+                       data_option=False)
+    assert code == 0 and out.count("damaged: ") == 3
+    assert f"{good.name}  {read_run(good).status} " in out
+
+
+@pytest.mark.slow
+def test_a_run_recorded_while_the_database_is_locked_says_how_to_add_it(cli, tmp_path,
+                                                                        session_file):
+    import sqlite3
+
+    cli("patient", "add", "--code", "P-0001", *BODY, "--rom", "shoulder=-20:120",
+        "--rom", "elbow=0:130")
+    other = sqlite3.connect(cli.data / "clinic.sqlite3", isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        code, out, err = cli("run", str(session_file), "--patient", "P-0001", "--quiet",
+                             "--out", str(tmp_path / "runs"))
+    finally:
+        other.rollback()
+        other.close()
+    assert code == 1 and "recorded in" in out and "internal error" not in err
+    assert "P-0001's run is recorded in" in err and "rehab-app clinic reindex" in err
+    assert Clinic(cli.data).history("P-0001") == []
+    assert cli("clinic", "reindex", "--runs", str(tmp_path / "runs"))[0] == 0
+    assert len(Clinic(cli.data).history("P-0001")) == 1

@@ -12,7 +12,7 @@ import time
 from rehab_app.cli.options import EXIT_FAILED, EXIT_INVALID, EXIT_OK
 from rehab_app.cli.patients import find_patient
 from rehab_app.cli.signals import SIGNAL_REASONS, interrupts_deferred, signals_stop
-from rehab_app.errors import InvalidInputError
+from rehab_app.errors import ClinicBusyError, InvalidInputError
 from rehab_app.metrics import DURATION_REACHED, row_ran_as_planned
 from rehab_app.progress import TimeBar, progress_bar
 
@@ -63,7 +63,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if result.run_dir is not None:
         print(f"  recorded in {result.run_dir}")
         if clinic is not None:
-            indexed = clinic.index_run(result.run_dir)
+            try:
+                indexed = clinic.index_run(result.run_dir)
+            except ClinicBusyError:  # the run is recorded: only its index waits
+                raise ClinicBusyError(
+                    f"{session.patient}'s run is recorded in {result.run_dir} but not in "
+                    f"their history: another program is writing to the clinic database "
+                    f"{clinic.path}; add it later with rehab-app clinic reindex") from None
             print(f"  added to {session.patient}'s history in {clinic.data_dir}/"
                   if indexed is not None else
                   f"  not added to {session.patient}'s history: the run folder is unreadable")
@@ -116,10 +122,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     runs = sweeps.plan(bases, subjects, args.conditions, args.controllers, args.grid,
                        args.duration)
     columns = [*dict(runs[0].labels), *OUTCOME_COLUMNS]
-    folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume)
-    todo = [run for run in runs if run.index not in folder.done]
-    simulated = sum(run.duration_s for run in todo)
     with executor(args.scheduler, args.workers) as (pool, workers, where):
+        # The folder once the scheduler answers: a refused --scheduler leaves nothing.
+        folder = sweeps.SweepFolder(args.out, columns, sweeps.plan_digest(runs), args.resume,
+                                    plan=[dict(run.labels) for run in runs])
+        for refused in folder.refused:
+            print(f"rehab-app: {folder.csv_path}: {refused}", file=sys.stderr)
+        todo = [run for run in runs if run.index not in folder.done]
+        simulated = sum(run.duration_s for run in todo)
         info = {"sessions": [b.name for b in bases], "runs": len(runs),
                 "grid": {g.name: list(g.values) for g in args.grid},
                 "seed": args.seed, "where": where, "finished": False}
@@ -227,7 +237,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from rehab_app.files import printable
-    from rehab_app.recording import list_runs
+    from rehab_app.run_folders import list_run_folders
     from rehab_app.session_files import list_sessions
 
     entries = list_sessions(args.sessions)
@@ -238,7 +248,7 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"  {entry.name:<{width}}  {printable(entry.session.summary())}")
         else:
             print(f"  {entry.name:<{width}}  INVALID: {entry.error}")
-    runs = list_runs(args.runs, limit=args.runs_limit)
+    runs = list_run_folders(args.runs, limit=args.runs_limit)
     if runs:
         print(f"Recent runs in {args.runs}/:")
         for run in runs:

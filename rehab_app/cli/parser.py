@@ -146,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     device_option(serve)
     serve.add_argument("--token", metavar="TOKEN",
                        help="access token to use instead of a random one (16–256 letters, "
-                       "digits, . _ ~ -); REHAB_APP_TOKEN in the environment does the same "
+                       "digits, . _ ~ -, hard to guess: at least 128 bits, e.g. 40 random "
+                       "letters and digits); REHAB_APP_TOKEN in the environment does the same "
                        "without showing it to other users of the machine")
     serve.add_argument("--no-token", action="store_true",
                        help="no access token (only with a loopback --host: every program "
@@ -157,8 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     urdf = sub.add_parser("urdf", help="write the arm URDF of a subject",
                           description="Generate the exoskeleton + arm URDF of a subject.")
-    urdf.add_argument("--height", type=float, default=1.69, help="height, m (1.40–2.10)")
-    urdf.add_argument("--mass", type=float, default=73.0, help="body mass, kg (35–150)")
+    urdf.add_argument("--height", type=options.number("m"), default=1.69, help="height, m (1.40–2.10)")
+    urdf.add_argument("--mass", type=options.number("kg"), default=73.0, help="body mass, kg (35–150)")
     urdf.add_argument("--sex", choices=("female", "male"), default="male")
     urdf.add_argument("--table", choices=("winter", "de_leva"), default="winter",
                       help="anthropometric table (default winter)")

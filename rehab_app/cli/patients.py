@@ -16,7 +16,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from rehab_app.errors import InvalidInputError, Problem
+from rehab_app.errors import InvalidInputError
 
 OPTION_OF_FIELD = {
     "code": "--code", "display_name": "--name", "birth_year": "--birth-year", "sex": "--sex",
@@ -63,7 +63,7 @@ def _named_by_options(exc: InvalidInputError) -> InvalidInputError:
         head = p.field.partition(".")[0]
         option = OPTION_OF_FIELD.get(head)
         field = f"{option} ({p.field})" if option else p.field
-        problems.append(Problem(field, p.value, p.allowed))
+        problems.append(p.at(field))
     return InvalidInputError(problems, source=exc.source)
 
 
@@ -74,16 +74,19 @@ def _clinic(args: argparse.Namespace):
 
 
 def find_patient(clinic, code: str, field: str = "patient"):
-    """The patient ``code`` of ``clinic``; unknown: the message lists the known codes (or
-    says there are none yet)."""
-    from rehab_app.errors import UnknownNameError
+    """The patient ``code`` of ``clinic``; unknown: the message says so and points to
+    ``rehab-app patient list`` (or says there are no patients yet)."""
+    from rehab_app.errors import UnknownNameError, UnknownPatientError
+    from rehab_app.files import display_name
+    from rehab_app.patients import CODE_RE, CODE_RULE
 
+    if not CODE_RE.fullmatch(code):  # also text that is not UTF-8 (kept as surrogates)
+        raise InvalidInputError.single(field, display_name(code), CODE_RULE)
     try:
         return clinic.patient(code)
     except UnknownNameError:
-        known = [p.code for p in clinic.patients()]
-        if known:
-            raise UnknownNameError(field, code, known) from None
+        if clinic.patients():
+            raise UnknownPatientError(field, code) from None
         raise InvalidInputError.single(
             field, code, f"is not a patient: {clinic.data_dir}/ has none yet (add one with "
             "rehab-app patient add, or rehab-app clinic demo)") from None
@@ -205,13 +208,24 @@ def cmd_patient_report(args: argparse.Namespace) -> int:
 
 
 def cmd_clinic_reindex(args: argparse.Namespace) -> int:
+    """Exit 1 if any file or folder was skipped (each said on its own line)."""
+    import sys
+
+    from rehab_app.cli.options import EXIT_FAILED, EXIT_OK
+
     clinic = _clinic(args)
     runs_dirs = args.runs or [pathlib.Path("runs")]
-    patients, runs = clinic.reindex(runs_dirs)
-    print(f"indexed {patients} patient{'s' if patients != 1 else ''} from "
-          f"{clinic.patients_dir}/ and {runs} run{'s' if runs != 1 else ''} from "
+    done = clinic.reindex(runs_dirs)
+    print(f"indexed {done.patients} patient{'s' if done.patients != 1 else ''} from "
+          f"{clinic.patients_dir}/ and {done.runs} run{'s' if done.runs != 1 else ''} from "
           + ", ".join(f"{d}/" for d in runs_dirs))
-    return 0
+    for skipped in done.skipped:
+        print(f"rehab-app: {skipped}", file=sys.stderr)
+    if done.skipped:
+        print(f"rehab-app: {len(done.skipped)} skipped: check "
+              f"{'it' if len(done.skipped) == 1 else 'them'}, then reindex again",
+              file=sys.stderr)
+    return EXIT_FAILED if done.skipped else EXIT_OK
 
 
 DEMO_PROFILES: tuple[dict[str, Any], ...] = (

@@ -17,6 +17,7 @@ from rehab_app.engine.process import LiveSessions
 from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.engine.sweep import SweepRun, run_batch
 from rehab_app.metrics import DURATION_REACHED, row_ran_as_planned
+from rehab_app.human import Pulse
 from rehab_app.plant import Encoder, PlantOptions
 from rehab_app.recording import load_samples, read_run
 from rehab_app.session_files import load_session
@@ -58,6 +59,20 @@ def test_a_duration_as_long_as_the_protocol_completes_it():
     result = SessionRunner(session, runs_dir=None).run()
     assert result.status == Status.COMPLETED and result.reason is None
     assert (result.samples["mode"] == 0.0).all() and len(result.t) == 4000
+
+
+def test_a_protocol_that_ends_with_the_arm_moving_completes_after_a_safe_stop():
+    """A push in the protocol's last 50 ms: the arm still moves when it ends, so the safe
+    stop brings it to rest first; the protocol was done, so the run is completed."""
+    push = Pulse(start_s=3.95, duration_s=0.05, torque_nm=(0.0, 10.0))
+    session = short_session(duration_s=4.0).with_changes(plant=PlantOptions(external=(push,)))
+    result = SessionRunner(session, runs_dir=None).run()
+    assert result.status == Status.COMPLETED and result.reason is None
+    assert np.degrees(np.abs(result.joint("dq")[3999])).max() > REST_DEG_S
+    assert len(result.t) > 4000 and (result.samples["mode"][4000:] == 1.0).all()
+    assert last_speed_deg_s(result.samples) < REST_DEG_S
+    assert [e.kind for e in result.events] == ["stop", "end"]
+    assert result.metrics.protocol_t_s == pytest.approx(4.0, abs=0.002)
 
 
 def test_a_sweeps_batch_ends_every_cut_run_through_the_safe_stop():

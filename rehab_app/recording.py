@@ -16,7 +16,8 @@ A full disk cannot take the record's end away: when the run starts, :data:`RESER
 are set aside in the folder (``.reserve``), released just before the final
 ``metrics.json`` is written. ``samples.csv`` is cut back to its last complete row if a
 write fails part-way, and the final metrics say how many rows it holds
-(``samples_recorded``) and why it stops there.
+(``samples_recorded``), why it stops there, and what the run's last row was
+(``last_sample``: how the safe stop left the arm).
 """
 
 from __future__ import annotations

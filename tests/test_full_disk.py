@@ -46,6 +46,9 @@ def test_a_full_disk_leaves_a_record_that_says_so(tmp_path):
         rows = assert_whole_rows(run / "samples.csv")
         assert 0 < rows == info.metrics.extra["samples_recorded"] < info.metrics.steps
         assert info.metrics.steps == len(result.t)
+        last = info.metrics.extra["last_sample"]  # the safe stop's end, which the disk lacks
+        assert last["t"] == pytest.approx(result.t[-1]) and last["mode"] == 1.0
+        assert max(abs(last["dq_shoulder"]), abs(last["dq_elbow"])) < np.radians(2.0)
         samples = load_samples(run)
         np.testing.assert_allclose(samples["q_elbow"], result.samples["q_elbow"][:rows],
                                    rtol=1e-8, atol=1e-12)

@@ -59,6 +59,7 @@ class ArmBook:
         self.recorder: RunRecorder | None = None
         self.run_dir: pathlib.Path | None = None
         self.kept: list[np.ndarray] = []
+        self.last_row: np.ndarray | None = None  # the latest row, recorded or not
         self.recorded = 0  # steps whose rows have been handed on
         self.chunk_start = 0  # this arm's step count when the last chunk began
         self.reason: str | None = None
@@ -97,6 +98,8 @@ class ArmBook:
                 failed = self.record_error = record_incomplete(exc)
         if keep:
             self.kept.append(rows.copy())
+        if len(rows):
+            self.last_row = rows[-1].copy()
         return failed
 
     def notice(self, fault: np.void) -> None:
@@ -146,7 +149,8 @@ class ArmBook:
         self._reason_with_record(status)
         self.events.append(Event(t_end, "end", status.value))
         if self.record_error and self.recorder is not None:
-            more = {**more, "samples_recorded": self.recorder.rows_on_disk}
+            more = {**more, "samples_recorded": self.recorder.rows_on_disk,
+                    "last_sample": self._last_sample()}
         metrics = self._metrics(status, steps, wall_s, record, more)
         if self.recorder is not None:
             try:  # into the space reserved when the run started
@@ -162,6 +166,14 @@ class ArmBook:
         self.result = SessionResult(self.session, status, self.reason, metrics, self.run_dir,
                                     samples, tuple(self.events))
         return self.result
+
+    def _last_sample(self) -> dict[str, float] | None:
+        """The run's last row (what samples.csv could not hold: how the safe stop left the
+        arm), by column, rounded as the file would hold it."""
+        if self.last_row is None:
+            return None
+        return {name: float(f"{value:.9g}") for name, value in
+                zip(LAYOUT.columns, self.last_row, strict=True) if np.isfinite(value)}
 
     def _reason_with_record(self, status: Status) -> None:
         """The reason, with the record's failure if it failed and does not say so yet."""

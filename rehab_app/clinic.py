@@ -62,6 +62,8 @@ from rehab_app.run_records import (
 
 DEFAULT_DATA_DIR = pathlib.Path("clinic")
 DATABASE_NAME = "clinic.sqlite3"
+PRIVATE_FOLDER = 0o700
+"""The mode of a clinic folder this software creates."""
 
 
 class Clinic:
@@ -73,7 +75,12 @@ class Clinic:
             raise InvalidInputError.single("--data", str(self.data_dir),
                                            "must be a folder (the clinic's data)")
         try:
-            self.patients_dir.mkdir(parents=True, exist_ok=True)
+            # A new clinic folder is the user's alone (0700): the patients' records and
+            # the database follow the user's umask like every other file, but nobody
+            # else can reach them.
+            self.data_dir.parent.mkdir(parents=True, exist_ok=True)
+            self.data_dir.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
+            self.patients_dir.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
         except OSError as exc:
             raise InvalidInputError.single("--data", str(self.data_dir),
                                            f"cannot be created ({exc.strerror})") from None

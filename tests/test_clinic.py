@@ -231,3 +231,17 @@ def test_a_code_the_numbering_cannot_continue_does_not_stop_it(tmp_path):
     assert clinic.add_patient({**BODY}).code == "P-0001"
     clinic.add_patient({**BODY, "code": "P-0041"})
     assert clinic.add_patient({**BODY}).code == "P-0042"
+
+
+def test_a_new_clinic_folder_is_the_users_alone(tmp_path):
+    """Patient records follow the user's umask like every file (one policy), inside a
+    clinic folder nobody else can enter."""
+    clinic = Clinic(tmp_path / "new" / "clinic")
+    clinic.add_patient({**BODY, "display_name": "Private"})
+    for folder in (clinic.data_dir, clinic.patients_dir):
+        assert folder.stat().st_mode & 0o777 == 0o700, folder
+    existing = tmp_path / "shared"
+    existing.mkdir(mode=0o750)
+    existing.chmod(0o750)
+    Clinic(existing)
+    assert existing.stat().st_mode & 0o777 == 0o750, "a folder the user made is left as it is"

@@ -1,6 +1,7 @@
 """The device profile: the exoskeleton's safety limits, supervisor thresholds and safe stop.
 
-Safety limits belong to the device, not to a session. The profile is a JSON file shipped
+Safety limits belong to the device, not to a session, and so does the plant a session
+drives (``plant``: the simulation, or servo drives over CANopen). The profile is a JSON file shipped
 beside the URDF (``urdf/rehab_arm.device.json``); a site changes it by editing that file
 or by giving another one (``--device FILE`` on the command line, ``REHAB_APP_DEVICE`` in
 the environment). A session's ``safety`` block may only tighten the profile, field by
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from rehab_app.drives.config import PlantConfig, SimulatedPlant
 from rehab_app.errors import MISSING, WHOLE, InvalidInputError, Problem
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON, JOINT_NAMES
 from rehab_app.files import display_name, read_json_file
@@ -44,6 +46,9 @@ class DeviceProfile(BaseModel):
     name: str = Field(min_length=1, max_length=80)
     description: str = Field("", max_length=2000)
     safety: SafetyConfig
+    plant: PlantConfig = Field(default_factory=SimulatedPlant)
+    """What the sessions drive: the simulation, or CiA 402 drives over CANopen
+    (:mod:`rehab_app.drives.config`)."""
 
 
 def parse(data: object, source: str) -> DeviceProfile:

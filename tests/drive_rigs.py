@@ -77,3 +77,36 @@ def hub_process() -> Iterator[tuple[subprocess.Popen, int]]:
         yield proc, int(line.rsplit(":", 1)[1])
     finally:
         stop(proc)
+
+
+def canopen_profile(tmp_path: pathlib.Path, port: int, **plant: object) -> pathlib.Path:
+    """The shipped simulated-drives profile on hub ``port`` (plant fields changed)."""
+    import json
+
+    data = json.loads((REPO / "urdf" / "canopen-sim.device.json").read_text())
+    data["plant"]["bus"]["port"] = port
+    data["plant"].update(plant)
+    path = tmp_path / "canopen.device.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def start_drive_sim(profile: pathlib.Path, *extra: str) -> subprocess.Popen:
+    """``rehab-app drive-sim --join`` on ``profile``'s hub, once its drives are up."""
+    proc, _ = start(["-m", "rehab_app", "drive-sim", "--device", str(profile), "--join",
+                     *extra], "drive-sim: CiA 402 drives")
+    return proc
+
+
+@contextlib.contextmanager
+def drives(tmp_path: pathlib.Path, **plant: object) -> Iterator[dict]:
+    """A hub and the simulated drives, each its own process: ``{"hub", "sim", "port",
+    "profile"}`` (``sim`` may be replaced by a test; whatever is there is ended)."""
+    with hub_process() as (hub, port):
+        profile = canopen_profile(tmp_path, port, **plant)
+        rig = {"hub": hub, "port": port, "profile": profile,
+               "sim": start_drive_sim(profile)}
+        try:
+            yield rig
+        finally:
+            stop(rig["sim"])

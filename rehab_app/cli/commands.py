@@ -294,3 +294,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from rehab_app.bench.speed import SpeedParams, bench_speed
 
     return bench_speed(SpeedParams.from_args(args))
+
+
+CANOPEN_SIM_DEVICE = pathlib.Path(__file__).resolve().parents[2] / "urdf" / \
+    "canopen-sim.device.json"
+PAPER_SESSION = pathlib.Path(__file__).resolve().parents[2] / "sessions" / \
+    "paper-reproduction.json"
+
+
+def cmd_drive_sim(args: argparse.Namespace) -> int:
+    from rehab_app.device import current
+    from rehab_app.drives.config import CanopenPlant
+    from rehab_app.drives.sim import serve
+    from rehab_app.session_files import load_session
+
+    plant = current().plant
+    if not isinstance(plant, CanopenPlant):
+        raise InvalidInputError.single("--device", str(args.device), "a device profile whose "
+                                       "plant.kind is canopen (urdf/canopen-sim.device.json)")
+    session = load_session(args.session)
+    return serve(plant, session, host_hub=not args.join,
+                 announce=lambda line: print(line, flush=True))

@@ -214,6 +214,22 @@ def build_parser() -> argparse.ArgumentParser:
                        help="skip the cold-cache measurements (they compile the kernels)")
     speed.add_argument("--out", type=options.folder, default=pathlib.Path("bench-out"))
     bench.set_defaults(func=commands.cmd_bench)
+
+    drives = sub.add_parser("drive-sim", help="simulated CiA 402 drives on this machine's CAN bus",
+                            description="Serve one simulated CiA 402 servo drive per joint "
+                            "over CANopen, moving the simulated arm, on the CAN hub of the "
+                            "device profile's plant.bus (loopback only); until Ctrl-C.")
+    drives.add_argument("--device", type=pathlib.Path, metavar="FILE",
+                        default=commands.CANOPEN_SIM_DEVICE,
+                        help="device profile with a canopen plant (default: "
+                        "urdf/canopen-sim.device.json)")
+    drives.add_argument("--session", type=pathlib.Path, metavar="FILE",
+                        default=commands.PAPER_SESSION,
+                        help="the session whose arm and patient are simulated "
+                        "(default: sessions/paper-reproduction.json)")
+    drives.add_argument("--join", action="store_true",
+                        help="join a CAN hub already serving the port instead of serving it")
+    drives.set_defaults(func=commands.cmd_drive_sim)
     add_patient_parsers(sub)
     return parser
 

@@ -30,10 +30,9 @@ from dataclasses import dataclass, field
 
 import can
 
+from rehab_app.drives.config import DEFAULT_PORT
 from rehab_app.errors import InvalidInputError
 
-DEFAULT_PORT = 29536
-"""The hub's TCP port unless told otherwise (``--port``)."""
 DEFAULT_CHANNEL = "rehab0"
 """The bus name clients open."""
 BACKLOG_BYTES = 1 << 20
@@ -106,6 +105,7 @@ class CanHub:
         self._selector.register(self._wake_r, selectors.EVENT_READ)
         self._closing = False
         self._thread: threading.Thread | None = None
+        self._dirty: set[_Client] = set()  # clients with frames to send this round
 
     # -- running ------------------------------------------------------------------------------
 
@@ -134,6 +134,10 @@ class CanHub:
                         self._flush(client)
                     if events & selectors.EVENT_READ and client.sock in self._clients:
                         self._read(client)
+            for client in self._dirty:  # one send per client per round, not per frame
+                if client.sock in self._clients:
+                    self._flush(client)
+            self._dirty.clear()
         for client in list(self._clients.values()):
             self._drop(client)
         self._selector.close()
@@ -239,10 +243,8 @@ class CanHub:
         if len(client.outbox) + len(message) > BACKLOG_BYTES:
             client.dropped += 1  # it no longer reads: like a receiver's overrun
             return
-        pending = bool(client.outbox)
         client.outbox += message
-        if not pending:
-            self._flush(client)
+        self._dirty.add(client)
 
     def _flush(self, client: _Client) -> None:
         try:
@@ -276,7 +278,6 @@ class HubBus(can.BusABC):
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._buffer = bytearray()
         self._send_lock = threading.Lock()
-        self._messages: list[can.Message] = []
         try:
             self._expect(b"hi")
             self._sock.sendall(f"< open {channel} >".encode("ascii"))
@@ -323,8 +324,7 @@ class HubBus(can.BusABC):
                     return frame, False
                 message = self._next_message(block=False)
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
-            selector_timeout = left
-            self._sock.settimeout(selector_timeout)
+            self._sock.settimeout(left)
             try:
                 chunk = self._sock.recv(65536)
             except TimeoutError:
@@ -339,10 +339,15 @@ class HubBus(can.BusABC):
             self._buffer += chunk
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        ident = (f"{msg.arbitration_id & 0x1FFFFFFF:08X}" if msg.is_extended_id
-                 else f"{msg.arbitration_id & 0x7FF:03X}")
-        data = bytes(msg.data[:msg.dlc])
-        text = f"< send {ident} {len(data):X} {' '.join(f'{b:X}' for b in data)} >"
+        self.send_frames([(msg.arbitration_id, bytes(msg.data[:msg.dlc]))],
+                         extended=msg.is_extended_id)
+
+    def send_frames(self, frames: list[tuple[int, bytes]], extended: bool = False) -> None:
+        """Send ``(can_id, data)`` frames in order, in one write (the frames a drive
+        answers a SYNC with)."""
+        text = "".join(
+            f"< send {f'{i & 0x1FFFFFFF:08X}' if extended else f'{i & 0x7FF:03X}'} "
+            f"{len(data):X} {' '.join(f'{b:X}' for b in data)} >" for i, data in frames)
         try:
             with self._send_lock:
                 self._sock.sendall(text.encode("ascii"))

@@ -305,7 +305,7 @@ PAPER_SESSION = pathlib.Path(__file__).resolve().parents[2] / "sessions" / \
 def cmd_drive_sim(args: argparse.Namespace) -> int:
     from rehab_app.device import current
     from rehab_app.drives.config import CanopenPlant
-    from rehab_app.drives.sim import serve
+    from rehab_app.drives.drive_sim import serve
     from rehab_app.session_files import load_session
 
     plant = current().plant

@@ -13,7 +13,8 @@ machine (:func:`rehab_app.drives.cia402.transition`) through the controlword.
 Cyclic synchronous torque, in NMT operational: RPDO1 (controlword, target torque) is
 latched as it arrives; on each SYNC the arm takes one step of ``plant.dt_s`` with every
 joint's torque — the target torque in Operation enabled (mode 10), the quick stop ramp
-(a damping torque within the joint's effort limit) in Quick stop active and Fault
+(a damped hold of where the ramp began, within the joint's effort limit: the
+velocity loop of a real drive's quick stop) in Quick stop active and Fault
 reaction active — and each drive answers with TPDO1 and TPDO2, the state at the end of
 that step. The simulated time advances with SYNC only: the drives wait for the master.
 The ramp ends when the joint is slower than :data:`REST_SPEED_RAD_S` (or after
@@ -28,6 +29,11 @@ Tests inject faults and read the simulation's true state over the bus, by SDO:
   TPDO cycles; sub 3 = 1 leaves Operation enabled (an internal disable: Switch on
   disabled); sub 4 = 1 / 0 presses / releases the device's e-stop button (0x60FD bit
   16; the drive only reports it: acting on it is the master's).
+* Both are read and written on a second SDO channel, requests on COB-ID
+  :data:`OBSERVER_SDO_RX` + node id and answers on :data:`OBSERVER_SDO_TX` + node id,
+  so that an observer never shares the master's (one client per SDO channel, CiA 301);
+  :func:`observer_sdo` is its client. Those COB-IDs are the default SDO channel of
+  nodes 0x41–0x7F: the simulated drives' node ids stay below 0x40.
 * 0x2000 simulation state (read-only): sub 1 joint position (rad), sub 2 joint
   velocity (rad/s), sub 3 steps simulated, sub 4 holding brake engaged, sub 5 torque
   applied over the last step (mN·m).
@@ -35,16 +41,13 @@ Tests inject faults and read the simulation's true state over the bus, by SDO:
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import struct
-import threading
 from collections.abc import Callable
 from typing import Any
 
 import canopen
 import numpy as np
-from canopen.sdo import SdoAbortedError
+from canopen.sdo import SdoAbortedError, SdoClient, SdoServer
 
 from rehab_app.drives import cia402 as od
 from rehab_app.drives.cia402 import JointUnits, State
@@ -58,7 +61,12 @@ RAMP_MAX_S = 2.0
 """The brake engages after this long on the ramp whatever the speed."""
 RAMP_DAMPING_S = 1.0
 """The ramp's damping: the joint's full effort limit at this many rad/s."""
+RAMP_STIFFNESS_RAD = 0.1
+"""The ramp's stiffness, towards where it started: the full effort limit this far away
+(it holds the joint against gravity while it slows down)."""
 SDO_OUT_OF_RANGE = 0x06090030
+OBSERVER_SDO_RX = 0x640
+OBSERVER_SDO_TX = 0x5C0
 POWERED = (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
 
 
@@ -132,6 +140,10 @@ class DriveSimulator:
             node.data_store[od.RATED_TORQUE] = {
                 0: struct.pack("<I", round(config.rated_torque_nm * 1000))}
             node.data_store[od.HEARTBEAT_TIME] = {0: struct.pack("<H", plant.heartbeat_ms)}
+            observer = SdoServer(OBSERVER_SDO_RX + config.node_id,
+                                 OBSERVER_SDO_TX + config.node_id, node)
+            observer.network = network
+            network.subscribe(observer.rx_cobid, observer.on_request)
             node.add_read_callback(self._reader(drive))
             node.add_write_callback(self._writer(drive))
             network.subscribe(0x200 + config.node_id, self._rpdo_handler(drive))
@@ -219,6 +231,7 @@ class DriveSimulator:
         drive.state = state
         if state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
             drive.ramp_steps = 0
+            self.brake_q[drive.index] = self.q[drive.index]  # the ramp holds from here
         if was_powered and state not in POWERED:
             self.brake_q[drive.index] = self.q[drive.index]  # the brake holds it here
             self.dq[drive.index] = 0.0
@@ -296,7 +309,9 @@ class DriveSimulator:
             return drive.units.torque_nm(drive.target_permille)
         if drive.state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
             limit = drive.effort_nm
-            return -max(-limit, min(limit, limit * self.dq[j] / RAMP_DAMPING_S))
+            u = -limit * ((self.q[j] - self.brake_q[j]) / RAMP_STIFFNESS_RAD
+                          + self.dq[j] / RAMP_DAMPING_S)
+            return max(-limit, min(limit, u))
         return 0.0
 
     def _step(self) -> None:
@@ -328,43 +343,14 @@ class DriveSimulator:
                     self._enter(drive, end)
 
 
-def serve(plant: CanopenPlant, session: Session, host_hub: bool,
-          announce: Callable[[str], None] = print) -> int:
-    """Run the drives until SIGTERM or SIGINT (hosting the bus's hub if ``host_hub``);
-    returns the exit code (1 if the bus went away)."""
-    from rehab_app.drives.bus import CanHub, open_bus
-    from rehab_app.errors import InvalidInputError
-
-    if plant.bus.interface != "hub":
-        raise InvalidInputError.single("plant.bus.interface", plant.bus.interface,
-                                       "hub: the simulated drives join this machine's "
-                                       "CAN hub only")
-    hub = CanHub(plant.bus.host, plant.bus.port).start() if host_hub else None
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set())
-                for s in (signal.SIGTERM, signal.SIGINT)}
-    network = canopen.Network(open_bus(plant.bus.port, plant.bus.host, plant.bus.channel))
-    try:
-        network.connect()
-        simulator = DriveSimulator(network, plant, session)
-        simulator.power_up()
-        nodes = ", ".join(str(i) for i in plant.node_ids)
-        announce(f"drive-sim: CiA 402 drives {nodes} on {plant.bus.host}:{plant.bus.port}"
-                 f"{' (hub served here)' if hub else ''}")
-        lost = False
-        while not stop.wait(0.2):
-            if network.notifier is not None and network.notifier.exception is not None:
-                lost = True
-                break
-        simulator.shutdown()
-        return 1 if lost else 0
-    finally:
-        with contextlib.suppress(Exception):  # the bus may be gone already
-            network.disconnect()
-        if hub is not None:
-            hub.close()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+def observer_sdo(network: canopen.Network, node_id: int) -> SdoClient:
+    """An SDO client on a simulated drive's observer channel (module docstring):
+    ``observer_sdo(network, 1)[0x2000][1].raw`` is joint 1's true position."""
+    client = SdoClient(OBSERVER_SDO_RX + node_id, OBSERVER_SDO_TX + node_id,
+                       canopen.import_od(str(od.EDS), node_id))
+    client.network = network
+    network.subscribe(client.tx_cobid, client.on_response)
+    return client
 
 
-__all__ = ["DriveSimulator", "serve"]
+__all__ = ["DriveSimulator", "observer_sdo"]

@@ -8,7 +8,7 @@ import can
 import pytest
 
 from rehab_app.drives.bus import CanHub, HubBus, loopback_host, open_bus
-from rehab_app.errors import InvalidInputError
+from rehab_app.errors import InvalidInputError, RehabError
 from tests.drive_rigs import hub_process, start, stop
 
 ECHO = """
@@ -119,6 +119,8 @@ def test_the_hub_refuses_a_host_beyond_loopback(host):
     assert "loopback" in str(refused.value) and host in str(refused.value)
     with pytest.raises(InvalidInputError, match="loopback"):
         HubBus(host=host, port=1)
+    with pytest.raises(InvalidInputError, match=r"plant\.bus\.host"):
+        CanHub(host=host, port=0, fields="plant.bus.")
 
 
 def test_loopback_names_are_accepted():
@@ -136,5 +138,5 @@ def test_a_port_in_use_is_one_line_naming_the_port(hub):
 def test_a_bus_without_a_hub_fails_at_once():
     with CanHub(port=0) as hub:
         port = hub.port
-    with pytest.raises(OSError):
+    with pytest.raises(RehabError, match=f"no CAN hub answers at 127.0.0.1:{port}"):
         open_bus(port=port)

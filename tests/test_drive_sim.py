@@ -3,6 +3,7 @@ observed from the bus as a master would (SDO, NMT, SYNC, PDOs, heartbeat, EMCY).
 
 from __future__ import annotations
 
+import json
 import queue
 import struct
 import subprocess
@@ -197,3 +198,18 @@ def test_drive_sim_refuses_a_profile_without_canopen_drives():
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--device" in lines[0] and "canopen" in lines[0]
+
+
+def test_drive_sim_refuses_a_bus_host_beyond_loopback(tmp_path):
+    from tests.drive_rigs import canopen_profile
+
+    profile = canopen_profile(tmp_path, 29536)
+    data = json.loads(profile.read_text())
+    data["plant"]["bus"]["host"] = "0.0.0.0"
+    profile.write_text(json.dumps(data))
+    proc = subprocess.run([sys.executable, "-m", "rehab_app", "drive-sim", "--device",
+                           str(profile)], capture_output=True, text=True, timeout=120,
+                          env=environment())
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "plant.bus.host" in lines[0] and "loopback" in lines[0]

@@ -10,12 +10,10 @@ other node's frames in the order each sent them, and a node that leaves (or stop
 reading) does not hold the others up: a client that no longer reads loses its own
 frames once :data:`BACKLOG_BYTES` are waiting for it, the others go on.
 
-The hub binds only a loopback address (127.0.0.0/8 or ::1): frames of a device under
-control never leave the machine. :func:`open_bus` joins it with :class:`HubBus`, a
-python-can bus that speaks the same protocol and, unlike the stock client, reports the
-hub going away (:class:`can.CanOperationError`, which the CANopen master treats as
-bus-off) instead of reading an empty socket forever. python-can's own
-``can.Bus(interface="socketcand", host=..., port=..., channel=...)`` joins it too.
+The hub binds only a loopback address (127.0.0.0/8, ::1): frames never leave the
+machine. :func:`open_bus` joins it with :class:`HubBus`, a python-can bus of the same
+protocol that, unlike python-can's own ``socketcand`` client (which joins it too),
+reports the hub going away (:class:`can.CanOperationError`: bus-off to the master).
 """
 
 from __future__ import annotations
@@ -31,7 +29,7 @@ from dataclasses import dataclass, field
 import can
 
 from rehab_app.drives.config import DEFAULT_PORT
-from rehab_app.errors import InvalidInputError
+from rehab_app.errors import InvalidInputError, RehabError
 
 DEFAULT_CHANNEL = "rehab0"
 """The bus name clients open."""
@@ -80,12 +78,15 @@ class CanHub:
     Args:
         host: A loopback address to bind.
         port: Its TCP port (0: any free one, see :attr:`port`).
+        fields: Where host and port came from, for messages: ``--`` (``--host``,
+            ``--port``) or ``plant.bus.`` (the device profile's).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 fields: str = "--") -> None:
         if not 0 <= port <= 65535:
-            raise InvalidInputError.single("--port", port, "a TCP port in [0, 65535]")
-        address = loopback_host(host)
+            raise InvalidInputError.single(f"{fields}port", port, "a TCP port in [0, 65535]")
+        address = loopback_host(host, f"{fields}host")
         family = socket.AF_INET6 if ":" in address else socket.AF_INET
         self._listener = socket.socket(family, socket.SOCK_STREAM)
         self._listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -93,7 +94,7 @@ class CanHub:
             self._listener.bind((address, port))
         except OSError as exc:
             self._listener.close()
-            raise InvalidInputError.single("--port", port, f"a free port on {address} "
+            raise InvalidInputError.single(f"{fields}port", port, f"a free port on {address} "
                                            f"({exc.strerror})") from None
         self._listener.listen(16)
         self._listener.setblocking(False)
@@ -125,11 +126,7 @@ class CanHub:
                 elif sock is self._wake_r:
                     with contextlib.suppress(OSError):
                         self._wake_r.recv(64)
-                else:
-                    assert isinstance(sock, socket.socket)
-                    client = self._clients.get(sock)
-                    if client is None:
-                        continue
+                elif (client := self._clients.get(sock)) is not None:  # type: ignore[call-overload]
                     if events & selectors.EVENT_WRITE:
                         self._flush(client)
                     if events & selectors.EVENT_READ and client.sock in self._clients:
@@ -159,17 +156,12 @@ class CanHub:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    @property
-    def clients(self) -> int:
-        """Clients connected now."""
-        return len(self._clients)
-
     # -- the protocol ---------------------------------------------------------------------------
 
     def _accept(self) -> None:
         try:
             sock, _ = self._listener.accept()
-        except OSError:
+        except OSError:  # the client left before being accepted
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -376,16 +368,20 @@ def _parse_frame(message: bytes) -> can.Message | None:
 
 
 def open_bus(port: int = DEFAULT_PORT, host: str = "127.0.0.1",
-             channel: str = DEFAULT_CHANNEL) -> HubBus:
-    """Join the hub at ``host:port`` (a :class:`HubBus`)."""
-    return HubBus(channel=channel, host=host, port=port)
+             channel: str = DEFAULT_CHANNEL, fields: str = "--") -> HubBus:
+    """Join the hub at ``host:port`` (a :class:`HubBus`); no hub there is one
+    :class:`RehabError` saying so."""
+    loopback_host(host, f"{fields}host")
+    try:
+        return HubBus(channel=channel, host=host, port=port)
+    except (OSError, can.CanError) as exc:
+        raise RehabError(f"no CAN hub answers at {host}:{port} ({fields}port): "
+                         f"{getattr(exc, 'strerror', None) or exc}; start one (rehab-app "
+                         "drive-sim serves one)") from None
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(args: list[str]) -> int:
     """``python -m rehab_app.drives.bus [PORT]``: serve a hub until interrupted."""
-    import sys
-
-    args = sys.argv[1:] if argv is None else argv
     hub = CanHub(port=int(args[0]) if args else DEFAULT_PORT)
     print(f"CAN hub on {hub.host}:{hub.port}", flush=True)
     try:
@@ -396,4 +392,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import sys
+
+    raise SystemExit(main(sys.argv[1:]))

@@ -31,12 +31,13 @@ def serve(plant: CanopenPlant, session: Session, host_hub: bool,
             raise InvalidInputError.single(f"plant.joints[{k}].node_id", joint.node_id,
                                            "at most 63 for the simulated drives (their "
                                            "observer SDO channel is 0x640 + node id)")
-    hub = CanHub(plant.bus.host, plant.bus.port).start() if host_hub else None
+    hub = CanHub(plant.bus.host, plant.bus.port, "plant.bus.").start() if host_hub else None
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set())
                 for s in (signal.SIGTERM, signal.SIGINT)}
-    network = canopen.Network(open_bus(plant.bus.port, plant.bus.host, plant.bus.channel))
+    network = canopen.Network()
     try:
+        network.bus = open_bus(plant.bus.port, plant.bus.host, plant.bus.channel, "plant.bus.")
         network.connect()
         simulator = DriveSimulator(network, plant, session)
         simulator.power_up()

@@ -380,5 +380,5 @@ def _open(plant: CanopenPlant) -> can.BusABC:
     if plant.bus.interface == "hub":
         from rehab_app.drives.bus import open_bus
 
-        return open_bus(plant.bus.port, plant.bus.host, plant.bus.channel)
+        return open_bus(plant.bus.port, plant.bus.host, plant.bus.channel, "plant.bus.")
     return can.Bus(interface="socketcan", channel=plant.bus.channel)

@@ -99,13 +99,14 @@ def start_drive_sim(profile: pathlib.Path, *extra: str) -> subprocess.Popen:
 
 
 @contextlib.contextmanager
-def drives(tmp_path: pathlib.Path, **plant: object) -> Iterator[dict]:
+def drives(tmp_path: pathlib.Path, sim_args: tuple[str, ...] = (),
+           **plant: object) -> Iterator[dict]:
     """A hub and the simulated drives, each its own process: ``{"hub", "sim", "port",
     "profile"}`` (``sim`` may be replaced by a test; whatever is there is ended)."""
     with hub_process() as (hub, port):
         profile = canopen_profile(tmp_path, port, **plant)
         rig = {"hub": hub, "port": port, "profile": profile,
-               "sim": start_drive_sim(profile)}
+               "sim": start_drive_sim(profile, *sim_args)}
         try:
             yield rig
         finally:

@@ -67,3 +67,14 @@ def test_duplicate_node_ids_are_named(data):
     bad["plant"]["joints"][1]["node_id"] = 1
     with pytest.raises(InvalidInputError, match=r"node_id must differ.*\[1, 1\]"):
         device.parse(bad, source="profile.json")
+
+
+def test_commands_that_run_the_simulation_refuse_a_profile_of_canopen_drives(capsys,
+                                                                             monkeypatch):
+    from rehab_app.cli import main
+
+    monkeypatch.setenv(device.ENV, str(device.SHIPPED))  # restored after: --device sets it
+    assert main(["validate", str(REPO / "sessions" / "gentle-elbow.json"), "--device",
+                 str(CANOPEN_SIM)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "--device" in lines[0] and "plant.kind" in lines[0]

@@ -31,7 +31,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             if getattr(args, "device", None) is not None:
                 from rehab_app.device import use
 
-                use(args.device)
+                profile = use(args.device)
+                if profile.plant.kind != "simulated" and args.command != "drive-sim":
+                    # The commands run the simulated arm: never let a profile of real
+                    # drives look as if it were in use.
+                    raise InvalidInputError.single(
+                        "--device", str(args.device), f"a profile whose plant.kind is "
+                        f"simulated for {args.command} (this one's is {profile.plant.kind}: "
+                        "sessions over CANopen drives run from Python, with "
+                        "rehab_app.drives.plant.CanopenArms)")
         return args.func(args)
     except InvalidInputError as exc:
         for line in exc.lines():

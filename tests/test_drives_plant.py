@@ -3,8 +3,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import signal
 
+import can
 import numpy as np
 import pytest
 
@@ -14,7 +18,7 @@ from rehab_app.drives.plant import CanopenArms
 from rehab_app.engine.results import Status
 from rehab_app.engine.runner import SessionRunner, run_session
 from rehab_app.session_files import session_to_json_data
-from tests.drive_rigs import drives
+from tests.drive_rigs import drives, stop
 from tests.test_master import TIMING, Observer
 
 pytestmark = pytest.mark.slow
@@ -88,6 +92,8 @@ def test_the_devices_estop_button_ends_the_session_at_rest_with_its_reason(short
 
 @pytest.mark.parametrize(("inject", "kind", "words"), [
     ("kill", faults.HEARTBEAT_LOST, "heartbeat of drive"),
+    ("stop", faults.HEARTBEAT_LOST, "heartbeat of drive"),
+    ("hub", faults.BUS_OFF, "bus-off"),
     ((1, 0x4310), faults.EMCY, "EMCY from drive 1 (shoulder): 0x4310"),
     ((2, 100), faults.PDO_MISSING, "TPDOs of drive 1 (shoulder) missing"),
     ((3, 1), faults.LEFT_OPERATION_ENABLED, "left Operation enabled"),
@@ -103,14 +109,21 @@ def test_a_device_fault_ends_the_session_as_a_fault_with_its_named_reason(
             plant.attach(runner)
             if inject == "kill":
                 runner.call_at(1000, rig["sim"].kill)
+            elif inject == "hub":
+                runner.call_at(1000, lambda: stop(rig["hub"]))
+            elif inject == "stop":
+                runner.call_at(1000, lambda: os.kill(rig["sim"].pid, signal.SIGSTOP))
             else:
                 runner.call_at(1000, lambda: observer.inject(1, *inject))
             result = runner.run()
             assert result.status is Status.FAULT
             assert plant.fault is not None and plant.fault.kind == kind
             assert words in result.reason
-            if inject != "kill":  # the drive's side: the arm stopped, the drives disabled
+            if inject == "stop":  # continued, it acts on what the master sent meanwhile
+                os.kill(rig["sim"].pid, signal.SIGCONT)
+            if inject not in ("kill", "hub"):  # the drive's side: at rest, disabled
                 assert observer.at_rest()
         finally:
-            observer.close()
+            with contextlib.suppress(can.CanError):  # the bus may be gone
+                observer.close()
             plant.close()

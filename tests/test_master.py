@@ -9,6 +9,7 @@ import os
 import signal
 import time
 
+import can
 import canopen
 import numpy as np
 import pytest
@@ -34,11 +35,22 @@ def plant_of(rig: dict) -> CanopenPlant:
         json.dumps(json.loads(rig["profile"].read_text())["plant"]))
 
 
+class BusEnd(can.Listener):
+    """The hub going away, in tests that stop it, is no thread's traceback."""
+
+    def on_message_received(self, msg: can.Message) -> None:
+        pass
+
+    def on_error(self, exc: Exception) -> None:
+        pass
+
+
 class Observer:
     """The drive side's true state, read over the bus (0x2000, 0x6041) by SDO."""
 
     def __init__(self, port: int) -> None:
         self.network = canopen.Network(open_bus(port))
+        self.network.listeners.append(BusEnd())
         self.network.connect()
         self.sdo = {i: observer_sdo(self.network, i) for i in (1, 2)}
 

@@ -8,6 +8,7 @@ import signal
 import threading
 from collections.abc import Callable
 
+import can
 import canopen
 
 from rehab_app.drives.config import CanopenPlant
@@ -36,6 +37,7 @@ def serve(plant: CanopenPlant, session: Session, host_hub: bool,
     previous = {s: signal.signal(s, lambda *_: stop.set())
                 for s in (signal.SIGTERM, signal.SIGINT)}
     network = canopen.Network()
+    network.listeners.append(_BusEnd())  # type: ignore[arg-type]
     try:
         network.bus = open_bus(plant.bus.port, plant.bus.host, plant.bus.channel, "plant.bus.")
         network.connect()
@@ -58,3 +60,14 @@ def serve(plant: CanopenPlant, session: Session, host_hub: bool,
             hub.close()
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+class _BusEnd(can.Listener):
+    """The bus going away is news for the loop above (the notifier keeps it in its
+    ``exception``), not a traceback from the notifier's thread."""
+
+    def on_message_received(self, msg: can.Message) -> None:
+        pass
+
+    def on_error(self, exc: Exception) -> None:
+        pass

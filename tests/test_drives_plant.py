@@ -65,8 +65,13 @@ def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_pape
     q_bus, q_direct = result.joint("q"), direct.joint("q")
     assert q_bus.shape == q_direct.shape
     gap = np.abs(q_bus - q_direct).max()
+    timing = plant.bus_timing()
+    assert timing["cycles"] == len(result.t) and timing["late_cycles"] <= timing["cycles"]
+    assert 0 < timing["round_trip_median_s"] <= timing["round_trip_p95_s"] \
+        <= timing["round_trip_max_s"]
     print(f"largest gap {np.degrees(gap):.4f}°; SYNC → TPDOs → RPDO median "
-          f"{np.median(plant.round_trips_s) * 1e3:.2f} ms")
+          f"{timing['round_trip_median_s'] * 1e3:.2f} ms, 95th percentile "
+          f"{timing['round_trip_p95_s'] * 1e3:.2f} ms, {timing['late_cycles']:g} late")
     assert gap < BOUND_RAD
     assert np.abs(result.joint("u") - direct.joint("u")).max() < 2.0  # N·m, chattering
 

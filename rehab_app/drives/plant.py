@@ -62,6 +62,8 @@ class CanopenArms:
         self.fault: DriveFault | None = None
         self.round_trips_s: list[float] = []
         """SYNC → TPDOs received → RPDO sent, per cycle."""
+        self.late_cycles = 0
+        """Cycles whose TPDOs did not all arrive within ``pdo_timeout_ms``."""
         self._x = np.zeros((pk.ROWS, 2))
         self._q = np.zeros(2)
         self._dq = np.zeros(2)
@@ -82,6 +84,7 @@ class CanopenArms:
         self.fault = None
         self._disabled = False
         self.round_trips_s.clear()
+        self.late_cycles = 0
         self.master.start()
         self._q, self._dq = self._records.true_state()[0][0], np.zeros(2)
 
@@ -93,6 +96,7 @@ class CanopenArms:
             if self.fault is not None and self.fault.urgent:
                 return self._end_at_fault(block, r)
             feedback = master.sync()
+            self.late_cycles += not feedback.complete
             self._q, self._dq = feedback.q_rad, feedback.dq_rad_s
             kernels.begin(self.model, data, self._x, self._q, self._dq, block[r, 0])
             if not self._disabled:
@@ -124,6 +128,17 @@ class CanopenArms:
         if not self._disabled:
             self._disabled = True
             self.master.stop()
+
+    def bus_timing(self) -> dict[str, float]:
+        """The bus round trip of the run so far, s (median, 95th percentile, largest),
+        its cycles and its late cycles."""
+        trips = np.asarray(self.round_trips_s)
+        if trips.size == 0:
+            return {"cycles": 0.0, "late_cycles": float(self.late_cycles)}
+        return {"cycles": float(trips.size), "late_cycles": float(self.late_cycles),
+                "round_trip_median_s": float(np.median(trips)),
+                "round_trip_p95_s": float(np.percentile(trips, 95)),
+                "round_trip_max_s": float(trips.max())}
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         """What the drives reported last (the truth is on the device's side)."""

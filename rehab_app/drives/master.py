@@ -168,6 +168,8 @@ class DriveMaster:
                 for entry in self._nodes:
                     if entry.node_id in reset_sent:
                         entry.emcy = None  # the error it announced was reset
+                    if entry.heartbeat_at is None:  # none yet: its periods count from now
+                        entry.heartbeat_at = time.monotonic()
                 return
             if time.monotonic() > deadline:
                 named = ", ".join(f"{e.name} in {s.label}"

@@ -213,3 +213,15 @@ def test_drive_sim_refuses_a_bus_host_beyond_loopback(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "plant.bus.host" in lines[0] and "loopback" in lines[0]
+
+
+def test_drive_sim_on_a_port_already_served_says_to_join(tmp_path):
+    from tests.drive_rigs import canopen_profile, hub_process
+
+    with hub_process() as (_, port):
+        proc = subprocess.run([sys.executable, "-m", "rehab_app", "drive-sim", "--device",
+                               str(canopen_profile(tmp_path, port))], capture_output=True,
+                              text=True, timeout=120, env=environment())
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "plant.bus.port" in lines[0] and "--join" in lines[0]

@@ -32,7 +32,14 @@ def serve(plant: CanopenPlant, session: Session, host_hub: bool,
             raise InvalidInputError.single(f"plant.joints[{k}].node_id", joint.node_id,
                                            "at most 63 for the simulated drives (their "
                                            "observer SDO channel is 0x640 + node id)")
-    hub = CanHub(plant.bus.host, plant.bus.port, "plant.bus.").start() if host_hub else None
+    try:
+        hub = CanHub(plant.bus.host, plant.bus.port, "plant.bus.").start() if host_hub else None
+    except InvalidInputError as exc:
+        if exc.fields != ("plant.bus.port",):
+            raise
+        raise InvalidInputError.single("plant.bus.port", plant.bus.port, "a port no other "
+                                       "program listens on, or --join to join the CAN hub "
+                                       "serving it") from None
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set())
                 for s in (signal.SIGTERM, signal.SIGINT)}

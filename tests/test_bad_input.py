@@ -96,7 +96,7 @@ CLI_CASES = [
     ("argument: huge seed", None,
      ["run", str(SESSIONS / "gentle-elbow.json"), "--seed", "99999999999"], "--seed"),
     ("argument: port out of range", None, ["serve", "--port", "-2"], "--port"),
-    ("argument: subject mass NaN", None, ["urdf", "--mass", "nan"], "subject.mass_kg"),
+    ("argument: subject mass NaN", None, ["urdf", "--mass", "nan"], "argument --mass"),
     ("argument: zero subjects", None, ["bench", "controllers", "--subjects", "0"],
      "--subjects"),
     ("argument: session is a folder", None, ["run", str(SESSIONS)], "is a folder"),

@@ -37,6 +37,16 @@ Three adaptation laws are available (``adaptation``):
        Frobenius-norm balls of radius ``estimate_max`` (standard parameter projection:
        bounded whatever the noise).
 
+    4. integrates conditionally while the supervisor clips the command (anti-windup:
+       a motor at its torque limit cannot act on what the law integrates, and what it
+       integrated meanwhile would drive the arm once the limit lets go). For each joint
+       ``j`` clipped on side ``σ_j = ±1``, an Euler increment of eq. (10)'s integrals
+       whose sign is ``σ_j``, and row ``j`` of eq. (36)'s ``M̂, Ĉ, Ĥ`` while
+       ``σ_j·s_j > 0`` (each of its terms moves ``u_j`` along ``s_j``) are skipped, and so
+       is ``θ̂``, shared by the joints; what pulls the command back inside is taken. The
+       surface stays eq. (10) and the bounds adaptive: only their growth waits while the
+       drive cannot follow.
+
     ``ε`` is then only the smallest layer (default 0.01: the layer is sized from the
     sampling limit as soon as ``θ̂ᵀφ`` exceeds ``ε·κ·m_min/dt`` ≈ 3.6 N·m).
 

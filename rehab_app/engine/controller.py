@@ -27,10 +27,12 @@ class ControlLaw:
         arm: The true arm (nominal models are built from it); the paper's subject if None.
         dt_s: Control step.
         seed: Chooses the signs of the nominal model's mass errors.
+        torque_limit_nm: The limits the commanded torque will be clipped to, per joint
+            (the robust AITSMC's anti-windup reads them); none by default.
     """
 
     def __init__(self, config, arm: Arm | None = None, dt_s: float = 0.001,
-                 seed: int = 0) -> None:
+                 seed: int = 0, torque_limit_nm: tuple[float, float] | None = None) -> None:
         arm = arm if arm is not None else Arm()
         self.name = config.name
         self.config = config
@@ -41,6 +43,7 @@ class ControlLaw:
         self.gains = config.gains
         controller_gains(self._model[0], config, config.gains, dt_s)
         self._model["m_min"] = smallest_motor_inertia(config.gains, arm)
+        self._model["u_max"] = (np.inf, np.inf) if torque_limit_nm is None else torque_limit_nm
         two_link(nominal_model(arm, config.mismatch, seed), self._nominal[0])
         self._u = np.zeros(2)
         zeros = np.zeros(2)

@@ -240,5 +240,6 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     r["controller"]["m_min"] = smallest_motor_inertia(config.gains, arm)
     two_link(nominal_model(arm, config.mismatch, seed=session.seed), r["nominal"])
     _supervisor(r["supervisor"], session, arm)
+    r["controller"]["u_max"] = r["supervisor"]["torque_limit"]  # what it will be given
     _safe_stop(r["safe_stop"], session, arm)
     return rec

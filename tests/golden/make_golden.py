@@ -2,13 +2,15 @@
 current engine; the paper's law and the baselines keep v0.1's samples
 (``make_golden_v01.py``).
 
-Run from the repository root: ``python tests/golden/make_golden.py``. Each case is what
-``make_golden_v01.py`` made of the shipped sessions at the time, rebuilt from today's
-shipped sessions; ``golden.json`` records which engine recorded each case (``engine``).
+Run from the repository root: ``python tests/golden/make_golden.py [case …]`` (no case:
+all of them). Each case is what ``make_golden_v01.py`` made of the shipped sessions at
+the time, rebuilt from today's shipped sessions; ``golden.json`` records which engine
+recorded each case (``engine``).
 """
 
 import json
 import pathlib
+import sys
 
 import numpy as np
 
@@ -68,15 +70,18 @@ def record(session, commands) -> tuple[dict, np.ndarray, np.ndarray]:
         "commands": commands,
         "status": result.status.value,
         "reason": result.reason,
-        "steps": result.metrics["steps"],
+        "steps": result.metrics.steps,
         "metrics": {k: getattr(result.metrics, k) for k in METRICS},
     }
     return entry, keep, data[keep]
 
 
-def main() -> None:
+def main(names: list[str]) -> None:
+    """Re-record the cases ``names`` (all if empty)."""
     index = json.loads((OUT / "golden.json").read_text())
     for name, (session, commands) in cases().items():
+        if names and name not in names:
+            continue
         entry, rows, samples = record(session, commands)
         np.savez_compressed(OUT / f"{name}.npz", rows=rows, samples=samples,
                             columns=np.array(COLUMNS))
@@ -88,4 +93,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

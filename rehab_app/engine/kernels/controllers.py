@@ -14,7 +14,9 @@ AITSMC control, eqs. (34)–(35) with the boundary layer of section 4:
 The robust law (see :mod:`rehab_app.controllers.aitsmc`) sizes the layer from the
 sampling limit, ``ε_k = max(ε, θ̂ᵀφ·dt/(κ·m_min))``, adapts ``θ̂`` only outside it (on
 ``‖s‖ − max(δ, ε_k)``), drives ``M̂, Ĉ, Ĥ`` with the dead-zoned
-``s_Δ = s·max(0, 1 − δ/‖s‖)``, and projects the estimates onto bounded sets.
+``s_Δ = s·max(0, 1 − δ/‖s‖)``, and projects the estimates onto bounded sets. While the
+supervisor clips joint ``j``'s command (``|u_j| > u_max_j``) it integrates conditionally:
+no increment of eq. (10)'s integrals or of eq. (36) that pushes ``u_j`` further out.
 
 ITSM, eqs. (25)–(26) with the boundary layer: ``u = M̄q̈_r + C̄q̇_r + H̄ + θᵀφ·s/(‖s‖+ε)``
 with a fixed ``θ`` and ``H̄ = Ḡ + F̄`` of the nominal model. Baselines: ``pd-gravity``
@@ -62,6 +64,7 @@ CONTROLLER = struct(
     ("estimate_max", "f8"),
     ("sampling_margin", "f8"),  # κ
     ("m_min", "f8"),  # smallest reflected motor inertia, kg·m²
+    ("u_max", "f8", J),  # the supervisor's torque limit, N·m (anti-windup)
     # ITSM.
     ("theta", "f8", (N_PHI,)),
     # Baselines.
@@ -111,17 +114,35 @@ def reset(c, cs, de0) -> None:
 
 
 @kernel
-def surface(c, cs, e, de, dq, ddq_d, s, dq_r, ddq_r) -> None:
-    """``s`` (10), ``q̇_r`` and ``q̈_r`` (13) into the last three arrays; then one Euler
-    step of the integrals."""
+def reference_signals(c, cs, e, de, dq, ddq_d, s, dq_r, ddq_r) -> None:
+    """``s`` (10), ``q̇_r`` and ``q̈_r`` (13) into the last three arrays."""
+    for j in range(N_JOINTS):
+        s[j] = de[j] + c.alpha[j] * cs.int_de[j] + c.beta[j] * cs.int_e[j] + cs.eta[j]
+        dq_r[j] = s[j] + dq[j]
+        ddq_r[j] = (ddq_d[j] + c.alpha[j] * sig(de[j], c.a_de)
+                    + c.beta[j] * sig(e[j], c.a_e))
+
+
+@kernel
+def integrate(c, cs, e, de, held) -> None:
+    """One Euler step of the integrals of eq. (10). ``held[j]`` (−1, 0 or +1): joint
+    ``j``'s command is clipped on that side; an increment that would push ``s_j`` (and
+    so the command) further that way is skipped (conditional integration)."""
     for j in range(N_JOINTS):
         sig_de = sig(de[j], c.a_de)
         sig_e = sig(e[j], c.a_e)
-        s[j] = de[j] + c.alpha[j] * cs.int_de[j] + c.beta[j] * cs.int_e[j] + cs.eta[j]
-        dq_r[j] = s[j] + dq[j]
-        ddq_r[j] = ddq_d[j] + c.alpha[j] * sig_de + c.beta[j] * sig_e
-        cs.int_de[j] += sig_de * c.dt_s
-        cs.int_e[j] += sig_e * c.dt_s
+        if not held[j] * sig_de > 0.0:
+            cs.int_de[j] += sig_de * c.dt_s
+        if not held[j] * sig_e > 0.0:
+            cs.int_e[j] += sig_e * c.dt_s
+
+
+@kernel
+def surface(c, cs, e, de, dq, ddq_d, s, dq_r, ddq_r) -> None:
+    """``s`` (10), ``q̇_r`` and ``q̈_r`` (13) into the last three arrays; then one Euler
+    step of the integrals."""
+    reference_signals(c, cs, e, de, dq, ddq_d, s, dq_r, ddq_r)
+    integrate(c, cs, e, de, (0.0, 0.0))
 
 
 @kernel
@@ -176,18 +197,25 @@ def _project_vector(x, bound: float) -> None:
 
 
 @kernel
-def adapt(c, cs, s, norm_s: float, dq_r, ddq_r, phi, epsilon: float) -> None:
+def adapt(c, cs, s, norm_s: float, dq_r, ddq_r, phi, epsilon: float, held) -> None:
     """One explicit-Euler step of the adaptation laws, eq. (36). The robust law drives
     ``M̂, Ĉ, Ĥ`` with ``s_Δ`` of width ``δ`` and ``θ̂`` with ``s_Δ`` of width
-    ``max(δ, ε)`` (``ε``: the layer in use), then projects."""
+    ``max(δ, ε)`` (``ε``: the layer in use), then projects. With joint ``i``'s command
+    clipped on side ``held[i]`` it does not raise what pushes that command further
+    out: row ``i`` of ``M̂, Ĉ, Ĥ`` while ``s_i`` points that way, and the shared ``θ̂``
+    (conditional integration; the paper's laws ignore ``held``)."""
     scale = 1.0
     if c.adaptation == ROBUST:
         if norm_s <= c.dead_zone:
             return  # s_Δ = 0 inside the dead zone
         scale = 1.0 - c.dead_zone / norm_s
     m_signal = dq_r if c.adaptation == PAPER_LITERAL else ddq_r  # erratum E3
+    winding = False
     for i in range(N_JOINTS):
         s_a = s[i] * scale if c.adaptation == ROBUST else s[i]
+        if c.adaptation == ROBUST and held[i] * s_a > 0.0:
+            winding = True  # each term of row i moves u_i along s_i: hold the row
+            continue
         for j in range(N_JOINTS):
             cs.M_hat[i, j] += c.gamma_M_dt[i] * (s_a * m_signal[j])
             cs.C_hat[i, j] += c.gamma_C_dt[i] * (s_a * dq_r[j])
@@ -199,7 +227,7 @@ def adapt(c, cs, s, norm_s: float, dq_r, ddq_r, phi, epsilon: float) -> None:
     # θ̂ bounds the switching term: it grows only while the term is saturated, i.e. with
     # ‖s‖ outside the layer in use (Slotine & Li §8.8), and stays in [0, θ_max].
     excess = norm_s - max(c.dead_zone, epsilon)
-    if excess > 0.0:
+    if excess > 0.0 and not winding:
         for k in range(N_PHI):
             cs.theta_hat[k] = min(cs.theta_hat[k] + c.gamma_theta_dt[k] * (excess * phi[k]),
                                   c.theta_max)
@@ -220,14 +248,24 @@ def estimate_norm(c, cs) -> float:
 
 @kernel
 def _surface_and_regressor(c, cs, q, dq, q_d, dq_d, ddq_d) -> float:
-    """Errors, eqs. (10), (13) and (18) into ``cs``; returns ``‖s‖``."""
+    """Errors, eqs. (10), (13) and (18) into ``cs``; returns ``‖s‖``. The integrals
+    advance once the command is known (:func:`integrate`)."""
     for j in range(N_JOINTS):
         cs.e[j] = q_d[j] - q[j]
         cs.de[j] = dq_d[j] - dq[j]
-    surface(c, cs, cs.e, cs.de, dq, ddq_d, cs.s, cs.dq_r, cs.ddq_r)
+    reference_signals(c, cs, cs.e, cs.de, dq, ddq_d, cs.s, cs.dq_r, cs.ddq_r)
     norm_s = norm2(cs.s[0], cs.s[1])
     regressor(norm_s, cs.dq_r, cs.ddq_r, cs.phi)
     return norm_s
+
+
+@kernel
+def _clipped_side(c, u_j: float, j: int) -> float:
+    """The side (−1, +1) on which the supervisor clips joint ``j``'s command ``u_j``,
+    0 if it does not; always 0 for the paper's laws (eq. 36 as printed)."""
+    if c.adaptation != ROBUST or abs(u_j) <= c.u_max[j]:
+        return 0.0
+    return 1.0 if u_j > 0.0 else -1.0
 
 
 @kernel
@@ -242,7 +280,9 @@ def aitsmc(c, cs, q, dq, q_d, dq_d, ddq_d, u) -> None:
         u[i] = ((cs.M_hat[i, 0] * ddq_r[0] + cs.M_hat[i, 1] * ddq_r[1])
                 + (cs.C_hat[i, 0] * dq_r[0] + cs.C_hat[i, 1] * dq_r[1])
                 + cs.H_hat[i] + (gain / (norm_s + epsilon)) * s[i])
-    adapt(c, cs, s, norm_s, dq_r, ddq_r, phi, epsilon)
+    held = (_clipped_side(c, u[0], 0), _clipped_side(c, u[1], 1))
+    integrate(c, cs, cs.e, cs.de, held)
+    adapt(c, cs, s, norm_s, dq_r, ddq_r, phi, epsilon, held)
     cs.switching_gain = gain
 
 
@@ -262,6 +302,7 @@ def itsm(c, cs, nominal, q, dq, q_d, dq_d, ddq_d, u) -> None:
             + g1 + nominal.viscous[0] * dq[0] + switching * s[0])
     u[1] = ((m12 * ddq_r[0] + m22 * ddq_r[1]) - k_c * dq[0] * dq_r[0]
             + g2 + nominal.viscous[1] * dq[1] + switching * s[1])
+    integrate(c, cs, cs.e, cs.de, (0.0, 0.0))
     cs.switching_gain = gain
 
 

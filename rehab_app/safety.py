@@ -18,6 +18,12 @@ loop between the controller and the plant:
   noise of a few tenths of a newton-metre passes however often it changes sign, a ramp
   or a smooth motion has no alternating part, and one fast response (to a push) lasts
   a few steps, not half the window;
+- **a sustained buzz**: the RMS of that alternating part over ``chattering_rms_window_s``
+  (weighted exponentially). Above ``chattering_rms_warning_nm`` on a joint it is a
+  warning (given again once it has fallen below half of that), above
+  ``chattering_rms_fault_nm`` a fault: a steady buzz a few tenths of a newton-metre
+  strong — felt by the patient, wearing the drives — changes sign on every step
+  but stays below ``chattering_nm``, which looks for a loop going unstable;
 - **numbers**: NaN/inf in the state, the command or the adaptive estimates, and adaptive
   estimates whose norm exceeds ``estimate_norm_max`` (a diverging adaptation law);
 - **loop timing** (live sessions, :mod:`rehab_app.engine.runner`): simulated time behind
@@ -94,6 +100,12 @@ class SafetyConfig(_Frozen):
     The device profile (:mod:`rehab_app.device`) sets every field; a session's ``safety``
     sets only those it tightens (each field says how: ``tighten`` in its schema), and
     every field it leaves out is the device's.
+
+    The shipped profile's buzz limits (``chattering_rms_*``, measured on the paper's
+    protocol, highest RMS over 0.5 s, shoulder / elbow): a realistic encoder (0.001°
+    steps, 0.0005° noise) buzzes at 0.10 / 0.16 N·m, below the warning's 0.25 / 0.2; a
+    14-bit magnetic encoder (0.022° steps, 0.01° noise) at 0.28 / 0.45 N·m, above it. The fault's 1 / 0.75 N·m is half the amplitude
+    ``chattering_nm`` calls an unstable loop, held for the window.
     """
 
     torque_limit_nm: tuple[Gain, Gain] | None = _limit(
@@ -110,6 +122,14 @@ class SafetyConfig(_Frozen):
         "when exceeded on most steps")
     chattering_window_s: float | None = _limit(
         EQUAL, ge=0.005, le=10.0, description="Averaging time of the chattering RMS")
+    chattering_rms_warning_nm: tuple[Gain, Gain] | None = _limit(
+        AT_MOST, description="Per joint, the RMS of the torque's alternating part over "
+        "chattering_rms_window_s that gives a warning")
+    chattering_rms_fault_nm: tuple[Gain, Gain] | None = _limit(
+        AT_MOST, description="Per joint, the RMS of the torque's alternating part over "
+        "chattering_rms_window_s that is a fault")
+    chattering_rms_window_s: float | None = _limit(
+        EQUAL, ge=0.01, le=10.0, description="Window of that RMS")
     lag_warning_s: float | None = _limit(AT_MOST, gt=0.0, le=10.0)
     lag_fault_s: float | None = _limit(AT_MOST, gt=0.0, le=60.0)
     max_reference_speed_deg_s: float | None = _limit(
@@ -202,6 +222,14 @@ URGENT_FAULTS = frozenset({codes.NONFINITE_STATE, codes.RANGE_OF_MOTION, codes.S
 not be."""
 
 
+def buzz_warning(joint: int, rms_nm: float, config: SafetyConfig) -> str:
+    """The warning of a sustained buzz on ``joint`` (its RMS so far, N·m)."""
+    return (f"torque buzz on {JOINT_NAMES[joint]}: the command's alternating part at "
+            f"{rms_nm:.2f} N·m RMS over {config.chattering_rms_window_s:g} s (warning above "
+            f"{required(config.chattering_rms_warning_nm, 'chattering_rms_warning_nm')[joint]:g}"
+            " N·m RMS)")
+
+
 def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
     """The reason of a supervisor fault, in words with its numbers (degrees, N·m, s).
 
@@ -238,6 +266,10 @@ def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
     if code == codes.CHATTERING:
         return (f"torque chattering on {joint}: the command alternated by more than "
                 f"{limit:g} N·m on {value:.0%} of the last {config.chattering_window_s:g} s")
+    if code == codes.CHATTERING_RMS:
+        return (f"torque chattering on {joint}: the command's alternating part reached "
+                f"{value:.3g} N·m RMS over the last {config.chattering_rms_window_s:g} s "
+                f"(limit {limit:g} N·m RMS)")
     if code == codes.SATURATION:
         return f"torque saturated on {joint} (|u| ≥ {limit:.1f} N·m) for {count * dt_s:.2f} s"
     if code == codes.NOT_AT_REST:

@@ -491,6 +491,9 @@ FAULTS = [
     (codes.CHATTERING, 1, 0.0, 1.0, 40,
      "The controller was unsteady at the elbow (its torque buzzed), so the arm was "
      "stopped safely."),
+    (codes.CHATTERING_RMS, 1, 0.8, 0.75, 0,
+     "The controller was unsteady at the elbow (its torque buzzed), so the arm was "
+     "stopped safely."),
     (codes.NOT_AT_REST, 1, 0.5, 0.035, 0,
      "The arm could not be brought to rest: check the patient and the device."),
     (codes.SIMULATION_UNSTABLE, 1, 5000.0, 1000.0, 0,
@@ -518,7 +521,7 @@ def test_every_supervisor_fault_has_a_clinical_headline(code, joint, value, limi
 
 
 def test_every_fault_code_is_covered():
-    named = {c for c in range(codes.REST_NOT_CONFIRMED + 1)
+    named = {c for c in range(codes.CHATTERING_RMS + 1)
              if c not in (codes.NO_FAULT, codes.STOP_REQUESTED, codes.EMERGENCY_STOP_REQUESTED,
                           codes.EXTERNAL_FAULT, codes.DURATION_REACHED,
                           codes.PROTOCOL_ENDED_MOVING)}

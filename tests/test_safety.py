@@ -356,13 +356,14 @@ def test_a_sustained_buzz_above_the_limit_is_chattering_within_the_window():
 @pytest.mark.parametrize("kind", ["below the limit", "a push", "a steep ramp", "noise"])
 def test_what_is_not_chattering_is_not_stopped(kind):
     """What the first version's reversal count could not tell apart: a buzz below the
-    limit (sensor noise, 1 N·m on the elbow), one fast response (a push: −28 N·m within a
+    limits (0.7 N·m on the elbow: below the amplitude of an unstable loop and, sustained,
+    below the buzz's RMS fault limit, test_buzz.py), one fast response (a push: −28 N·m within a
     step, held), a fast monotonic ramp (0.15 N·m per step for 0.2 s), Gaussian noise of
     0.4 N·m on both joints."""
     k = np.arange(1000)
     u = np.full((1000, 2), 5.0)
     if kind == "below the limit":
-        u[:, 1] += 1.0 * (-1.0) ** k
+        u[:, 1] += 0.7 * (-1.0) ** k
     elif kind == "a push":
         u[500:, 1] = -23.0
     elif kind == "a steep ramp":

@@ -23,7 +23,7 @@ from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.metrics import DURATION_REACHED, Metrics
 from rehab_app.protocols import Session
 from rehab_app.recording import RunRecorder, metrics_summary, new_run_dir
-from rehab_app.safety import fault_message
+from rehab_app.safety import buzz_warning, fault_message
 from rehab_app.session_files import session_to_json_data
 
 _ASKED_FOR = frozenset({fault_codes.STOP_REQUESTED, fault_codes.EMERGENCY_STOP_REQUESTED,
@@ -68,6 +68,7 @@ class ArmBook:
         self.fault_seen = (fault_codes.NO_FAULT, -1.0)
         self.events: list[Event] = []
         self.warnings: list[tuple[float, str]] = []
+        self.buzz_seen = [np.nan] * len(JOINT_NAMES)  # time of each joint's last buzz warning
         self.record_error: str | None = None
         self.result: SessionResult | None = None
 
@@ -102,9 +103,15 @@ class ArmBook:
             self.last_row = rows[-1].copy()
         return failed
 
-    def notice(self, fault: np.void) -> None:
+    def notice(self, fault: np.void, supervisor: np.void) -> None:
         """Note a fault or stop that started in the last chunk (``fault``: the arm's
-        :data:`rehab_app.engine.kernels.safety.FAULT` record)."""
+        :data:`rehab_app.engine.kernels.safety.FAULT` record) and the buzz warnings the
+        supervisor gave (``supervisor``: its ``SUPERVISOR_STATE``)."""
+        for j, t_s in enumerate(supervisor["buzz_warning_t"]):
+            if np.isfinite(t_s) and t_s != self.buzz_seen[j]:
+                self.buzz_seen[j] = float(t_s)
+                self.warn(float(t_s), buzz_warning(j, float(supervisor["buzz_warning_rms"][j]),
+                                                   self.limits))
         key = (int(fault["code"]), float(fault["t_s"]))
         if key[0] == fault_codes.NO_FAULT or key == self.fault_seen:
             return

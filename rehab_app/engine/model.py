@@ -173,6 +173,12 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
         1.0, dt / required(config.chattering_window_s, "chattering_window_s"))
     rec["chattering_limit"] = np.asarray(required(config.chattering_nm, "chattering_nm"),
                                          dtype=float)
+    rec["buzz_avg"] = min(
+        1.0, dt / required(config.chattering_rms_window_s, "chattering_rms_window_s"))
+    rec["buzz_warning"] = np.asarray(
+        required(config.chattering_rms_warning_nm, "chattering_rms_warning_nm"), dtype=float)
+    rec["buzz_fault"] = np.asarray(
+        required(config.chattering_rms_fault_nm, "chattering_rms_fault_nm"), dtype=float)
     rec["estimate_norm_max"] = required(config.estimate_norm_max, "estimate_norm_max")
 
 

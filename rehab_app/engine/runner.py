@@ -306,7 +306,7 @@ class Runner:
         """Faults and stops that started, and arms that ended, in the last chunk."""
         data = self.plant.data
         for arm in self._arms:
-            arm.notice(data["fault"][arm.index])
+            arm.notice(data["fault"][arm.index], data["supervisor"][arm.index])
             if arm.result is None and Status.of(data["status"][arm.index]).finished:
                 self._finish_arm(arm)
 

@@ -4,7 +4,7 @@ what each limit means and where it comes from).
 :func:`supervise` runs between the controller and the plant. The common case is one pass
 of comparisons: every entry of ``[q, q̇, q̈ estimate, e, u]`` inside its window, and the
 torque's alternating part (:func:`alternating`) beyond its limit on at most half of the
-recent steps. Only
+recent steps, and its RMS over a window below its fault limit (:func:`buzz`). Only
 when one is outside do the counters and the checks that name a fault run. A fault is
 recorded as a code with the joint and the numbers that explain it
 (:func:`rehab_app.safety.fault_message` words it); ``urgent`` faults (range of motion,
@@ -33,7 +33,8 @@ ESTIMATE_CHECK_EVERY = 10
 (NO_FAULT, NONFINITE_STATE, NONFINITE_TORQUE, NONFINITE_ESTIMATES, ESTIMATE_BOUND,
  RANGE_OF_MOTION, SPEED, ACCELERATION, TRACKING_ERROR, CHATTERING, SATURATION,
  STOP_REQUESTED, EMERGENCY_STOP_REQUESTED, EXTERNAL_FAULT, NOT_AT_REST,
- SIMULATION_UNSTABLE, DURATION_REACHED, PROTOCOL_ENDED_MOVING, REST_NOT_CONFIRMED) = range(19)
+ SIMULATION_UNSTABLE, DURATION_REACHED, PROTOCOL_ENDED_MOVING, REST_NOT_CONFIRMED,
+ CHATTERING_RMS) = range(20)
 """Fault codes. ``STOP_REQUESTED`` and ``EMERGENCY_STOP_REQUESTED`` are the operator's;
 ``EXTERNAL_FAULT`` is a fault found outside the step (the loop fell behind a real-time
 plant, a component failed): the runner holds its reason. ``NOT_AT_REST``: the safe stop
@@ -42,7 +43,8 @@ diverged. ``DURATION_REACHED``: the run's duration ended it before its protocol 
 safe stop, then ``stopped``). ``PROTOCOL_ENDED_MOVING``: the protocol ended with the arm
 not at rest (a safe stop, then ``completed``). ``REST_NOT_CONFIRMED``: the safe stop read
 the arm at rest from its sensors, but the simulated arm still moves (a sensor that
-cannot be trusted)."""
+cannot be trusted). ``CHATTERING_RMS``: a sustained buzz, the RMS of the command's
+alternating part above its fault limit (:func:`buzz`)."""
 
 CHATTERING_SHARE = 0.5
 """Chattering: the torque's alternating part beyond its limit on more than this share
@@ -69,6 +71,9 @@ SUPERVISOR = struct(
     ("error_steps", "i8"),
     ("chattering_avg", "f8"),  # dt/window: weight of the moving share of steps above
     ("chattering_limit", "f8", J),  # N·m per joint
+    ("buzz_avg", "f8"),  # dt/window of the alternating part's mean square
+    ("buzz_warning", "f8", J),  # N·m RMS per joint
+    ("buzz_fault", "f8", J),  # N·m RMS per joint
     ("estimate_norm_max", "f8"),
 )
 
@@ -81,6 +86,10 @@ SUPERVISOR_STATE = struct(
     ("error_steps", "i8", J),
     ("u_prev2", "f8", J),  # the command two steps ago
     ("hf_share", "f8", J),  # exponentially weighted share of steps with chattering above
+    ("buzz_ms", "f8", J),  # exponentially weighted mean square of the alternating part
+    ("buzz_warned", "i8", J),  # 1 while a buzz warning stands (cleared below half of it)
+    ("buzz_warning_t", "f8", J),  # when the last buzz warning was given (NaN: never)
+    ("buzz_warning_rms", "f8", J),  # the highest RMS since then, N·m
     ("steps", "i8"),
 )
 
@@ -139,6 +148,30 @@ def alternating(u: float, u_1: float, u_2: float) -> float:
 
 
 @kernel
+def buzz(sup, ss, j: int, alternating_nm: float, t: float) -> bool:
+    """The sustained buzz of joint ``j``: the RMS of the command's alternating part over
+    the window (exponentially weighted, ``ms ← ms + (dt/T)(a² − ms)``) against the
+    warning limit (recorded in ``ss``: given once, again only after the RMS has fallen
+    below half of it) and the fault limit; returns whether it is beyond the fault limit.
+    The count check (:data:`CHATTERING_SHARE`) catches a loop going unstable within tens
+    of milliseconds; this one a steady buzz below its amplitude, which the patient feels
+    and the drives wear under."""
+    ms = ss.buzz_ms[j] + sup.buzz_avg * (alternating_nm * alternating_nm - ss.buzz_ms[j])
+    ss.buzz_ms[j] = ms
+    warning = sup.buzz_warning[j]
+    if ss.buzz_warned[j] == 0:
+        if ms > warning * warning:
+            ss.buzz_warned[j] = 1
+            ss.buzz_warning_t[j] = t
+            ss.buzz_warning_rms[j] = math.sqrt(ms)
+    elif ms < 0.25 * warning * warning:
+        ss.buzz_warned[j] = 0
+    elif ms > ss.buzz_warning_rms[j] * ss.buzz_warning_rms[j]:
+        ss.buzz_warning_rms[j] = math.sqrt(ms)
+    return ms > sup.buzz_fault[j] * sup.buzz_fault[j]
+
+
+@kernel
 def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
               estimates: float, u_safe) -> bool:
     """Limit ``u`` into ``u_safe`` and look for a fault (recorded in ``fault``); returns
@@ -151,11 +184,14 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
             ss.u_prev[j] = u[j]
             ss.u_prev2[j] = u[j]
     ddq = ((dq[0] - ss.dq_prev[0]) / dt, (dq[1] - ss.dq_prev[1]) / dt)
+    ok_rms = (True, True)
     for j in range(N_JOINTS):
         # Chattering: the command's alternating part beyond its limit on most steps.
-        buzz = alternating(u[j], ss.u_prev[j], ss.u_prev2[j])
-        above = 1.0 if abs(buzz) > sup.chattering_limit[j] else 0.0
+        a = alternating(u[j], ss.u_prev[j], ss.u_prev2[j])
+        above = 1.0 if abs(a) > sup.chattering_limit[j] else 0.0
         ss.hf_share[j] += sup.chattering_avg * (above - ss.hf_share[j])
+        if buzz(sup, ss, j, a, t):
+            ok_rms = (False, ok_rms[1]) if j == 0 else (ok_rms[0], False)
         ss.dq_prev[j] = dq[j]
         ss.u_prev2[j] = ss.u_prev[j]
         ss.u_prev[j] = u[j]
@@ -180,7 +216,8 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
     ok_u = (abs(u[0]) <= sup.torque_limit[0], abs(u[1]) <= sup.torque_limit[1])
     ok_hf = (ss.hf_share[0] <= CHATTERING_SHARE, ss.hf_share[1] <= CHATTERING_SHARE)
     if (ok_q[0] and ok_q[1] and ok_dq[0] and ok_dq[1] and ok_ddq[0] and ok_ddq[1]
-            and ok_e[0] and ok_e[1] and ok_u[0] and ok_u[1] and ok_hf[0] and ok_hf[1]):
+            and ok_e[0] and ok_e[1] and ok_u[0] and ok_u[1] and ok_hf[0] and ok_hf[1]
+            and ok_rms[0] and ok_rms[1]):
         if ss.counting:
             for j in range(N_JOINTS):
                 ss.saturated_steps[j] = 0
@@ -230,6 +267,10 @@ def supervise(sup, ss, fault, t: float, dt: float, q, dq, raw_speed, e, u,
         if not ok_hf[j]:
             set_fault(fault, CHATTERING, j, ss.hf_share[j], sup.chattering_limit[j], 0, t,
                       False)
+            return True
+        if not ok_rms[j]:
+            set_fault(fault, CHATTERING_RMS, j, math.sqrt(ss.buzz_ms[j]), sup.buzz_fault[j],
+                      0, t, False)
             return True
         if ss.saturated_steps[j] >= sup.saturation_steps:
             set_fault(fault, SATURATION, j, abs(u[j]), sup.torque_limit[j],

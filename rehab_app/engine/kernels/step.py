@@ -78,6 +78,10 @@ def reset(model, data, x: np.ndarray) -> None:
             st.supervisor.saturated_steps[j] = 0
             st.supervisor.error_steps[j] = 0
             st.supervisor.hf_share[j] = 0.0
+            st.supervisor.buzz_ms[j] = 0.0
+            st.supervisor.buzz_warned[j] = 0
+            st.supervisor.buzz_warning_t[j] = math.nan
+            st.supervisor.buzz_warning_rms[j] = 0.0
         st.safe_stop.active = False
         st.fault.code = safety.NO_FAULT
 

@@ -18,7 +18,8 @@ from typing import Any
 from rehab_app.exoskeleton import JOINT_NAMES
 
 RUN_STATUSES = ("completed", "stopped", "fault", "incomplete")
-PER_JOINT_METRICS = ("rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm",
+PER_JOINT_METRICS = ("rmse_deg", "rmse_steady_deg", "max_abs_error_deg",
+                     "first_cycle_max_error_deg", "peak_torque_nm",
                      "rms_torque_nm", "chattering_nm_per_s", "chattering_rms_nm", "energy_j",
                      "resistance_nm")
 NUMBERS = ("duration_s", "protocol_duration_s", "steps", "wall_time_s", "realtime_factor",
@@ -66,6 +67,8 @@ class Metrics:
         warnings, events: The supervisor's warnings and the run's events, as recorded.
         rmse_deg, rmse_steady_deg, max_abs_error_deg: Tracking error (steady state:
             after the first cycle, ``steady_after_s``).
+        first_cycle_max_error_deg: The largest tracking error before ``steady_after_s``,
+            while the law is still learning.
         peak_torque_nm, rms_torque_nm, chattering_nm_per_s, chattering_rms_nm, energy_j:
             The command.
         paused_s, pauses: Time held paused and how many pauses.
@@ -93,6 +96,7 @@ class Metrics:
     rmse_steady_deg: PerJoint | None = None
     steady_after_s: float | None = None
     max_abs_error_deg: PerJoint | None = None
+    first_cycle_max_error_deg: PerJoint | None = None
     peak_torque_nm: PerJoint | None = None
     rms_torque_nm: PerJoint | None = None
     chattering_nm_per_s: PerJoint | None = None

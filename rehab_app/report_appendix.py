@@ -15,6 +15,7 @@ from rehab_app.report_page import escape, number, row_table
 _METRIC_ROWS = (
     ("rmse_deg", "RMSE", "°", 3),
     ("rmse_steady_deg", "RMSE after the first cycle", "°", 3),
+    ("first_cycle_max_error_deg", "Max |error| in the first cycle", "°", 3),
     ("max_abs_error_deg", "Max |error|", "°", 3),
     ("peak_torque_nm", "Peak |torque|", "N·m", 2),
     ("rms_torque_nm", "RMS torque", "N·m", 2),

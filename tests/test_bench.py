@@ -147,6 +147,10 @@ def test_bench_controllers_command_writes_table_csv_json_and_figures(tmp_path, c
     data = json.loads((out / "controllers.json").read_text())
     assert set(data["summary"]["by_controller"]) == set(CONTROLLER_NAMES)
     assert len(data["rows"]) == len(rows) and data["machine"]["cpu"]
+    for r in rows:  # the first cycle's largest error beside the whole run's RMSE
+        if r["status"] == "completed":
+            assert 0.0 < float(r["first_cycle_max_error_deg_elbow"]) < 5.0
+    assert "first-cycle max error °" in (out / "controllers.md").read_text()
     assert len(data["summary"]["by_controller_and_protocol"]) == len(CONTROLLER_NAMES) * n_sessions
     markdown = (out / "controllers.md").read_text()
     assert printed.strip() == markdown.strip()

@@ -30,6 +30,9 @@ def test_run_writes_the_three_files_of_a_run(tmp_path):
                      "--duration", "2")
     assert proc.returncode == 0, proc.stderr
     assert "paper-reproduction: stopped (duration reached)" in proc.stdout  # then at rest
+    # the whole run's RMSE beside the steady state's and the first cycle's largest error
+    assert "  RMSE shoulder " in proc.stdout and "(steady state shoulder " in proc.stdout
+    assert "; first cycle's max error shoulder " in proc.stdout
     (run,) = tmp_path.iterdir()
     assert {p.name for p in run.iterdir()} == {"session.json", "samples.csv", "metrics.json"}
     metrics = json.loads((run / "metrics.json").read_text())

@@ -51,3 +51,38 @@ def test_an_older_file_without_the_newer_metrics_reads():
 def test_what_is_not_a_runs_metrics_is_refused_by_field(data, field):
     with pytest.raises(MetricsError, match=field):
         Metrics.from_json(data)
+
+
+def test_the_first_cycles_max_error_is_measured_apart_from_the_steady_state():
+    """Rows before ``steady_after_s`` give the first cycle's largest error, rows after it
+    the steady-state RMSE; the whole-run RMSE and max error count both (one kernel)."""
+    import numpy as np
+
+    from rehab_app.engine.jit import records
+    from rehab_app.engine.kernels import metrics as km
+    from rehab_app.engine.layout import LAYOUT, MODE_RUNNING
+    from rehab_app.recording import metrics_summary
+
+    rows = np.zeros((2000, LAYOUT.width))
+    rows[:, LAYOUT.index("t")] = np.arange(2000) * 0.001
+    rows[:, LAYOUT.index("mode")] = MODE_RUNNING
+    e = np.zeros((2000, 2))
+    e[300] = (0.02, -0.01)  # first cycle: t < 1 s
+    e[1000:] = (0.001, 0.002)  # steady state
+    e[1500] = (-0.05, 0.0)
+    rows[:, LAYOUT.span("q_d")] = e
+    m = records(np.zeros(1, km.METRICS))[0]
+    km.add_rows(m, rows, 0.001, 1.0)
+    summary = metrics_summary(m, 0.001, 1.0)
+    np.testing.assert_allclose(summary["first_cycle_max_error_deg"], np.degrees([0.02, 0.01]),
+                               rtol=1e-5)
+    np.testing.assert_allclose(summary["max_abs_error_deg"], np.degrees([0.05, 0.01]),
+                               rtol=1e-5)
+    steady = e[1000:]
+    np.testing.assert_allclose(summary["rmse_steady_deg"],
+                               np.degrees(np.sqrt((steady ** 2).mean(axis=0))), rtol=1e-5)
+    np.testing.assert_allclose(summary["rmse_deg"], np.degrees(np.sqrt((e ** 2).mean(axis=0))),
+                               rtol=1e-5)
+    metrics = Metrics().with_summary(summary)
+    assert metrics.first_cycle_max_error_deg == pytest.approx(tuple(np.degrees([0.02, 0.01])),
+                                                              rel=1e-5)

@@ -61,6 +61,7 @@ def test_report_of_a_completed_run_shows_the_figures_and_the_metrics(completed_r
             "report-error.png", "report-gain.png"} == set(images)
     metrics = json.loads((completed_run / "metrics.json").read_text())
     for key, digits in (("rmse_deg", 3), ("max_abs_error_deg", 3), ("peak_torque_nm", 2),
+                        ("first_cycle_max_error_deg", 3),
                         ("chattering_nm_per_s", 1), ("chattering_rms_nm", 3), ("energy_j", 2)):
         for value in metrics[key]:
             assert f"<td>{value:.{digits}f}</td>" in page, key

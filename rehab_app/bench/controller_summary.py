@@ -34,6 +34,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("rmse_deg", "RMSE", "°"),
     Metric("rmse_steady_deg", "steady-state RMSE", "°"),
     Metric("max_abs_error_deg", "max error", "°"),
+    Metric("first_cycle_max_error_deg", "first cycle's max error", "°"),
     Metric("peak_torque_nm", "peak torque", "N·m"),
     Metric("rms_torque_nm", "RMS torque", "N·m"),
     Metric("chattering_rms_nm", "chattering (RMS of u's alternating part)", "N·m"),

@@ -108,7 +108,8 @@ def _outcomes(s: dict[str, Any]) -> str:
 
 
 SUMMARY_HEADER = (
-    "runs", "completed", "not completed", "RMSE °", "steady RMSE °", "max error ° (worst)",
+    "runs", "completed", "not completed", "RMSE °", "steady RMSE °",
+    "first-cycle max error °", "max error ° (worst)",
     "peak τ N·m", "RMS τ N·m", "chattering N·m", "energy J",
 )
 
@@ -117,6 +118,7 @@ def _summary_cells(s: dict[str, Any]) -> list[str]:
     return [
         str(s["runs"]), str(s["completed"]), _outcomes(s),
         _pair(s, "median", "rmse_deg"), _pair(s, "median", "rmse_steady_deg"),
+        _pair(s, "median", "first_cycle_max_error_deg"),
         _pair(s, "max", "max_abs_error_deg"), _pair(s, "median", "peak_torque_nm"),
         _pair(s, "median", "rms_torque_nm"), _pair(s, "median", "chattering_rms_nm"),
         fmt(s["median_energy_total_j"]),

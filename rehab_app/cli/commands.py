@@ -54,12 +54,15 @@ def cmd_run(args: argparse.Namespace) -> int:
                 bar.close()
     m = result.metrics
     rmse = _per_joint(m.joints, m.rmse_deg, ".3f", "°")
+    steady = _per_joint(m.joints, m.rmse_steady_deg, ".4f", "°")
+    first = _per_joint(m.joints, m.first_cycle_max_error_deg, ".3f", "°")
     peak = _per_joint(m.joints, m.peak_torque_nm, ".1f", " N·m")
     print(f"{session.name}: {result.status.value}"
           + (f" ({result.reason})" if result.reason else ""))
     print(f"  {m.duration_s:.1f} s simulated in {m.wall_time_s:.2f} s "
           f"({m.realtime_factor}× real time), controller {m.controller}")
-    print(f"  RMSE {rmse}; peak torque {peak}")
+    print(f"  RMSE {rmse} (steady state {steady}; first cycle's max error {first}); "
+          f"peak torque {peak}")
     if result.run_dir is not None:
         print(f"  recorded in {result.run_dir}")
         if clinic is not None:

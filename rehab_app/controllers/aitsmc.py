@@ -24,7 +24,8 @@ Three adaptation laws are available (``adaptation``):
        motor inertia (a datasheet value that lower-bounds ``λ_min(M)``, since
        ``M = M_arm + diag(armature)``). Inside the layer the switching term is the
        linear feedback ``κ·m_min/dt·s``: κ (``sampling_margin``) sets the precision.
-       The default κ = 1.8 keeps the loop gain 10 % below the limit for any arm;
+       The default κ = 1.5 keeps the loop gain 25 % below the limit for any arm
+       (tuning tries up to 1.8, 10 % below);
     2. adapts ``θ̂`` only while ``‖s‖`` is outside that layer — there the switching
        term is saturated at ``θ̂ᵀφ``, the bound it has to raise — on
        ``‖s‖ − max(δ, ε_k)``, and clips ``θ̂`` to ``[0, θ_max]``. Inside the layer

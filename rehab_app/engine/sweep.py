@@ -28,7 +28,8 @@ from rehab_app.protocols import Session
 from rehab_app.session_files import session_from_data, session_to_json_data
 
 METRIC_KEYS: tuple[str, ...] = (
-    "rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "peak_torque_nm", "rms_torque_nm",
+    "rmse_deg", "rmse_steady_deg", "max_abs_error_deg", "first_cycle_max_error_deg",
+    "peak_torque_nm", "rms_torque_nm",
     "chattering_nm_per_s", "chattering_rms_nm", "energy_j",
 )
 """Per-joint metrics of ``metrics.json`` reported for each run, as ``<key>_<joint>``."""

@@ -4,7 +4,9 @@ The loop adds every row it records; the report adds the rows read back from
 ``samples.csv`` of an interrupted run: the same function, so the numbers agree.
 Tracking (``e = q_d − q``) counts the rows where the protocol moves (``mode == 0``: not
 while held paused, nor during a safe stop), and its steady state those from
-``steady_after_s`` on; torque and energy count every row. The rows held paused
+``steady_after_s`` on, its largest error before then the first cycle's (where the
+surface's integrals and the adaptive estimates are still learning); torque and energy
+count every row. The rows held paused
 (``mode == 2``) are counted, and so are the pauses: each run of such rows is one.
 For the clinic: the range of motion the arm reached (the least and greatest ``q``, every
 row), the patient's mean resistance (``|τ_hum|``, every row) and the protocol time
@@ -47,6 +49,7 @@ METRICS = struct(
     ("sq_error", "f8", J),
     ("sq_error_steady", "f8", J),
     ("max_abs_error", "f8", J),
+    ("max_abs_error_first", "f8", J),  # over the first cycle's rows
     ("peak_torque", "f8", J),
     ("sq_torque", "f8", J),
     ("torque_variation", "f8", J),
@@ -98,6 +101,8 @@ def add_sample(m, row, dt: float, steady_after_s: float) -> None:
             m.max_abs_error[j] = _max(m.max_abs_error[j], abs(e))
             if steady:
                 m.sq_error_steady[j] += e * e
+            else:
+                m.max_abs_error_first[j] = _max(m.max_abs_error_first[j], abs(e))
     for j in range(N_JOINTS):
         u = row[U + j]
         m.peak_torque[j] = _max(m.peak_torque[j], abs(u))

@@ -11,6 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from rehab_app.engine.kernels.delay import MAX_DELAY_STEPS
 from rehab_app.engine.kernels.human import MAX_EXTERNAL
 from rehab_app.human import ExternalTorque
 
@@ -92,10 +93,20 @@ class Encoder(BaseModel):
 
 
 class PlantOptions(BaseModel):
-    """Options of the simulated plant (part of a session file)."""
+    """Options of the simulated plant (part of a session file).
+
+    ``sensor_delay_steps`` and ``actuator_delay_steps``: transport delay in whole steps
+    from the sensors to the controller (and the supervisor) and from the controller to
+    the drives (:mod:`rehab_app.engine.kernels.delay`). 0 by default, the ideal loop; a
+    drive on EtherCAT or CANopen adds one cycle each way (ETG.1000.4; CiA 301).
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     dt_s: float = Field(0.001, ge=0.0002, le=0.005, description="Control and integration step")
     encoder: Encoder = Encoder()
     external: tuple[ExternalTorque, ...] = Field((), max_length=MAX_EXTERNAL)
+    sensor_delay_steps: int = Field(
+        0, ge=0, le=MAX_DELAY_STEPS, description="Steps from the sensors to the controller")
+    actuator_delay_steps: int = Field(
+        0, ge=0, le=MAX_DELAY_STEPS, description="Steps from the controller to the drives")

@@ -239,6 +239,8 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     plant["levant_l13"] = encoder.levant_lipschitz_rad_s3 ** (1.0 / 3.0)
     plant["levant_l23"] = encoder.levant_lipschitz_rad_s3 ** (2.0 / 3.0)
     plant["model_input"] = encoder.model_input
+    plant["sensor_delay"] = session.plant.sensor_delay_steps
+    plant["actuator_delay"] = session.plant.actuator_delay_steps
     _human(r["human"], session.condition)
     _external(r["external"], session.plant.external)
     config = session.controller

@@ -12,6 +12,7 @@ from __future__ import annotations
 from rehab_app.engine.jit import struct
 from rehab_app.engine.kernels import (
     controllers,
+    delay,
     dynamics,
     human,
     metrics,
@@ -85,5 +86,8 @@ ARM_STATE = struct(
     ("metrics", metrics.METRICS),
     ("noise", "f8", (NOISE_ROWS, N_JOINTS)),  # standard normal draws for the encoder
     ("estimator", "f8", plant.ESTIMATOR_STATE),  # the velocity estimator's state
+    ("delay_q", "f8", (delay.SLOTS, N_JOINTS)),  # transport delay lines: the readings,
+    ("delay_dq", "f8", (delay.SLOTS, N_JOINTS)),
+    ("delay_u", "f8", (delay.SLOTS, N_JOINTS)),  # the torque set points
 )
 """The state of one arm."""

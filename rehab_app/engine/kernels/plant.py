@@ -74,6 +74,8 @@ PLANT = struct(
     ("levant_l13", "f8"),  # L^(1/3), L^(2/3): computed once
     ("levant_l23", "f8"),
     ("model_input", "?"),  # Kalman, Levant: predict with the applied torque on a model
+    ("sensor_delay", "i8"),  # steps from the sensors to the controller
+    ("actuator_delay", "i8"),  # steps from the controller to the drives
 )
 
 LOW_PASS, KALMAN, LEVANT = 0, 1, 2

@@ -24,7 +24,15 @@ import numpy as np
 
 from rehab_app.engine import layout
 from rehab_app.engine.jit import kernel
-from rehab_app.engine.kernels import controllers, human, metrics, plant, reference, safety
+from rehab_app.engine.kernels import (
+    controllers,
+    delay,
+    human,
+    metrics,
+    plant,
+    reference,
+    safety,
+)
 from rehab_app.engine.kernels.batch import (
     COMPLETED,
     FAULT,
@@ -60,6 +68,10 @@ def reset(model, data, x: np.ndarray) -> None:
             st.q_m[j] = plant.quantize(q0, arm.plant.resolution)
             st.dq_m[j] = 0.0
             plant.reset_estimator(st.estimator, j, st.q_m[j])
+            for r in range(delay.SLOTS):  # at rest before the start, no torque
+                st.delay_q[r, j] = st.q_m[j]
+                st.delay_dq[r, j] = 0.0
+                st.delay_u[r, j] = 0.0
         human.start_bursts(st.human)
         # η = −ė(0) from the first measurement and reference.
         de0 = np.empty(N_JOINTS)
@@ -95,8 +107,11 @@ def _simulate(arm, st, x: np.ndarray, i: int, t: float) -> None:
     for j in range(N_JOINTS):
         q[j] = x[plant.Q, 2 * i + j]
         dq[j] = x[plant.DQ, 2 * i + j]
+        st.u_applied[j] = st.u_safe[j]
+    delay.delay(st.delay_u, st.k, arm.plant.actuator_delay, st.u_applied)
+    for j in range(N_JOINTS):
         limit = arm.plant.effort[j]
-        st.u_applied[j] = min(max(st.u_safe[j], -limit), limit)
+        st.u_applied[j] = min(max(st.u_applied[j], -limit), limit)
     human.patient_torque(arm.human, st.human, t, q, dq, st.tau_hum)
     human.external_torque(arm.external, t, st.tau_ext)
     for j in range(N_JOINTS):
@@ -136,12 +151,21 @@ def _record(arm, st, x: np.ndarray, i: int, t: float, row) -> None:
 
 
 @kernel
+def _delay_reading(arm, st) -> None:
+    """What reaches the controller of the reading just taken: the one of
+    ``sensor_delay`` steps ago."""
+    delay.delay(st.delay_q, st.k, arm.plant.sensor_delay, st.q_m)
+    delay.delay(st.delay_dq, st.k, arm.plant.sensor_delay, st.dq_m)
+
+
+@kernel
 def _begin_arm(arm, st, x: np.ndarray, i: int, row) -> None:
     t = st.k * arm.dt_s
     if arm.plant.ideal_sensors:
         for j in range(N_JOINTS):
             st.q_m[j] = x[plant.Q, 2 * i + j]
             st.dq_m[j] = x[plant.DQ, 2 * i + j]
+    _delay_reading(arm, st)
     control(arm, st, t)
     _simulate(arm, st, x, i, t)
     _record(arm, st, x, i, t, row)
@@ -291,4 +315,5 @@ def open_loop_finish(model, data, x: np.ndarray, a: np.ndarray) -> None:
             plant.encoder_update(arm.plant, arm.safe_stop.nominal, x, i,
                                  st.noise[st.k % NOISE_ROWS], st.estimator, st.u_applied,
                                  st.q_m, st.dq_m, arm.dt_s)
+        _delay_reading(arm, st)
         st.k += 1

@@ -173,6 +173,12 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
         1.0, dt / required(config.chattering_window_s, "chattering_window_s"))
     rec["chattering_limit"] = np.asarray(required(config.chattering_nm, "chattering_nm"),
                                          dtype=float)
+    rec["buzz_avg"] = min(
+        1.0, dt / required(config.chattering_rms_window_s, "chattering_rms_window_s"))
+    rec["buzz_warning"] = np.asarray(
+        required(config.chattering_rms_warning_nm, "chattering_rms_warning_nm"), dtype=float)
+    rec["buzz_fault"] = np.asarray(
+        required(config.chattering_rms_fault_nm, "chattering_rms_fault_nm"), dtype=float)
     rec["estimate_norm_max"] = required(config.estimate_norm_max, "estimate_norm_max")
 
 
@@ -233,6 +239,8 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     plant["levant_l13"] = encoder.levant_lipschitz_rad_s3 ** (1.0 / 3.0)
     plant["levant_l23"] = encoder.levant_lipschitz_rad_s3 ** (2.0 / 3.0)
     plant["model_input"] = encoder.model_input
+    plant["sensor_delay"] = session.plant.sensor_delay_steps
+    plant["actuator_delay"] = session.plant.actuator_delay_steps
     _human(r["human"], session.condition)
     _external(r["external"], session.plant.external)
     config = session.controller
@@ -240,5 +248,6 @@ def arm_record(session: Session, arm: Arm) -> np.ndarray:
     r["controller"]["m_min"] = smallest_motor_inertia(config.gains, arm)
     two_link(nominal_model(arm, config.mismatch, seed=session.seed), r["nominal"])
     _supervisor(r["supervisor"], session, arm)
+    r["controller"]["u_max"] = r["supervisor"]["torque_limit"]  # what it will be given
     _safe_stop(r["safe_stop"], session, arm)
     return rec

@@ -57,8 +57,10 @@ def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_pape
             runner = SessionRunner(session, runs_dir=None, plant=plant)
             plant.attach(runner)
             result = runner.run()
-            assert result.status is Status.COMPLETED, result.reason
-            assert observer.at_rest()  # quick-stopped and disabled once completed
+            # Cut short of the protocol, both end through the safe stop, at rest.
+            assert (result.status, result.reason) == (direct.status, direct.reason)
+            assert result.ran_as_planned, result.reason
+            assert observer.at_rest()  # quick-stopped and disabled once ended
         finally:
             observer.close()
             plant.close()

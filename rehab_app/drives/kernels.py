@@ -5,9 +5,10 @@ around the bus exchange of :class:`rehab_app.drives.plant.CanopenArms`.
 kernel (:func:`rehab_app.engine.kernels.control.control`: commands → reference →
 controller or safe stop → supervisor → ``u_safe``), saturates to the joints' effort
 limits and writes the step's sample row; the caller sends ``u_applied`` to the drives
-(RPDO1) and calls :func:`finish`: metrics, protocol time, the end of the session. The
-patient's and external torques act on the device's side, out of the master's sight:
-recorded as 0.
+(RPDO1) and calls :func:`finish`: metrics, protocol time, the end of the session — the
+engine's own (:func:`rehab_app.engine.kernels.step.end_of_step`: a run ends only at rest,
+a duration shorter than the protocol through the safe stop, over the bus). The patient's
+and external torques act on the device's side, out of the master's sight: recorded as 0.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from rehab_app.engine.jit import kernel
 from rehab_app.engine.kernels import metrics
 from rehab_app.engine.kernels import plant as pk
 from rehab_app.engine.kernels import step as sk
-from rehab_app.engine.kernels.batch import COMPLETED
 from rehab_app.engine.kernels.control import advance_protocol_time, control
 from rehab_app.engine.kernels.maths import N_JOINTS
 
@@ -42,20 +42,15 @@ def begin(model, data, x: np.ndarray, q_m: np.ndarray, dq_m: np.ndarray, row) ->
         st.u_applied[j] = min(max(st.u_safe[j], -limit), limit)
         st.tau_hum[j] = 0.0
         st.tau_ext[j] = 0.0
-    sk._record(arm, st, x, 0, t, row)
+    sk.record_sample(arm, st, x, 0, t, row)
 
 
 @kernel
-def finish(model, data, row) -> bool:
-    """Complete the step of ``row``; returns whether the arm has ended."""
+def finish(model, data, x: np.ndarray, row) -> bool:
+    """Complete the step of ``row`` (``x``: the plant rows :func:`begin` filled); returns
+    whether the arm has ended."""
     arm, st = model[0], data[0]
     metrics.add_sample(st.metrics, row, arm.dt_s, arm.steady_after_s)
     st.k += 1
     advance_protocol_time(arm, st)
-    if st.ending != 0:
-        st.status = st.ending
-        return True
-    if not st.safe_stop.active and st.tau_steps * arm.dt_s >= arm.duration_s - 1e-9:
-        st.status = COMPLETED
-        return True
-    return False
+    return sk.end_of_step(arm, st, x, 0)

@@ -102,7 +102,7 @@ class CanopenArms:
             if not self._disabled:
                 master.command(data["u_applied"][0])
                 self.round_trips_s.append(master.round_trip_s)
-            ended = kernels.finish(self.model, data, block[r, 0])
+            ended = kernels.finish(self.model, data, self._x, block[r, 0])
             if ended:
                 self._stop_drives()
                 return r + 1
@@ -121,7 +121,7 @@ class CanopenArms:
         as a fault — the bus can no longer control it."""
         kernels.begin(self.model, self.data, self._x, self._q, self._dq, block[r, 0])
         self.data["ending"][0] = FAULT
-        kernels.finish(self.model, self.data, block[r, 0])
+        kernels.finish(self.model, self.data, self._x, block[r, 0])
         return r + 1
 
     def _stop_drives(self) -> None:

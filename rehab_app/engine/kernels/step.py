@@ -104,11 +104,17 @@ def _simulate(arm, st, x: np.ndarray, i: int, t: float) -> None:
 
 
 @kernel
-def _record(arm, st, x: np.ndarray, i: int, t: float, row) -> None:
-    """The step's sample row (:data:`rehab_app.engine.layout.LAYOUT`), with the protocol
-    time its reference was computed at and the mode: held paused while that reference's
-    rate is 0 (protocol time has not moved since the last row), running while the rate
-    ramps down on a pause or up on a resume."""
+def record_sample(arm, st, x: np.ndarray, i: int, t: float, row) -> None:
+    """Fill ``row``, arm ``i``'s sample of the step at session time ``t`` (s), in the
+    layout of :data:`rehab_app.engine.layout.LAYOUT`: ``q, dq`` from the plant rows ``x``
+    (:mod:`rehab_app.engine.kernels.plant`, column ``2 i + j``), the reference, ``u_applied``,
+    ``tau_hum``, ``tau_ext`` and the controller's ``s`` from ``st``, the protocol time its
+    reference was computed at and the mode: held paused while that reference's rate is 0
+    (protocol time has not moved since the last row), running while the rate ramps down
+    on a pause or up on a resume, safe stop (``s`` not a number) while it runs.
+
+    Called once per step after :func:`rehab_app.engine.kernels.control.control` and the
+    plant's torques; a plant outside the engine (servo drives) records its rows with it."""
     row[layout.T] = t
     row[layout.T_PROTOCOL] = st.tau_steps * arm.dt_s
     for j in range(N_JOINTS):
@@ -140,7 +146,7 @@ def _begin_arm(arm, st, x: np.ndarray, i: int, row) -> None:
             st.dq_m[j] = x[plant.DQ, 2 * i + j]
     control(arm, st, t)
     _simulate(arm, st, x, i, t)
-    _record(arm, st, x, i, t, row)
+    record_sample(arm, st, x, i, t, row)
 
 
 @kernel
@@ -187,6 +193,17 @@ def _finish_arm(arm, st, x: np.ndarray, i: int, a: np.ndarray, row) -> bool:
                              st.dq_m, arm.dt_s)
     st.k += 1
     advance_protocol_time(arm, st)
+    return end_of_step(arm, st, x, i)
+
+
+@kernel
+def end_of_step(arm, st, x: np.ndarray, i: int) -> bool:
+    """After the step's protocol time has advanced: whether arm ``i`` ends here (its
+    ``status`` set). A safe stop that has brought the arm to rest ends it as it asked
+    (stopped, completed; a fault if the true state ``x`` disagrees with the sensors that
+    read rest); a run whose protocol time has reached its duration ends only at rest
+    (:func:`_end_of_run`). A plant outside the engine (servo drives) ends its steps
+    with it, its ``x`` holding what the drives measured."""
     if st.ending != 0:
         if st.ending != FAULT:
             _confirm_rest(arm, st, x, i)

@@ -73,6 +73,9 @@ class Metrics:
         resistance_nm: Mean |human torque| per joint.
         protocol_t_s: How far into the protocol it got.
         lag: The paced loop's lag behind the wall clock (live runs).
+        bus: The drives' bus, for a run over a device's servo drives: its cycles, late
+            cycles and the SYNC → TPDOs → RPDO round trip, s (median, 95th percentile,
+            largest).
         extra: Other fields (how it was run, fields of other versions).
     """
 
@@ -104,6 +107,7 @@ class Metrics:
     resistance_nm: PerJoint | None = None
     protocol_t_s: float | None = None
     lag: Mapping[str, Any] | None = None
+    bus: Mapping[str, Any] | None = None
     extra: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
@@ -125,11 +129,13 @@ class Metrics:
         this version are written as ``null``, as before)."""
         data: dict[str, Any] = {}
         for field in dataclasses.fields(self):
-            if field.name in ("lag", "extra"):
+            if field.name in ("lag", "bus", "extra"):
                 continue
             data[field.name] = _json(getattr(self, field.name))
-        if self.lag is not None:
-            data["lag"] = dict(self.lag)
+        for name in ("lag", "bus"):
+            value = getattr(self, name)
+            if value is not None:
+                data[name] = dict(value)
         data.update(self.extra)
         return data
 
@@ -169,9 +175,9 @@ class Metrics:
         joints = data.get("joints", list(JOINT_NAMES))
         if not (isinstance(joints, list) and all(isinstance(j, str) for j in joints)):
             raise MetricsError("metrics.json: joints is not a list of names")
-        lag = data.get("lag")
-        if lag is not None and not isinstance(lag, dict):
-            raise MetricsError("metrics.json: lag is not an object")
+        for key in ("lag", "bus"):
+            if data.get(key) is not None and not isinstance(data[key], dict):
+                raise MetricsError(f"metrics.json: {key} is not an object")
         known = {f.name for f in dataclasses.fields(cls)} - {"extra"}
         values = _typed({k: v for k, v in data.items() if k in known})
         extra = {k: v for k, v in data.items() if k not in known}

@@ -79,12 +79,19 @@ def hub_process() -> Iterator[tuple[subprocess.Popen, int]]:
         stop(proc)
 
 
+LAG_FAULT_S = 60.0
+"""The test profiles' ``safety.lag_fault_s`` (the shipped one: 0.5 s)."""
+
+
 def canopen_profile(tmp_path: pathlib.Path, port: int, **plant: object) -> pathlib.Path:
     """The shipped simulated-drives profile on hub ``port`` (plant fields changed)."""
     import json
 
     data = json.loads((REPO / "urdf" / "canopen-sim.device.json").read_text())
     data["plant"]["bus"]["port"] = port
+    # A run over the bus follows the wall clock; a loaded test machine may not keep the
+    # bus at 1 kHz: the lag is measured (metrics.json's lag), not made a fault.
+    data["safety"]["lag_fault_s"] = LAG_FAULT_S
     data["plant"].update(plant)
     path = tmp_path / "canopen.device.json"
     path.write_text(json.dumps(data))

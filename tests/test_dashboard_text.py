@@ -166,6 +166,16 @@ def test_the_loops_timing_is_for_the_engineer():
         "warnings": [{"t_s": 1.0, "message": "loop is late"}]}))
     assert "31.0 s simulated in 31.2 s wall time (994 steps/s)" in final
     assert "p99 1.1 ms" in final and "1 warning(s); last: loop is late" in final
+    assert "Bus" not in final  # the simulation has none
+
+
+def test_the_loops_timing_over_a_devices_drives_has_the_bus_round_trip():
+    final = loop_text(None, Metrics.from_json({
+        "duration_s": 4.0, "wall_time_s": 4.1, "steps": 4000,
+        "bus": {"cycles": 4000.0, "late_cycles": 2.0, "round_trip_median_s": 0.00102,
+                "round_trip_p95_s": 0.0025, "round_trip_max_s": 0.0123}}))
+    assert ("Bus (SYNC → TPDOs → RPDO): median 1.02 ms, p95 2.50 ms, max 12.30 ms; "
+            "2 late of 4000 cycles") in final
 
 
 def test_a_run_summary_says_how_it_ended_in_plain_words():

@@ -69,12 +69,10 @@ def test_duplicate_node_ids_are_named(data):
         device.parse(bad, source="profile.json")
 
 
-def test_commands_that_run_the_simulation_refuse_a_profile_of_canopen_drives(capsys,
-                                                                             monkeypatch):
+def test_a_session_is_checked_against_a_profile_of_canopen_drives(capsys, monkeypatch):
     from rehab_app.cli import main
 
     monkeypatch.setenv(device.ENV, str(device.SHIPPED))  # restored after: --device sets it
     assert main(["validate", str(REPO / "sessions" / "gentle-elbow.json"), "--device",
-                 str(CANOPEN_SIM)]) == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and "--device" in lines[0] and "plant.kind" in lines[0]
+                 str(CANOPEN_SIM)]) == 0
+    assert "valid" in capsys.readouterr().out

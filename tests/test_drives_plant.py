@@ -12,6 +12,7 @@ import can
 import numpy as np
 import pytest
 
+from rehab_app.device import ENV
 from rehab_app.drives import faults
 from rehab_app.drives.config import CanopenPlant
 from rehab_app.drives.plant import CanopenArms
@@ -47,10 +48,12 @@ def _plant(rig: dict) -> CanopenPlant:
         json.dumps(json.loads(rig["profile"].read_text())["plant"]))
 
 
-def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_paper, tmp_path):
+def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_paper, tmp_path,
+                                                                      monkeypatch):
     session, path = short_paper
     direct = run_session(session, runs_dir=None)
     with drives(tmp_path, sim_args=("--session", str(path)), **TIMING) as rig:
+        monkeypatch.setenv(ENV, str(rig["profile"]))  # its limits: the lag measured
         plant = CanopenArms(session, _plant(rig))
         observer = Observer(rig["port"])
         try:
@@ -73,15 +76,19 @@ def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_pape
         <= timing["round_trip_max_s"]
     print(f"largest gap {np.degrees(gap):.4f}°; SYNC → TPDOs → RPDO median "
           f"{timing['round_trip_median_s'] * 1e3:.2f} ms, 95th percentile "
-          f"{timing['round_trip_p95_s'] * 1e3:.2f} ms, {timing['late_cycles']:g} late")
+          f"{timing['round_trip_p95_s'] * 1e3:.2f} ms, {timing['late_cycles']:g} late; "
+          f"paced, lag behind the wall clock at most {result.metrics.lag['max_s']:.2f} s")
+    assert result.metrics.bus == timing
     assert gap < BOUND_RAD
     assert np.abs(result.joint("u") - direct.joint("u")).max() < 2.0  # N·m, chattering
 
 
 def test_the_devices_estop_button_ends_the_session_at_rest_with_its_reason(short_paper,
-                                                                            tmp_path):
+                                                                            tmp_path,
+                                                                            monkeypatch):
     session, path = short_paper
     with drives(tmp_path, sim_args=("--session", str(path)), **TIMING) as rig:
+        monkeypatch.setenv(ENV, str(rig["profile"]))  # its limits: the lag measured
         plant = CanopenArms(session, _plant(rig))
         observer = Observer(rig["port"])
         try:
@@ -106,9 +113,10 @@ def test_the_devices_estop_button_ends_the_session_at_rest_with_its_reason(short
     ((3, 1), faults.LEFT_OPERATION_ENABLED, "left Operation enabled"),
 ])
 def test_a_device_fault_ends_the_session_as_a_fault_with_its_named_reason(
-        short_paper, tmp_path, inject, kind, words):
+        short_paper, tmp_path, monkeypatch, inject, kind, words):
     session, path = short_paper
     with drives(tmp_path, sim_args=("--session", str(path)), **TIMING) as rig:
+        monkeypatch.setenv(ENV, str(rig["profile"]))  # its limits: the lag measured
         plant = CanopenArms(session, _plant(rig))
         observer = Observer(rig["port"])
         try:

@@ -63,7 +63,8 @@ def test_a_run_that_cannot_reserve_its_ending_does_not_start(tmp_path):
                            "is full"):
             runner.run()
         assert runner.result.status == Status.FAULT
-        assert runner.result.reason == "the session could not start"
+        assert runner.result.reason.startswith("the session could not start: cannot start "
+                                               "the record in ")
         assert len(runner.result.samples["t"]) == 0  # the arm never moved
         assert [p.name for p in disk.iterdir()] == ["filler"]  # no half-made run folder
 

@@ -37,6 +37,14 @@ def test_an_older_file_without_the_newer_metrics_reads():
     assert metrics.rmse_deg == (0.1, 0.2) and metrics.chattering_rms_nm is None
 
 
+def test_the_bus_timing_of_a_run_over_drives_is_its_own_field_and_written_back():
+    bus = {"cycles": 10.0, "late_cycles": 0.0, "round_trip_median_s": 0.001}
+    metrics = Metrics.from_json({"status": "completed", "bus": bus})
+    assert metrics.bus == bus and "bus" not in metrics.extra
+    assert metrics.to_json()["bus"] == bus
+    assert "bus" not in Metrics(status="completed").to_json()
+
+
 @pytest.mark.parametrize("data, field", [
     ([], "not an object"),
     ({"status": "finished"}, "status"),
@@ -47,6 +55,7 @@ def test_an_older_file_without_the_newer_metrics_reads():
     ({"range_reached_deg": [[0, 1], [2]]}, "range_reached_deg"),
     ({"events": ["start"]}, "events"),
     ({"lag": [1, 2]}, "lag"),
+    ({"bus": 0.001}, "bus"),
 ])
 def test_what_is_not_a_runs_metrics_is_refused_by_field(data, field):
     with pytest.raises(MetricsError, match=field):

@@ -31,15 +31,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if getattr(args, "device", None) is not None:
                 from rehab_app.device import use
 
-                profile = use(args.device)
-                if profile.plant.kind != "simulated" and args.command != "drive-sim":
-                    # The commands run the simulated arm: never let a profile of real
-                    # drives look as if it were in use.
-                    raise InvalidInputError.single(
-                        "--device", str(args.device), f"a profile whose plant.kind is "
-                        f"simulated for {args.command} (this one's is {profile.plant.kind}: "
-                        "sessions over CANopen drives run from Python, with "
-                        "rehab_app.drives.plant.CanopenArms)")
+                use(args.device)
+            if args.command in SIMULATION_ONLY:
+                _refuse_drives(args)
         return args.func(args)
     except InvalidInputError as exc:
         for line in exc.lines():
@@ -61,6 +55,26 @@ def main(argv: Sequence[str] | None = None) -> int:
               "(a bug: please report it with the command that caused it; "
               "REHAB_APP_DEBUG=1 shows the traceback)", file=sys.stderr)
         return EXIT_FAILED
+
+
+SIMULATION_ONLY = ("sweep", "tune", "bench")
+"""Commands that run batches of many simulated arms: a device has one arm."""
+
+
+def _refuse_drives(args) -> None:
+    """A profile of real drives (``--device``, or ``REHAB_APP_DEVICE``) for a command that
+    runs many simulated arms is refused: never let it look as if it were in use."""
+    from rehab_app.device import ENV, current
+
+    kind = current().plant.kind
+    if kind != "simulated":
+        given = getattr(args, "device", None)
+        option, value = (("--device", str(given)) if given is not None
+                         else (ENV, os.environ.get(ENV, "")))
+        raise InvalidInputError.single(
+            option, value, f"a profile whose plant.kind is simulated: {args.command} runs "
+            f"batches of many simulated arms, and this profile's plant is {kind} (one "
+            "device arm: run a session on it with rehab-app run or serve)")
 
 
 __all__ = ["main"]

@@ -37,21 +37,25 @@ def _session_with_overrides(args: argparse.Namespace):
 
 def cmd_run(args: argparse.Namespace) -> int:
     with interrupts_deferred():
-        from rehab_app.engine.runner import SessionRunner
+        from rehab_app.drives.runner import device_runner
 
         session = _session_with_overrides(args)
         clinic = None
         if args.patient is not None:
             session, clinic = _for_patient(session, args)
-        runner = SessionRunner(session, runs_dir=None if args.no_record else args.out,
-                               keep_samples=False)
-    bar = None if args.quiet else TimeBar(session.run_duration_s)
-    with signals_stop(runner) as received:
-        try:
-            result = runner.run(progress=bar)
-        finally:
-            if bar is not None:
-                bar.close()
+    with device_runner(session, runs_dir=None if args.no_record else args.out,
+                       keep_samples=False) as runner:
+        if runner.plant.realtime_critical:  # paced to the wall clock, as the live loop is
+            from rehab_app.engine.child import request_realtime_scheduling
+
+            runner.record_info["scheduling"] = request_realtime_scheduling()
+        bar = None if args.quiet else TimeBar(session.run_duration_s)
+        with signals_stop(runner) as received:
+            try:
+                result = runner.run(progress=bar)
+            finally:
+                if bar is not None:
+                    bar.close()
     m = result.metrics
     rmse = _per_joint(m.joints, m.rmse_deg, ".3f", "°")
     peak = _per_joint(m.joints, m.peak_torque_nm, ".1f", " N·m")

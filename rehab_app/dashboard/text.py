@@ -283,6 +283,13 @@ def loop_text(snapshot: Snapshot | None, metrics: Metrics | None = None) -> str:
             text += (f"; lag p50 {1000.0 * lag.get('p50_s', 0.0):.1f} ms, "
                      f"p99 {1000.0 * lag.get('p99_s', 0.0):.1f} ms, "
                      f"max {1000.0 * lag.get('max_s', 0.0):.1f} ms")
+        bus = metrics.bus
+        if bus and bus.get("cycles"):  # a run over a device's drives
+            text += (f"  \nBus (SYNC → TPDOs → RPDO): median "
+                     f"{1000.0 * bus.get('round_trip_median_s', 0.0):.2f} ms, p95 "
+                     f"{1000.0 * bus.get('round_trip_p95_s', 0.0):.2f} ms, max "
+                     f"{1000.0 * bus.get('round_trip_max_s', 0.0):.2f} ms; "
+                     f"{bus.get('late_cycles', 0):g} late of {bus.get('cycles', 0):g} cycles")
         warnings = metrics.warnings
         if warnings:
             text += f"  \n{len(warnings)} warning(s); last: {escape(warnings[-1]['message'])}"

@@ -32,6 +32,11 @@ def serve(plant: CanopenPlant, session: Session, host_hub: bool,
             raise InvalidInputError.single(f"plant.joints[{k}].node_id", joint.node_id,
                                            "at most 63 for the simulated drives (their "
                                            "observer SDO channel is 0x640 + node id)")
+    # The drives answer every SYNC: like the live loop, they ask not to wait for a core
+    # (the hub's and the bus's threads, started below, inherit it).
+    from rehab_app.engine.child import request_realtime_scheduling
+
+    scheduling = request_realtime_scheduling()
     try:
         hub = CanHub(plant.bus.host, plant.bus.port, "plant.bus.").start() if host_hub else None
     except InvalidInputError as exc:
@@ -52,7 +57,7 @@ def serve(plant: CanopenPlant, session: Session, host_hub: bool,
         simulator.power_up()
         nodes = ", ".join(str(i) for i in plant.node_ids)
         announce(f"drive-sim: CiA 402 drives {nodes} on {plant.bus.host}:{plant.bus.port}"
-                 f"{' (hub served here)' if hub else ''}")
+                 f"{' (hub served here)' if hub else ''}; {scheduling}")
         lost = False
         while not stop.wait(0.2):
             if network.notifier is not None and network.notifier.exception is not None:

@@ -143,10 +143,11 @@ class DriveMaster:
 
     # -- bring-up -----------------------------------------------------------------------------
 
-    def start(self, fault_reset: bool = False) -> None:
+    def start(self, fault_reset: bool = False) -> Feedback:
         """Configure every drive and bring it to Operation enabled (module docstring);
         a :class:`DriveError` naming the drive and what is wrong if that fails. Faults
-        seen before are forgotten: a start is a fresh one."""
+        seen before are forgotten: a start is a fresh one. Returns the drives' first
+        report in Operation enabled (where the arm is)."""
         self.fault = None
         for entry in self._nodes:
             entry.emcy = None
@@ -170,7 +171,7 @@ class DriveMaster:
                         entry.emcy = None  # the error it announced was reset
                     if entry.heartbeat_at is None:  # none yet: its periods count from now
                         entry.heartbeat_at = time.monotonic()
-                return
+                return feedback
             if time.monotonic() > deadline:
                 named = ", ".join(f"{e.name} in {s.label}"
                                   for e, s in zip(self._nodes, feedback.states, strict=True)

@@ -4,8 +4,10 @@ CANopen: ``SessionRunner(session, plant=CanopenArms(session, plant_config))``.
 Each step is one SYNC cycle of :class:`rehab_app.drives.master.DriveMaster`: SYNC and
 the drives' TPDOs (the measurement), the compiled control half of a step
 (:mod:`rehab_app.drives.kernels`), RPDO1 with the torque. :meth:`CanopenArms.reset`
-brings the drives up (nothing moves before every drive reports Operation enabled). The
-loop, the supervisor and the safe stop are the engine's, as for the simulation.
+joins the bus and brings the drives up (nothing moves before every drive reports
+Operation enabled, with the arm at the session's start posture). The loop, the
+supervisor, the safe stop and the end of a run (only at rest) are the engine's, as for
+the simulation; :meth:`CanopenArms.record_fields` gives the run's record the bus's timing.
 
 A device fault (:class:`rehab_app.drives.faults.DriveFault`) is handed to
 :attr:`CanopenArms.on_fault` — :meth:`CanopenArms.attach` makes it the runner's fault
@@ -20,22 +22,28 @@ run over the bus. Once the arm has ended the drives are quick-stopped and disabl
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rehab_app.drives import kernels
+from rehab_app.drives import faults, kernels
 from rehab_app.drives.config import CanopenPlant
-from rehab_app.drives.faults import DriveFault
+from rehab_app.drives.faults import DriveError, DriveFault
 from rehab_app.drives.master import DriveMaster
 from rehab_app.engine.kernels import plant as pk
 from rehab_app.engine.kernels.batch import FAULT
 from rehab_app.engine.layout import WIDTH
 from rehab_app.engine.plant import MAX_CHUNK, SimulatedArms
+from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.protocols import Session
 
 if TYPE_CHECKING:
     from rehab_app.engine.runner import Runner
+
+
+START_POSTURE_TOLERANCE_DEG = 2.0
+"""How far from the session's start posture the drives may find the arm: the reference
+starts there, and a larger step would be a jump of the controller's torque."""
 
 
 class CanopenArms:
@@ -44,7 +52,7 @@ class CanopenArms:
     Args:
         session: The session (its reference, controller, supervisor limits).
         plant: The device profile's CANopen section.
-        master: The drives' master (default: one on ``plant.bus``).
+        master: The drives' master (default: one on ``plant.bus``, joined by :meth:`reset`).
     """
 
     n_arms = 1
@@ -57,7 +65,8 @@ class CanopenArms:
         self._records = SimulatedArms([session])
         self.model, self.data = self._records.model, self._records.data
         self.dt_s = self._records.dt_s
-        self.master = master or DriveMaster(plant)
+        self._plant = plant
+        self._master = master
         self.on_fault: Callable[[DriveFault], None] | None = None
         self.fault: DriveFault | None = None
         self.round_trips_s: list[float] = []
@@ -68,6 +77,14 @@ class CanopenArms:
         self._q = np.zeros(2)
         self._dq = np.zeros(2)
         self._disabled = False
+
+    @property
+    def master(self) -> DriveMaster:
+        """The drives' master, on ``plant.bus`` (joined at the first :meth:`reset`: a bus
+        that does not answer is then the run's reason for not starting)."""
+        if self._master is None:
+            self._master = DriveMaster(self._plant)
+        return self._master
 
     def attach(self, runner: Runner) -> None:
         """Device faults become ``runner``'s: the e-stop button an emergency stop, every
@@ -80,13 +97,24 @@ class CanopenArms:
         self.on_fault = hand_on
 
     def reset(self) -> None:
+        """Bring the drives up; refused (:class:`DriveError`, the drives disabled again)
+        if the arm is not at the session's start posture: its reference starts there."""
         self._records.reset()
         self.fault = None
         self._disabled = False
         self.round_trips_s.clear()
         self.late_cycles = 0
-        self.master.start()
-        self._q, self._dq = self._records.true_state()[0][0], np.zeros(2)
+        feedback = self.master.start()
+        start = self._records.true_state()[0][0]
+        off = np.degrees(np.abs(feedback.q_rad - start))
+        if not (off <= START_POSTURE_TOLERANCE_DEG).all():
+            self._stop_drives()
+            at = ", ".join(f"{name} {a:.1f}° (starts at {b:.1f}°)" for name, a, b in zip(
+                JOINT_NAMES, np.degrees(feedback.q_rad), np.degrees(start), strict=True))
+            raise DriveError(DriveFault(
+                faults.BRING_UP, f"the arm is not at the session's start posture: {at}; "
+                f"bring it there, within {START_POSTURE_TOLERANCE_DEG:g}°, then start"))
+        self._q, self._dq = feedback.q_rad, feedback.dq_rad_s
 
     def advance(self, steps: int, block: np.ndarray) -> int:
         if not 0 < steps <= MAX_CHUNK:
@@ -140,6 +168,10 @@ class CanopenArms:
                 "round_trip_p95_s": float(np.percentile(trips, 95)),
                 "round_trip_max_s": float(trips.max())}
 
+    def record_fields(self) -> dict[str, Any]:
+        """``bus``: :meth:`bus_timing`, for the run's ``metrics.json``."""
+        return {"bus": self.bus_timing()}
+
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         """What the drives reported last (the truth is on the device's side)."""
         return self._q.reshape(1, 2).copy(), self._dq.reshape(1, 2).copy()
@@ -148,6 +180,7 @@ class CanopenArms:
         return np.zeros((rows, 1, WIDTH))
 
     def close(self) -> None:
-        self.master.close()
+        if self._master is not None:
+            self._master.close()
 
 

@@ -21,6 +21,8 @@ The ramp ends when the joint is slower than :data:`REST_SPEED_RAD_S` (or after
 :data:`RAMP_MAX_S`): the holding brake engages and the drive goes to Switch on disabled
 (transition 12, quick stop option code 2) or Fault (14). In every other state the power
 stage gives no torque and the brake holds the joint where it is.
+A master starting a session (NMT enter pre-operational while no drive is powered) finds
+the arm placed at the session's start posture, at rest.
 
 Tests inject faults and read the simulation's true state over the bus, by SDO:
 
@@ -148,6 +150,19 @@ class DriveSimulator:
             node.add_write_callback(self._writer(drive))
             network.subscribe(0x200 + config.node_id, self._rpdo_handler(drive))
         network.subscribe(0x80, self._on_sync)
+        network.subscribe(0x000, self._on_nmt)
+
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """NMT enter pre-operational (a master starting a session) while no drive is
+        powered: the arm is placed at the session's start posture, at rest, as a
+        therapist would between two sessions."""
+        ours = {0, *(d.node_id for d in self.drives)}
+        if len(data) < 2 or data[0] != 0x80 or data[1] not in ours:
+            return
+        if not any(d.state in POWERED for d in self.drives):
+            self.arms.reset()
+            self.q, self.dq = (a[0].copy() for a in self.arms.true_state())
+            self.brake_q = self.q.copy()
 
     def power_up(self) -> None:
         """Boot-up message and NMT pre-operational for every drive (heartbeat starts)."""

@@ -200,6 +200,7 @@ class ArmBook:
             warnings=tuple({"t_s": round(t, 3), "message": m} for t, m in self.warnings),
             events=tuple(e.as_json() for e in self.events),
             lag=more.pop("lag", None),
+            bus=more.pop("bus", None),
             extra=more,
         )
         return metrics.with_summary(metrics_summary(record, self.dt_s, first_cycle_s(session)))

@@ -1,6 +1,8 @@
 """The live session's own process (the child of :mod:`rehab_app.engine.process`): it warms
 up, asks for real-time scheduling, waits for one session, runs it paced to the wall
-clock with a :class:`rehab_app.engine.runner.SessionRunner`, reports, and exits.
+clock with a :class:`rehab_app.engine.runner.SessionRunner` on the device profile's plant
+(:func:`rehab_app.drives.runner.device_runner`, as ``rehab-app run`` does), reports, and
+exits.
 
 The pipe carries, down: ``("start", session JSON, runs folder, shared memory name)``,
 then the commands (``pause``, ``resume``, ``stop``, ``estop``, ``gains``, ``note``); up:
@@ -26,6 +28,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
+from rehab_app.drives.runner import device_runner
 from rehab_app.engine.layout import LAYOUT
 from rehab_app.engine.live import ring_capacity
 from rehab_app.engine.ring import SampleRing
@@ -65,33 +68,45 @@ def child_main(conn: multiprocessing.connection.Connection) -> None:
         size = SampleRing.size_for(capacity, LAYOUT.width)
         ring = SampleRing(capacity, LAYOUT.width,
                           np.ndarray((size,), dtype=np.float64, buffer=shm.buf))
-        runner = SessionRunner(session, runs_dir=runs_dir, keep_samples=False, ring=ring,
-                               record_info={"scheduling": scheduling})
-        link = _ChildLink(conn, runner)
-        for signum in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-            if signum is not None:  # ended like Stop: the safe stop, then the record
-                signal.signal(signum, _stop_on_signal(runner))
-        # Everything allocated so far (the libraries, the kernels) is kept for good: a
-        # full collection during the session then never walks it (tens of milliseconds).
-        gc.collect()
-        gc.freeze()
-        sys.setswitchinterval(0.0005)  # the reporter thread hands the interpreter back fast
-        link.start()
-        try:
-            result = runner.run(paced=True, between=link.between)
-        except BaseException as exc:  # the record says it; the dashboard is told
-            link.stop()
-            link.send_state()
-            with contextlib.suppress(OSError):
-                conn.send(("error", f"{type(exc).__name__}: {exc}", runner.result))
-            return
+        with contextlib.ExitStack() as on_device:  # the plant closed at the end
+            try:  # the device profile's plant (drives join their bus when the run starts)
+                runner = on_device.enter_context(device_runner(
+                    session, runs_dir=runs_dir, keep_samples=False, ring=ring,
+                    record_info={"scheduling": scheduling}))
+            except Exception as exc:  # a bug: nothing has moved, the dashboard is told
+                with contextlib.suppress(OSError):
+                    conn.send(("error", f"{type(exc).__name__}: {exc}", None))
+                return
+            _run(conn, runner)
+        del ring, runner
+    finally:
+        shm.close()
+
+
+def _run(conn: multiprocessing.connection.Connection, runner: SessionRunner) -> None:
+    """Run the session paced, with the pipe's link, and report its result."""
+    link = _ChildLink(conn, runner)
+    for signum in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if signum is not None:  # ended like Stop: the safe stop, then the record
+            signal.signal(signum, _stop_on_signal(runner))
+    # Everything allocated so far (the libraries, the kernels) is kept for good: a
+    # full collection during the session then never walks it (tens of milliseconds).
+    gc.collect()
+    gc.freeze()
+    sys.setswitchinterval(0.0005)  # the reporter thread hands the interpreter back fast
+    link.start()
+    try:
+        result = runner.run(paced=True, between=link.between)
+    except BaseException as exc:  # the record says it; the dashboard is told
         link.stop()
         link.send_state()
         with contextlib.suppress(OSError):
-            conn.send(("result", result))
-        del ring, runner, link
-    finally:
-        shm.close()
+            conn.send(("error", f"{type(exc).__name__}: {exc}", runner.result))
+        return
+    link.stop()
+    link.send_state()
+    with contextlib.suppress(OSError):
+        conn.send(("result", result))
 
 
 def _stop_on_signal(runner: SessionRunner):

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -68,6 +68,10 @@ class Plant(Protocol):
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q, q̇)`` of every arm now, shape ``(n_arms, 2)`` each, rad and rad/s."""
+
+    def record_fields(self) -> dict[str, Any]:
+        """More fields for every arm's ``metrics.json``: how the plant itself ran (a bus's
+        timing, ``bus``), read when an arm ends; none for the simulation."""
 
 
 def batch_model(arms: Sequence[Arm]) -> pin.Model:
@@ -233,6 +237,9 @@ class SimulatedArms:
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         return (self.x[pk.Q].reshape(self.n_arms, 2).copy(),
                 self.x[pk.DQ].reshape(self.n_arms, 2).copy())
+
+    def record_fields(self) -> dict[str, Any]:
+        return {}
 
     def new_block(self, rows: int = MAX_CHUNK) -> np.ndarray:
         """A sample block for :meth:`advance`: shape ``(rows, n_arms, WIDTH)``."""

@@ -11,8 +11,9 @@ when its protocol completes, or its safe stop (after a Stop, an emergency stop, 
 a duration shorter than the protocol) has brought it to rest. The loop ends when all have.
 
 Headless, the chunks are as long as the flush interval and the loop never waits. Paced
-(live), it follows the wall clock through :class:`rehab_app.timing.Pacer`: the steps due
-since the last wake-up are run at once, so simulated time keeps up with wall time.
+(live, and any run of a ``realtime_critical`` plant), it follows the wall clock through
+:class:`rehab_app.timing.Pacer`: the steps due since the last wake-up are run at once,
+so simulated time keeps up with wall time.
 
 **Pause** holds the arm where it is: protocol time slows smoothly to a stop (and back on
 resume) while the controller keeps running, so the reference stays continuous.
@@ -183,18 +184,19 @@ class Runner:
             paced: bool = False, between: Callable[[], None] | None = None,
             ) -> list[SessionResult]:
         """Run every arm to its end in this thread; headless (as fast as possible) or
-        ``paced`` to the wall clock. ``progress(t, total)`` is called about once a
+        ``paced`` to the wall clock — always for a ``realtime_critical`` plant (a device
+        cannot run faster than real time). ``progress(t, total)`` is called about once a
         simulated second with arm 0's protocol time; ``between()`` after every chunk
         of steps (a live process reads its commands there)."""
         with self._lock:
             if self._started:
                 raise SessionStateError("this runner has already run")
             self._started = True
-        self.pacer = Pacer(self.dt_s, paced=paced)
+        self.pacer = Pacer(self.dt_s, paced=paced or self.plant.realtime_critical)
         try:
             self._begin()
-        except BaseException:  # nothing has moved yet
-            self._end_all(Status.FAULT, "the session could not start")
+        except BaseException as exc:  # nothing has moved yet; the reason says why
+            self._end_all(Status.FAULT, f"the session could not start: {exc}".rstrip(": "))
             self._finish()
             raise
         try:
@@ -353,6 +355,7 @@ class Runner:
                 self._notice()
             arm.reason = arm.reason or arm.stop_reason or "(the reason was not recorded)"
         more = {"lag": self.pacer.lag_stats()} if self.pacer.paced else {}
+        more.update(self.plant.record_fields())  # the bus's timing over a device's drives
         arm.finish(status, int(data["k"][i]), wall, data["metrics"][i],
                    {**more, **self.record_info}, self.keep_samples)
 
@@ -390,11 +393,8 @@ class SessionRunner(Runner):
         return self._arms[0].run_dir
 
 
-def run_session(
-    session: Session,
-    runs_dir: pathlib.Path | str | None = "runs",
-    progress: Callable[[float, float], None] | None = None,
-    keep_samples: bool = True,
-) -> SessionResult:
+def run_session(session: Session, runs_dir: pathlib.Path | str | None = "runs",
+                progress: Callable[[float, float], None] | None = None,
+                keep_samples: bool = True) -> SessionResult:
     """Run ``session`` headless and return its result (the run folder is in ``run_dir``)."""
     return SessionRunner(session, runs_dir=runs_dir, keep_samples=keep_samples).run(progress)

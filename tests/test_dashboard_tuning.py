@@ -71,3 +71,17 @@ def test_tuning_is_refused_while_a_session_runs(tmp_path):
         assert any("session is running" in str(n) for n in operator.notifications)
         dashboard.stop(operator.handle)
         assert dashboard.state.runner.wait(timeout=60) is not None
+
+
+def test_tuning_is_refused_on_a_device_of_canopen_drives(tmp_path, monkeypatch):
+    from rehab_app import device
+    from tests.conftest import REPO
+
+    monkeypatch.setenv(device.ENV, str(REPO / "urdf" / "canopen-sim.device.json"))
+    Clinic(tmp_path / "clinic").add_patient(PATIENT)
+    with patients_dashboard(tmp_path) as (dashboard, operator):
+        assert dashboard.select_patient(operator.handle, LABEL)
+        assert not dashboard.start_tuning(operator.handle)
+        assert any("many simulated arms" in str(n) and "plant is canopen" in str(n)
+                   for n in operator.notifications)
+        assert dashboard.state.tuning is None

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 from rehab_app.dashboard.desk import Desk
 from rehab_app.dashboard.form import Form
 from rehab_app.dashboard.tune import BUDGET, DURATION_S, TuningJob
+from rehab_app.device import current
 from rehab_app.errors import SessionStateError
 from rehab_app.protocols import Session
 
@@ -42,7 +43,8 @@ class TuningState:
                      duration_s: float | None = None) -> TuningJob:
         """Search gains for the form's session and patient in the background (see
         :mod:`rehab_app.dashboard.tune`). Refused while a session runs (the live loop
-        must have the machine) or a search is already running."""
+        must have the machine), a search is already running, or the device profile's
+        plant is not the simulation (a device has one arm)."""
         from rehab_app.tuning import space_for
 
         with self._lock:
@@ -50,6 +52,10 @@ class TuningState:
             if self.locked:
                 raise SessionStateError("a session is running: tune the gains before or "
                                         "after it, not during it")
+            kind = current().plant.kind
+            if kind != "simulated":  # as rehab-app tune refuses it
+                raise SessionStateError(f"tuning runs batches of many simulated arms: not "
+                                        f"with this device profile, whose plant is {kind}")
             if self.tuning is not None and self.tuning.running:
                 raise SessionStateError("tuning is already running")
             session = self.desk.prepare(self.valid_session())

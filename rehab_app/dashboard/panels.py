@@ -121,6 +121,9 @@ def add_safety_panel(gui: viser.GuiApi) -> SafetyPanel:
                                       hint="Operate the session from this screen")
     panel.dock_above(gui.main_panel)
     panel.set_height(SAFETY_PANEL_HEIGHT_PX)
+    # A phone's bottom sheet starts its sections collapsed, their buttons off the page:
+    # this one opens (page.css pins the stop to the top of the screen).
+    panel.expand()
     return SafetyPanel(panel, estop, status, progress, progress_text, acknowledge, start,
                        pause, stop, role, take_control)
 

@@ -19,6 +19,7 @@ from rehab_app.session_files import session_to_json_data
 
 if TYPE_CHECKING:
     from rehab_app.dashboard.control import Control
+    from rehab_app.dashboard.desk import Desk
 
 
 class FormState:
@@ -31,6 +32,7 @@ class FormState:
     _lock: threading.RLock
     _form: Form
     control: Control
+    desk: Desk
     library: SessionLibrary
     sessions_dir: pathlib.Path
     source: str
@@ -131,6 +133,8 @@ class FormState:
         with self._lock:
             self._check(by, "load another session")
             self._form.load(session)
+            if self.desk.patient is not None:  # what runs is the patient's body
+                self._form.show_subject(self.desk.patient.subject())
             self.source = source
             self.shows_run = False
             self.shown_revision += 1

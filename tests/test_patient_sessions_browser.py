@@ -6,9 +6,13 @@ test, the patient :data:`~tests.test_patients_browser.PATIENT` chosen in the pag
 
 from __future__ import annotations
 
+import pathlib
+
 import pytest
 
-from tests.browser import expect, field, screenshot
+from rehab_app.run_records import read_note
+
+from tests.browser import button, expect, field, screenshot
 from tests.dashboard_helpers import wait_until
 from tests.test_patients_browser import (
     browser,
@@ -17,11 +21,13 @@ from tests.test_patients_browser import (
     live,
     page,
     patient,
+    two_runs,
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
-__all__ = ["browser", "chosen", "clinic_dir", "live", "page", "patient"]  # fixtures
+__all__ = ["browser", "chosen", "clinic_dir", "live", "page", "patient",
+           "two_runs"]  # fixtures
 
 
 def test_a_session_file_chosen_for_a_patient_shows_the_patients_body(page, live, chosen):
@@ -36,3 +42,31 @@ def test_a_session_file_chosen_for_a_patient_shows_the_patients_body(page, live,
     screenshot(page, "dashboard-patient-session-subject.png")
     session = live.state.valid_session()
     assert (session.subject.height_m, session.subject.mass_kg) == (1.72, 64.0)
+
+
+def test_a_note_typed_on_a_run_is_saved_kept_through_a_refresh_and_in_its_report(
+    page, live, two_runs
+):
+    page.get_by_text("Results", exact=True).click()
+    button(page, "Refresh list").click()
+    expect(button(page, "Report (HTML)")).to_be_enabled()
+    save = button(page, "Save note")
+    expect(save).to_be_disabled()  # nothing typed yet
+    note = page.get_by_role("textbox", name="Therapist note", exact=True)
+    note.fill("Tolerated well; less tone at the elbow.")
+    expect(save).to_be_enabled()
+    button(page, "Refresh list").click()  # the list read again keeps what is typed
+    wait_until(lambda: live.view_of(live.state.operator).results.note.value
+               == "Tolerated well; less tone at the elbow.", what="the note on the server")
+    expect(note).to_have_value("Tolerated well; less tone at the elbow.")
+    save.click()
+    expect(page.get_by_text("Note saved", exact=True).first).to_be_visible()
+    expect(save).to_be_disabled()  # saved: nothing new to save
+    expect(note).to_have_value("Tolerated well; less tone at the elbow.")
+    run = live.state.recent_runs()[0]
+    assert read_note(run.path) == "Tolerated well; less tone at the elbow."
+    with page.expect_download() as download:
+        button(page, "Report (HTML)").click()
+    report = pathlib.Path(download.value.path()).read_text(encoding="utf-8")
+    assert "Tolerated well; less tone at the elbow." in report and "No note" not in report
+    screenshot(page, "dashboard-note-saved.png")

@@ -82,6 +82,7 @@ class ClientView:
         self._finished_revision = -1
         self._runs: dict[str, RunInfo] = {}
         self._shown_run: str | None = None
+        self._note_read: tuple[str | None, str] = (None, "")  # run, its note as on disk
         self._shown_name = frame.session_name
         self._takeover_modal: GuiModalHandle | None = None
         self._history_revision = -1
@@ -209,7 +210,7 @@ class ClientView:
                 self._set(self.engineer.loop, "content", frame.loop)
             if frame.runs is not None:
                 self._show_runs(frame.runs)
-            self._show_selected_run()
+            self._show_selected_run(operator)
             self._show_patient(frame, operator)
             self._show_tuning(frame, operator)
         self._show_takeover_question(frame.takeover, operator)
@@ -341,15 +342,22 @@ class ClientView:
             self._set(button, "disabled", not self._runs)
         self._shown_run = None
 
-    def _show_selected_run(self) -> None:
-        name = self.results.runs.value
-        if name == self._shown_run:
-            return
-        self._shown_run = name
+    def _show_selected_run(self, operator: bool) -> None:
+        """The chosen run's summary and note. A note being typed (it differs from the one
+        on disk) stays while the list is refreshed; Save note is offered once it does."""
+        name, r = self.results.runs.value, self.results
         run = self._runs.get(name)
-        self._set(self.results.summary, "content", "" if run is None else text.run_summary(run))
-        note = "" if run is None else read_note(run.path)
-        self.results.note.value = note  # type: ignore[misc]  # viser 1.1 typing
+        if name != self._shown_run:
+            self._shown_run = name
+            self._set(r.summary, "content", "" if run is None else text.run_summary(run))
+            saved = "" if run is None else read_note(run.path)
+            typing = self._note_read[0] == name and r.note.value != self._note_read[1]
+            if not typing:
+                r.note.value = saved  # type: ignore[misc]  # viser 1.1 typing
+            self._note_read = (name, saved)
+        unchanged = r.note.value == self._note_read[1]
+        self._set(r.save_note, "disabled", not operator or run is None or unchanged)
+        self._set(r.note, "disabled", not operator or run is None)
 
 
 class _Engineer:

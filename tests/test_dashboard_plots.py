@@ -80,7 +80,7 @@ def test_the_angle_plot_shows_angle_and_target_in_degrees_and_the_torque_its_lim
     assert len(x) <= MAX_POINTS and x[-1] - x[0] <= WINDOW_S
     assert np.allclose(target_s - q_s, np.degrees(0.01))
     assert np.allclose(target_e, np.degrees(0.5 * np.sin(x)))
-    assert np.isnan(paused).all()
+    assert not paused.any()  # never paused
     _, e_s, e_e = clinical.error.data
     assert np.allclose(e_s, np.degrees(0.01)) and np.allclose(e_e, np.degrees(0.01))
     _, u_s, _, up_s, low_s, up_e, low_e = clinical.torque.data
@@ -101,7 +101,7 @@ def test_angle_and_target_are_drawn_differently_and_the_limits_do_not_stretch_th
     assert clinical.torque.scales["limits"]["from"] == "y"
 
 
-def test_time_is_protocol_time_and_a_pause_is_marked():
+def test_time_is_the_sessions_and_a_pause_is_marked_as_long_as_it_lasted():
     rows = samples(600)
     t_protocol = LAYOUT.index("t_protocol")
     rows[300:, t_protocol] = rows[299, t_protocol] + (rows[300:, LAYOUT.index("t")] - 4.0) \
@@ -109,9 +109,20 @@ def test_time_is_protocol_time_and_a_pause_is_marked():
     rows[300:400, LAYOUT.index("mode")] = 2.0
     frame = plot_frame(rows, 600, LIMITS)
     x, *_, paused = frame.data["angles"]
-    assert np.all(np.diff(x) >= 0.0) and x[-1] == pytest.approx(rows[-1, t_protocol], abs=0.03)
-    assert np.isfinite(paused).any() and np.isnan(paused).any()
-    assert np.allclose(x[np.isfinite(paused)], rows[299, t_protocol])
+    t = rows[:, LAYOUT.index("t")]
+    assert np.all(np.diff(x) > 0.0) and x[-1] == pytest.approx(t[-1], abs=0.03)
+    assert set(paused) == {0.0, 1.0}
+    marked = x[paused == 1.0]
+    assert marked.min() == pytest.approx(3.0, abs=0.03)
+    assert marked.max() == pytest.approx(4.0, abs=0.03)
+
+
+def test_a_long_pause_keeps_the_window_wide():
+    rows = samples(2000)  # 20 s, paused for the last 15
+    rows[500:, LAYOUT.index("t_protocol")] = rows[499, LAYOUT.index("t_protocol")]
+    rows[500:, LAYOUT.index("mode")] = 2.0
+    x, *_ = plot_frame(rows, 2000, LIMITS).data["angles"]
+    assert x[-1] - x[0] == pytest.approx(WINDOW_S, abs=0.1)  # within a decimation step
 
 
 def test_no_target_and_error_during_a_safe_stop(clinical):

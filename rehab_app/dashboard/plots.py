@@ -6,9 +6,10 @@ tracking error, and the applied torque — scaled to the torque itself, with the
 limits as shaded bands beyond them. The engineer's plots, on request: the sliding
 variable ``s`` and the AITSMC's switching gain ``θ̂ᵀφ``.
 
-Time is **protocol time** (the time of the reference, which stands still while the
-session is paused: a pause shows as a grey mark), the same time as the progress line.
-During a safe stop the reference is no longer followed: the target and the error are
+Time is the **session's time** (since Start): it goes on while the session is paused,
+and a pause shows as a grey band as long as the pause (protocol time, which stands still
+then, would squeeze a long pause into one instant and the window into a dot). During a
+safe stop the reference is no longer followed: the target and the error are
 left out.
 
 :func:`plot_frame` computes what to draw once per UI tick; each screen's plots then take
@@ -30,7 +31,7 @@ from rehab_app.engine.layout import LAYOUT, MODE_PAUSED, MODE_SAFE_STOP
 from rehab_app.exoskeleton import JOINT_NAMES
 
 WINDOW_S = 10.0
-"""Rolling window of the plots, s (protocol time)."""
+"""Rolling window of the plots, s (session time)."""
 
 MAX_POINTS = 200
 """Points per plotted series (the ring holds 100 samples per second)."""
@@ -77,10 +78,10 @@ def plot_frame(samples: np.ndarray, sample_count: int,
     ``None`` if there are none."""
     if len(samples) == 0:
         return None
-    x = LAYOUT.of(samples, "t_protocol")
+    x = LAYOUT.of(samples, "t")
     samples = samples[x >= x[-1] - WINDOW_S]
     rows = decimate(samples, sample_count, MAX_POINTS)
-    x = LAYOUT.of(rows, "t_protocol")
+    x = LAYOUT.of(rows, "t")
     mode = LAYOUT.of(rows, "mode")
     q = np.degrees(LAYOUT.of(rows, "q"))
     target = np.degrees(LAYOUT.of(rows, "q_d"))
@@ -89,7 +90,9 @@ def plot_frame(samples: np.ndarray, sample_count: int,
     u = LAYOUT.of(rows, "u")
     s = LAYOUT.of(rows, "s")
     gain = LAYOUT.of(rows, "switching_gain")
-    paused = np.where(mode == MODE_PAUSED, 1.0, np.nan)
+    # 1 while paused, else 0, filled down to 0: a band of the pause's width. Not NaN
+    # outside the pause: uPlot fills across NaN (it breaks lines only at null).
+    paused = np.where(mode == MODE_PAUSED, 1.0, 0.0)
     ones = np.ones_like(x)
     angles, errors, torques, limits, sliding = [], [], [], [], []
     for i, _ in enumerate(JOINT_NAMES):
@@ -160,7 +163,7 @@ def series(label: str, color: str, dash: bool = False, width: float = 1.5,
 
 
 def _axes(y_label: str) -> tuple[viser.uplot.Axis, viser.uplot.Axis]:
-    return (viser.uplot.Axis(label="protocol time (s)"),
+    return (viser.uplot.Axis(label="session time (s)"),
             viser.uplot.Axis(label=y_label, space=24))
 
 
@@ -169,7 +172,7 @@ _T = viser.uplot.Series(label="t (s)")
 
 def _add_plot(gui: viser.GuiApi, lines: tuple[viser.uplot.Series, ...], title: str,
               y_label: str, **scales: viser.uplot.Scale) -> viser.GuiUplotHandle:
-    """A plot of ``lines`` (the first: time) against protocol time, empty until drawn;
+    """A plot of ``lines`` (the first: time) against session time, empty until drawn;
     ``scales``: the plot's own besides the time axis's."""
     return gui.add_uplot(_empty(len(lines)), lines, title=title, axes=_axes(y_label),
                          scales={"x": _X_SCALE, **scales}, legend=_LEGEND, height=_HEIGHT_PX,
@@ -226,7 +229,8 @@ class ClinicalPlots(_Plots):
                 series(f"−{title.lower()} limit", TARGET_COLORS[joint], width=1.0,
                         scale="limits", fill=LIMIT_FILL[joint], fillTo=-_BEYOND, show=True),
             ]
-        pause = series("Paused", PAUSE_COLOR, width=6.0, scale="flag", fill=PAUSE_COLOR)
+        pause = series("Paused", PAUSE_COLOR, width=0.0, scale="flag", fill=PAUSE_COLOR,
+                       fillTo=0.0)
         self.angles = _add_plot(
             gui, (_T, *angle_series, pause), "Joint angle and target (°)", "angle (°)",
             flag=viser.uplot.Scale(auto=False, range=(0.0, 1.0)),

@@ -1,0 +1,58 @@
+"""A session in a real browser, as the therapist follows it: the live plots through a
+pause. The fixtures are those of :mod:`tests.test_dashboard_browser` (one server for the
+module, brought back to its first state before each test; the operator's tab).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from rehab_app.engine.runner import Status
+from tests.browser import button, expect, screenshot
+from tests.dashboard_helpers import long_session, wait_until
+from tests.test_dashboard_browser import browser, first_state, live, page
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+__all__ = ["browser", "first_state", "live", "page"]  # fixtures
+
+ANGLES = """() => {
+    const plot = Object.values(window.__viserTestpoints.uplots || {}).find(p =>
+        p.chart.root.querySelector('.u-title')?.textContent.startsWith('Joint angle'));
+    return plot && plot.chart.data.map(a => Array.from(a));
+}"""
+"""The angle plot's data as the browser draws it: time, the angles and targets, paused."""
+
+
+def angles(page) -> list[list[float | None]] | None:
+    return page.evaluate(ANGLES)
+
+
+def drawn_s(data: list[list[float | None]] | None) -> float:
+    """How long a span of measured angles ``data`` holds (0 for the empty plot)."""
+    if not data:
+        return 0.0
+    times = [t for t, q in zip(data[0], data[1], strict=True) if q is not None]
+    return times[-1] - times[0] if times else 0.0
+
+
+def test_a_pause_keeps_the_time_axis_running_and_shows_a_grey_band(page, live):
+    live.state.load(long_session(), "long-elbow")
+    expect(page.get_by_text("Loaded: long-elbow", exact=False)).to_be_visible()
+    button(page, "Start").click()
+    runner = wait_until(lambda: live.state.runner, what="the session to start")
+    wait_until(lambda: drawn_s(angles(page)) > 3.0, 120.0, what="3 s of the session drawn")
+    button(page, "Pause").click()
+    wait_until(lambda: runner.status == Status.PAUSED, 60.0, what="the arm held")
+    expect(page.get_by_text("Paused", exact=False).first).to_be_visible()
+
+    def band_s() -> float:
+        data = angles(page)
+        marked = [t for t, p in zip(data[0], data[-1], strict=True) if p is not None and p > 0.5]
+        return max(marked) - min(marked) if marked else 0.0
+
+    wait_until(lambda: band_s() > 3.0, 120.0, what="a grey band 3 s wide")
+    assert drawn_s(angles(page)) > 5.0, "the time axis spans the window, not an instant"
+    screenshot(page, "dashboard-paused-plots.png")
+    button(page, "Stop").click()
+    assert runner.wait(timeout=120) is not None

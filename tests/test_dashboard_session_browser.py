@@ -1,5 +1,5 @@
 """A session in a real browser, as the therapist follows it: the live plots through a
-pause. The fixtures are those of :mod:`tests.test_dashboard_browser` (one server for the
+pause; a viewer taking control (one question at a time, gone once control has passed). The fixtures are those of :mod:`tests.test_dashboard_browser` (one server for the
 module, brought back to its first state before each test; the operator's tab).
 """
 
@@ -10,7 +10,7 @@ import pytest
 from rehab_app.engine.runner import Status
 from tests.browser import button, expect, screenshot
 from tests.dashboard_helpers import long_session, wait_until
-from tests.test_dashboard_browser import browser, first_state, live, page
+from tests.test_dashboard_browser import browser, first_state, live, open_page, page
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -56,3 +56,32 @@ def test_a_pause_keeps_the_time_axis_running_and_shows_a_grey_band(page, live):
     screenshot(page, "dashboard-paused-plots.png")
     button(page, "Stop").click()
     assert runner.wait(timeout=120) is not None
+
+
+def test_take_control_asks_in_one_dialog_that_closes_once_control_has_passed(browser, page,
+                                                                            live):
+    viewer = open_page(browser, live)
+    try:
+        viewer_id = max(live.views)
+        button(viewer, "Take control").dblclick()  # a press that seemed lost, pressed again
+        asking = viewer.get_by_role("dialog")
+        expect(asking).to_have_count(1)
+        expect(asking).to_contain_text(f"Screen {live.state.operator + 1} operates")
+        asking.get_by_role("button", name="Ask for control").click()
+        page.get_by_role("dialog").get_by_role("button", name="Hand over").click()
+        wait_until(lambda: live.state.operator == viewer_id, what="the hand-over")
+        expect(viewer.get_by_text("You operate this session", exact=False)).to_be_visible()
+        expect(viewer.get_by_role("dialog")).to_have_count(0)
+        expect(page.get_by_role("dialog")).to_have_count(0)
+        # The first screen asks, then the viewer that operates closes its tab: the
+        # question names a screen that no longer operates, and it goes.
+        button(page, "Take control").click()
+        expect(page.get_by_role("dialog")).to_contain_text(f"Screen {viewer_id + 1} operates")
+        screenshot(page, "dashboard-take-control.png")
+        viewer.close()
+        wait_until(lambda: live.state.operator != viewer_id, what="the operator to leave")
+        expect(page.get_by_role("dialog")).to_have_count(0)
+        button(page, "Take control").click()  # nobody operates: at once
+        expect(page.get_by_text("You operate this session", exact=False)).to_be_visible()
+    finally:
+        viewer.close()

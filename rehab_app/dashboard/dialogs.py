@@ -9,6 +9,7 @@ if anything (:mod:`rehab_app.dashboard.view` calls them).
 from __future__ import annotations
 
 import datetime as _dt
+import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -27,8 +28,11 @@ if TYPE_CHECKING:
     from viser._gui_handles import GuiModalHandle
 
 
-def ask_for_control(gui: viser.GuiApi, state: DashboardState, client_id: int) -> None:
-    """"Take control?": asking makes the operator choose, or lets the time run out."""
+def ask_for_control(gui: viser.GuiApi, state: DashboardState, client_id: int,
+                    closed: Callable[[], None]) -> GuiModalHandle:
+    """"Take control?": asking makes the operator choose, or lets the time run out.
+    ``closed`` is called once either button has closed it (the view closes it itself
+    when the question no longer stands)."""
     with gui.add_modal("Take control?") as modal:
         gui.add_markdown(f"{escape_name(state.operator)} operates. It will be asked to "
                          "hand over; without an answer within "
@@ -39,11 +43,42 @@ def ask_for_control(gui: viser.GuiApi, state: DashboardState, client_id: int) ->
     @ask.on_click
     def _(event: viser.GuiEvent) -> None:
         modal.close()
+        closed()
         state.take_control(client_id)
 
     @cancel.on_click
     def _(event: viser.GuiEvent) -> None:
         modal.close()
+        closed()
+
+    return modal
+
+
+class AskForControl:
+    """A viewer's "Take control?" dialog: one at a time, however often Take control is
+    pressed, and closed as soon as the screen it names no longer operates (it never
+    outlives its question; Escape is the emergency stop, never a way to close it)."""
+
+    def __init__(self) -> None:
+        self._open: tuple[GuiModalHandle, int | None] | None = None  # and who operated
+        self._lock = threading.Lock()  # clicks come from viser's thread pool
+
+    def open(self, gui: viser.GuiApi, state: DashboardState, client_id: int) -> None:
+        with self._lock:
+            if self._open is None:
+                self._open = (ask_for_control(gui, state, client_id, self._closed),
+                              state.operator)
+
+    def close_unless(self, operator: int | None) -> None:
+        """Close the dialog unless ``operator`` still operates (called every tick)."""
+        with self._lock:
+            if self._open is not None and self._open[1] != operator:
+                self._open[0].close()
+                self._open = None
+
+    def _closed(self) -> None:
+        with self._lock:
+            self._open = None
 
 
 def ask_to_hand_over(gui: viser.GuiApi, state: DashboardState, client_id: int,
@@ -134,4 +169,4 @@ def escape_name(client: int | None) -> str:
     return text.escape(client_name(client)).capitalize()
 
 
-__all__ = ["ask_for_control", "ask_to_hand_over", "escape_name", "new_patient"]
+__all__ = ["AskForControl", "ask_for_control", "ask_to_hand_over", "escape_name", "new_patient"]

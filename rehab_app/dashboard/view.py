@@ -85,6 +85,7 @@ class ClientView:
         self._note_read: tuple[str | None, str] = (None, "")  # run, its note as on disk
         self._shown_name = frame.session_name
         self._takeover_modal: GuiModalHandle | None = None
+        self._asking = dialogs.AskForControl()
         self._history_revision = -1
         self._takeover_asked: Takeover | None = None
         self._edit_revision = frame.edit_revision
@@ -146,7 +147,7 @@ class ClientView:
         if state.operator is None:
             state.take_control(self.id)
         else:
-            dialogs.ask_for_control(client.gui, state, self.id)
+            self._asking.open(client.gui, state, self.id)
 
     def _show_takeover_question(self, takeover: Takeover | None, operator: bool) -> None:
         """The operator is asked, once per request; a request from another screen
@@ -214,6 +215,7 @@ class ClientView:
             self._show_patient(frame, operator)
             self._show_tuning(frame, operator)
         self._show_takeover_question(frame.takeover, operator)
+        self._asking.close_unless(frame.operator)
 
     def _show_tuning(self, frame: Frame, operator: bool) -> None:
         tp = self.gains_panel.tune

@@ -26,7 +26,9 @@ loop between the controller and the plant:
   simulation, so a simulated plant only warns;
 - **an operator watching** (live sessions on the dashboard,
   :mod:`rehab_app.dashboard.state`): with no operator screen connected, or the operator
-  screen's heartbeat silent, for ``operator_timeout_s``, the session is stopped.
+  screen's heartbeat silent, for ``operator_timeout_s``, the session is stopped;
+- **a pause** held longer than ``max_pause_s`` (since Pause was pressed) brings the arm
+  to rest and ends the session as stopped: an arm is never left raised indefinitely.
 
 A fault, an emergency stop or a Stop hands the arm to the safe stop: decelerate to rest
 within ``safe_stop.decel_s`` and hold the posture with a gravity-compensated PD, inside
@@ -120,6 +122,10 @@ class SafetyConfig(_Frozen):
         AT_MOST, ge=1.0, le=60.0,
         description="Dashboard watchdog: a live session with no operator screen connected, "
         "or whose operator screen sends no heartbeat, for this long is stopped safely")
+    max_pause_s: float | None = _limit(
+        AT_MOST, ge=5.0, le=600.0,
+        description="A pause held longer than this brings the arm to rest and ends the "
+        "session (the dashboard reminds the operator before)")
     safe_stop: SafeStopConfig = SafeStopConfig()
 
     def unset(self, prefix: str = "safety") -> list[str]:
@@ -247,6 +253,9 @@ def fault_message(fault: np.void, config: SafetyConfig, dt_s: float) -> str:
         return (f"not brought to rest: the simulated {joint} still moves at "
                 f"{deg(value):.1f}°/s while its sensors read it at rest (below "
                 f"{deg(limit):g}°/s): the sensors cannot be trusted")
+    if code == codes.PAUSE_TOO_LONG:
+        return (f"paused longer than the {limit:g} s allowed: the arm was brought to rest "
+                "and the session ended")
     if code == codes.SIMULATION_UNSTABLE:
         return (f"simulation unstable: the {joint} diverged ({value:.3g} rad/s); the patient "
                 "or plant parameters are beyond what the step can integrate")

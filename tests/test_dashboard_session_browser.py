@@ -1,5 +1,5 @@
 """A session in a real browser, as the therapist follows it: the live plots through a
-pause; a viewer taking control (one question at a time, gone once control has passed). The fixtures are those of :mod:`tests.test_dashboard_browser` (one server for the
+pause and past its limit; a viewer taking control (one question at a time, gone once control has passed). The fixtures are those of :mod:`tests.test_dashboard_browser` (one server for the
 module, brought back to its first state before each test; the operator's tab).
 """
 
@@ -8,6 +8,7 @@ from __future__ import annotations
 import pytest
 
 from rehab_app.engine.runner import Status
+from rehab_app.safety import SafetyConfig
 from tests.browser import button, expect, screenshot
 from tests.dashboard_helpers import long_session, wait_until
 from tests.test_dashboard_browser import browser, first_state, live, open_page, page
@@ -85,3 +86,23 @@ def test_take_control_asks_in_one_dialog_that_closes_once_control_has_passed(bro
         expect(page.get_by_text("You operate this session", exact=False)).to_be_visible()
     finally:
         viewer.close()
+
+
+def test_a_pause_held_past_its_limit_is_reminded_then_brings_the_arm_to_rest(page, live):
+    session = long_session().with_changes(safety=SafetyConfig(max_pause_s=5.0))
+    live.state.load(session, "long-elbow")
+    expect(page.get_by_text("Loaded: long-elbow", exact=False)).to_be_visible()
+    button(page, "Start").click()
+    runner = wait_until(lambda: live.state.runner, what="the session to start")
+    wait_until(lambda: runner.status == Status.RUNNING, 60.0, what="the session to run")
+    button(page, "Pause").click()
+    reminder = page.get_by_text("or the arm is brought to rest and the session ends",
+                                exact=False)
+    expect(reminder).to_be_visible(timeout=60_000)
+    expect(page.get_by_text("Resume within", exact=False)).to_be_visible()
+    screenshot(page, "dashboard-pause-reminder.png")
+    result = runner.wait(timeout=120)
+    assert result is not None and result.status == Status.STOPPED
+    assert result.reason.startswith("paused longer than the 5 s allowed")
+    expect(page.get_by_text("The pause lasted longer than allowed", exact=False).first
+           ).to_be_visible()

@@ -56,6 +56,9 @@ _ENDS: tuple[tuple[re.Pattern[str], str], ...] = tuple(
          "The session stopped safely because its record could not be written (disk full)."),
         (r"^record incomplete",
          "The session stopped safely because its record could not be written."),
+        (r"^paused longer than",
+         "The pause lasted longer than allowed, so the arm was brought to rest and the "
+         "session ended."),
         (r"^duration reached$",
          "Session finished: the duration it was given was reached, and the arm was brought "
          "to rest."),

@@ -123,7 +123,8 @@ class Frames:
             edited_by=state.edited_by,
             shown_revision=state.shown_revision,
             status=(text.status_text(snapshot, validation.valid and not for_patient,
-                                     state.pause_requested, latch)
+                                     state.pause_requested, latch,
+                                     state.live.pause_left_s(snapshot))
                     if desk.chosen or snapshot is not None or latch is not None
                     else "**Choose a patient** (or the demo) to start"),
             watchdog=text.watchdog_text(without, state.operator_timeout_s(),

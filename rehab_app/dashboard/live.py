@@ -21,7 +21,7 @@ from rehab_app.dashboard.field_values import show_numbers
 from rehab_app.dashboard.fields import FIELDS, GAIN_FIELDS
 from rehab_app.device import limits_of
 from rehab_app.engine.process import LiveSession, LiveSessions
-from rehab_app.engine.runner import Status
+from rehab_app.engine.runner import Snapshot, Status
 from rehab_app.errors import SessionStateError
 from rehab_app.exoskeleton import DEFAULT_EXOSKELETON
 from rehab_app.protocols import Session, paper_reproduction
@@ -41,6 +41,7 @@ class LiveRun:
         """Client id of the tab that started it."""
         self.paused = False
         """Pause was pressed and Resume not yet."""
+        self._paused_at_s: float | None = None  # session time the pause was first seen
         self.indexed: LiveSession | None = None
         """The last session whose run joined the clinic's index (:meth:`newly_finished`)."""
         self._watchdog_stopped: LiveSession | None = None
@@ -120,6 +121,19 @@ class LiveRun:
         runner.resume(source=source(by))
         self.paused = False
         return True
+
+    def pause_left_s(self, snapshot: Snapshot | None) -> float | None:
+        """How long the pause under way may still last before the supervisor brings the
+        arm to rest (``safety.max_pause_s``, counted from when it was first shown), or
+        ``None`` without a pause."""
+        runner = self.runner
+        if not self.paused or runner is None or snapshot is None or snapshot.status.finished:
+            self._paused_at_s = None
+            return None
+        if self._paused_at_s is None:
+            self._paused_at_s = snapshot.t_s
+        limit = float(required(limits_of(runner.session).max_pause_s, "max_pause_s"))
+        return limit - (snapshot.t_s - self._paused_at_s)
 
     def stop(self, reason: str, by: int | None) -> bool:
         """Stop the session through the supervisor's safe stop."""

@@ -108,10 +108,15 @@ def upload_problems(problems: tuple[Problem, ...]) -> str:
 # -- status and progress ---------------------------------------------------------------------
 
 
+PAUSE_REMINDER_S = 15.0
+"""A pause is reminded of this long before its limit brings the arm to rest."""
+
+
 def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
-                latch: Latch | None = None) -> str:
-    """The status: ready / not ready before a run; then the run's state; at its end a
-    clinical headline with the technical reason behind a disclosure. A latched
+                latch: Latch | None = None, pause_left_s: float | None = None) -> str:
+    """The status: ready / not ready before a run; then the run's state (a pause
+    ``pause_left_s`` from its limit reminded in its last :data:`PAUSE_REMINDER_S`); at
+    its end a clinical headline with the technical reason behind a disclosure. A latched
     emergency stop comes first, whatever else is true."""
     lines = []
     if latch is not None:
@@ -128,6 +133,10 @@ def status_text(snapshot: Snapshot | None, valid: bool, pausing: bool = False,
             lines.append(colored("**Stopping safely…**", ORANGE))
         elif status == Status.PAUSED:
             lines.append("**Paused**: the arm is held")
+            if pause_left_s is not None and pause_left_s <= PAUSE_REMINDER_S:
+                left = max(0, math.ceil(pause_left_s))
+                lines.append(colored(f"**Resume within {left} s**, or the arm is brought to "
+                                     "rest and the session ends", ORANGE))
         elif pausing:
             lines.append("**Pausing…**")
         else:

@@ -62,6 +62,7 @@ SETTING_NAMES: dict[str, str] = {
     "safety.max_reference_speed_deg_s": "Highest planned speed",
     "safety.max_reference_accel_deg_s2": "Highest planned acceleration",
     "safety.operator_timeout_s": "Time allowed without an operator screen",
+    "safety.max_pause_s": "Longest pause",
     "safety.safe_stop.decel_s": "Safe-stop deceleration time",
     "safety.safe_stop.emergency_decel_s": "Emergency-stop deceleration time",
     "safety.safe_stop.hold_s": "Safe-stop hold time",

@@ -113,6 +113,10 @@ class ArmBook:
             self.reason = DURATION_REACHED
             self.stopped_at_s = key[1]
             self.events.append(Event(key[1], "stop", DURATION_REACHED))
+        elif key[0] == fault_codes.PAUSE_TOO_LONG:  # a stop, not a fault
+            self.reason = fault_message(fault, self.limits, self.dt_s)
+            self.stopped_at_s = key[1]
+            self.events.append(Event(key[1], "stop", self.reason))
         elif key[0] == fault_codes.PROTOCOL_ENDED_MOVING:  # completed once at rest
             self.events.append(Event(key[1], "stop", PROTOCOL_ENDED_MOVING))
         elif key[0] in _ENDING_A_STOP and self.reason is not None:

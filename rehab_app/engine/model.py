@@ -174,6 +174,7 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
     rec["chattering_limit"] = np.asarray(required(config.chattering_nm, "chattering_nm"),
                                          dtype=float)
     rec["estimate_norm_max"] = required(config.estimate_norm_max, "estimate_norm_max")
+    rec["max_pause_s"] = required(config.max_pause_s, "max_pause_s")
 
 
 def _safe_stop(rec: np.void, session: Session, arm: Arm) -> None:

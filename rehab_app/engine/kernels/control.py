@@ -70,6 +70,21 @@ def _apply_requests(arm, st, t: float) -> None:
 
 
 @kernel
+def _end_a_long_pause(arm, st, t: float) -> None:
+    """A pause held longer than ``max_pause_s`` (since it was asked for, ``rate_t0``)
+    hands the arm to the safe stop: the session ends at rest, as stopped."""
+    if st.status != PAUSED or st.safe_stop.active:
+        return
+    paused_s = t - st.rate_t0
+    if paused_s > arm.supervisor.max_pause_s:
+        safety.enter_safe_stop(arm.supervisor, arm.safe_stop, st.safe_stop, st.q_m, st.dq_m,
+                               False, STOPPED)
+        safety.set_fault(st.fault, safety.PAUSE_TOO_LONG, -1, paused_s,
+                         arm.supervisor.max_pause_s, 0, t, False)
+        st.status = STOPPING
+
+
+@kernel
 def _reference_now(arm, st, t: float) -> None:
     """The reference at protocol time τ; while its rate ρ changes (pause and resume
     ramps), ``q̇_d = q'(τ)ρ`` and ``q̈_d = q''(τ)ρ² + q'(τ)ρ̇``."""
@@ -106,6 +121,7 @@ def control(arm, st, t: float) -> None:
     """Reference, controller or safe stop, and supervisor: ``st.u_safe`` for this step
     from the measurement ``st.q_m, st.dq_m``. May start a safe stop, or end the arm."""
     _apply_requests(arm, st, t)
+    _end_a_long_pause(arm, st, t)
     _reference_now(arm, st, t)
     _difference_speed(arm, st)
     stop = st.safe_stop

@@ -33,7 +33,8 @@ ESTIMATE_CHECK_EVERY = 10
 (NO_FAULT, NONFINITE_STATE, NONFINITE_TORQUE, NONFINITE_ESTIMATES, ESTIMATE_BOUND,
  RANGE_OF_MOTION, SPEED, ACCELERATION, TRACKING_ERROR, CHATTERING, SATURATION,
  STOP_REQUESTED, EMERGENCY_STOP_REQUESTED, EXTERNAL_FAULT, NOT_AT_REST,
- SIMULATION_UNSTABLE, DURATION_REACHED, PROTOCOL_ENDED_MOVING, REST_NOT_CONFIRMED) = range(19)
+ SIMULATION_UNSTABLE, DURATION_REACHED, PROTOCOL_ENDED_MOVING, REST_NOT_CONFIRMED,
+ PAUSE_TOO_LONG) = range(20)
 """Fault codes. ``STOP_REQUESTED`` and ``EMERGENCY_STOP_REQUESTED`` are the operator's;
 ``EXTERNAL_FAULT`` is a fault found outside the step (the loop fell behind a real-time
 plant, a component failed): the runner holds its reason. ``NOT_AT_REST``: the safe stop
@@ -42,7 +43,8 @@ diverged. ``DURATION_REACHED``: the run's duration ended it before its protocol 
 safe stop, then ``stopped``). ``PROTOCOL_ENDED_MOVING``: the protocol ended with the arm
 not at rest (a safe stop, then ``completed``). ``REST_NOT_CONFIRMED``: the safe stop read
 the arm at rest from its sensors, but the simulated arm still moves (a sensor that
-cannot be trusted)."""
+cannot be trusted). ``PAUSE_TOO_LONG``: a pause held longer than the limit (a safe stop
+to rest, then ``stopped``)."""
 
 CHATTERING_SHARE = 0.5
 """Chattering: the torque's alternating part beyond its limit on more than this share
@@ -70,6 +72,7 @@ SUPERVISOR = struct(
     ("chattering_avg", "f8"),  # dt/window: weight of the moving share of steps above
     ("chattering_limit", "f8", J),  # N·m per joint
     ("estimate_norm_max", "f8"),
+    ("max_pause_s", "f8"),  # a pause held longer ends the session at rest
 )
 
 SUPERVISOR_STATE = struct(

@@ -28,7 +28,7 @@ import pytest
 from rehab_app.cli import main as cli_main
 from rehab_app.clinic import NOTE_FILE, Clinic
 from rehab_app.dashboard import Dashboard
-from rehab_app.dashboard.desk import DEMO, NO_PATIENT
+from rehab_app.dashboard.desk import DEMO, NO_PATIENT, PATIENT_LABELS
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.errors import InvalidInputError
@@ -253,7 +253,8 @@ def test_a_bad_new_patient_is_refused_in_plain_words_and_nothing_is_added(
         problems = dashboard.add_patient(operator.handle,
                                          {**PATIENT, "code": "P-0002", **changes})
         assert len(problems) == 1, problems
-        (problem,) = problems
+        ((path, problem),) = problems
+        assert path.split(".")[0] in PATIENT_LABELS, path  # the field it is shown at
         assert problem.startswith(label), problem
         assert all(word in problem for word in words), problem
         assert not re.search(r"\b[a-z]+_[a-z_]+\b", problem), f"identifiers in {problem!r}"
@@ -433,7 +434,7 @@ def test_viewers_cannot_choose_or_add_patients_but_see_the_choice(tmp_path):
         assert "only the operator" in viewer.notifications[0][1]
         assert state.desk.choice == NO_PATIENT
         problems = dashboard.add_patient(viewer.handle, PATIENT)
-        assert len(problems) == 1 and "only the operator" in problems[0], problems
+        assert len(problems) == 1 and "only the operator" in problems[0][1], problems
         assert clinic.patients() == [] and patient_files(clinic) == []
         # a choice sent over the viewer's websocket is refused and put back
         viewer.enter(pp.choice, DEMO)
@@ -471,7 +472,7 @@ def test_the_patient_cannot_be_changed_while_a_session_runs(tmp_path):
         assert operator.titles[-1] == "Patient not chosen"
         assert "while a session is running" in operator.notifications[-1][1]
         problems = dashboard.add_patient(operator.handle, {**PATIENT, "code": "P-0002"})
-        assert problems and "while a session is running" in problems[0]
+        assert problems and "while a session is running" in problems[0][1]
         assert [p.code for p in state.desk.clinic.patients()] == ["P-0001"]
         assert state.desk.patient.code == "P-0001"
         dashboard.stop(operator.handle)

@@ -1,4 +1,5 @@
-"""A patient's sessions in a real browser: what the page shows before Start is what runs.
+"""A patient's sessions in a real browser: what the page shows before Start is what runs;
+a note on a run; the New patient dialog's problems, each at its field.
 
 The fixtures are those of :mod:`tests.test_patients_browser` (a dashboard of its own per
 test, the patient :data:`~tests.test_patients_browser.PATIENT` chosen in the page).
@@ -12,13 +13,15 @@ import pytest
 
 from rehab_app.run_records import read_note
 
-from tests.browser import button, expect, field, screenshot
+from rehab_app.dashboard.dialogs import SEX_UNCHOSEN
+from tests.browser import button, expect, field, screenshot, type_into
 from tests.dashboard_helpers import wait_until
 from tests.test_patients_browser import (
     browser,
     chosen,
     clinic_dir,
     live,
+    open_dialog,
     page,
     patient,
     two_runs,
@@ -70,3 +73,28 @@ def test_a_note_typed_on_a_run_is_saved_kept_through_a_refresh_and_in_its_report
     report = pathlib.Path(download.value.path()).read_text(encoding="utf-8")
     assert "Tolerated well; less tone at the elbow." in report and "No note" not in report
     screenshot(page, "dashboard-note-saved.png")
+
+
+def test_the_new_patient_dialog_starts_empty_and_marks_each_problem_at_its_field(page, live):
+    dialog = open_dialog(page, "New patient", "Code")
+    for label in ("Height (m)", "Mass (kg)"):
+        expect(field(dialog, label)).to_have_value("")
+    expect(dialog.get_by_label("Sex", exact=True)).to_have_value(SEX_UNCHOSEN)
+    button(dialog, "Create").click()
+    height, mass = field(dialog, "Height (m)"), field(dialog, "Mass (kg)")
+    for box in (height, mass):
+        expect(box).to_have_attribute("aria-invalid", "true")  # red, at the field
+    errors = dialog.locator(".rehab-field-error")
+    expect(errors.filter(has_text="Height")).to_have_count(1)
+    expect(errors.filter(has_text="Sex")).to_have_count(1)
+    below_height = height.bounding_box()["y"] + height.bounding_box()["height"]
+    message = errors.filter(has_text="Height").bounding_box()
+    assert 0 <= message["y"] - below_height < 40, "the message is under its input"
+    screenshot(page, "dashboard-new-patient-errors.png")
+    type_into(dialog, "Height (m)", "1,72")  # corrected: its message goes
+    expect(errors.filter(has_text="Height")).to_have_count(0)
+    expect(height).not_to_have_attribute("aria-invalid", "true")
+    expect(mass).to_have_attribute("aria-invalid", "true")
+    assert live.state.desk.patient is None, "nothing was added"
+    button(dialog, "Cancel").click()
+    expect(dialog).to_be_hidden()

@@ -225,6 +225,9 @@ def test_a_new_patient_is_created_in_the_dialog_and_selected(page, live):
         type_into(dialog, label, text)
         wait_until(lambda label=label, text=text: server_has(live, {label: text}), 10.0,
                    what=f"{label} = {text!r} on the server")
+    dialog.get_by_label("Sex", exact=True).click()  # nothing is assumed
+    page.get_by_role("option", name="female", exact=True).click()
+    wait_until(lambda: server_has(live, {"Sex": "female"}), 10.0, what="Sex on the server")
     screenshot(page, "dashboard-new-patient.png")
     button(dialog, "Create").click()
     expect(dialog).to_be_hidden()

@@ -244,15 +244,17 @@ class Commands(abc.ABC):
         return self._attempt(client, "Patient not chosen",
                              lambda: self.state.select_patient(option, by=_id(client)))
 
-    def add_patient(self, client: Client | None, data: dict[str, Any]) -> list[str]:
-        """Add the patient of the New patient dialog; returns its problems (in plain
-        words; empty: added and selected)."""
+    def add_patient(self, client: Client | None,
+                    data: dict[str, Any]) -> list[tuple[str, str]]:
+        """Add the patient of the New patient dialog; returns its problems, each as the
+        record's field (``""`` if none) and plain words (empty: added and selected)."""
         try:
             patient = self.state.add_patient(data, by=_id(client))
         except InvalidInputError as exc:
-            return [patient_problem_text(problem) for problem in exc.problems]
+            return [(problem.field, patient_problem_text(problem))
+                    for problem in exc.problems]
         except SessionStateError as exc:
-            return [str(exc)]
+            return [("", str(exc))]
         _notify(client, "Patient added", f"{patient.label} is selected", "green")
         return []
 

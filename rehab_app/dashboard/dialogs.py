@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import viser
 
-from rehab_app.dashboard import text
+from rehab_app.dashboard import panels, text
 from rehab_app.dashboard.control import TAKEOVER_TIMEOUT_S, Takeover, client_name
 from rehab_app.dashboard.field_values import read_number
 from rehab_app.dashboard.fields import JOINT_TITLES
@@ -102,26 +102,42 @@ def ask_to_hand_over(gui: viser.GuiApi, state: DashboardState, client_id: int,
     return modal
 
 
+SEX_UNCHOSEN = "(choose)"
+"""The Sex list's first entry: the form starts empty, nothing is assumed."""
+
+
 def new_patient(gui: viser.GuiApi, code_offered: str,
-                add: Callable[[dict[str, Any]], list[str]]) -> None:
-    """The New patient dialog: the record's fields; Create gives them to ``add``, which
-    adds and selects the patient or returns what is wrong (then listed, and nothing is
-    added)."""
+                add: Callable[[dict[str, Any]], list[tuple[str, str]]]) -> None:
+    """The New patient dialog: the record's fields, empty but for the code offered;
+    Create gives them to ``add``, which adds and selects the patient or returns what is
+    wrong, by the record's field: each problem is shown under its input (marked red by
+    the page) until that input is changed, and nothing is added."""
+    errors: dict[str, viser.GuiHtmlHandle] = {}
+
+    def checked(path: str, handle: Any) -> Any:
+        errors[path] = gui.add_html("", visible=False)
+        handle.on_update(lambda event: setattr(errors[path], "visible", False))
+        return handle
+
     with gui.add_modal("New patient") as modal:
-        code = gui.add_text("Code", code_offered,
-                            hint="Pseudonymous; no names here (e.g. P-0001)")
-        name = gui.add_text("Display name (optional)", "")
-        born = gui.add_text("Birth year (optional)", "")
-        sex = gui.add_dropdown("Sex", SEXES, initial_value="female")
-        height = gui.add_text("Height (m)", "1.70")
-        mass = gui.add_text("Mass (kg)", "70")
-        side = gui.add_dropdown("Affected side", SIDES, initial_value="right")
-        diagnosis = gui.add_text("Diagnosis (optional)", "")
-        rom = {joint: (gui.add_text(f"{JOINT_TITLES[joint]} passive range from (°)", ""),
-                       gui.add_text(f"{JOINT_TITLES[joint]} passive range to (°)", ""))
+        code = checked("code", gui.add_text(
+            "Code", code_offered, hint="Pseudonymous; no names here (e.g. P-0001)"))
+        name = checked("display_name", gui.add_text("Display name (optional)", ""))
+        born = checked("birth_year", gui.add_text("Birth year (optional)", ""))
+        height = checked("height_m", gui.add_text("Height (m)", "", hint="e.g. 1.72"))
+        mass = checked("mass_kg", gui.add_text("Mass (kg)", "", hint="e.g. 64"))
+        sex = checked("sex", gui.add_dropdown("Sex", (SEX_UNCHOSEN, *SEXES),
+                                              initial_value=SEX_UNCHOSEN))
+        side = checked("affected_side", gui.add_dropdown("Affected side", SIDES,
+                                                         initial_value="right"))
+        diagnosis = checked("diagnosis", gui.add_text("Diagnosis (optional)", ""))
+        rom = {joint: (checked(f"rom_{joint}.from_deg", gui.add_text(
+                           f"{JOINT_TITLES[joint]} passive range from (°)", "")),
+                       checked(f"rom_{joint}.to_deg", gui.add_text(
+                           f"{JOINT_TITLES[joint]} passive range to (°)", "")))
                for joint in JOINT_NAMES}
-        margin = gui.add_text("Margin inside the range (°)", "5")
-        notes = gui.add_text("Notes (optional)", "", multiline=True)
+        margin = checked("rom_margin_deg", gui.add_text("Margin inside the range (°)", "5"))
+        notes = checked("notes", gui.add_text("Notes (optional)", "", multiline=True))
         problems = gui.add_markdown("")
         create = gui.add_button("Create", color="green", icon=viser.Icon.USER_PLUS)
         cancel = gui.add_button("Cancel")
@@ -135,11 +151,32 @@ def new_patient(gui: viser.GuiApi, code_offered: str,
         except ValueError:
             return text_value  # the record's validation names it
 
+    def show(found: list[tuple[str, str]]) -> None:
+        """Each problem under its input (a whole range's under its 'to'); the others,
+        and a summary, above the buttons."""
+        for error in errors.values():
+            error.visible = False
+        left = []
+        for path, line in found:
+            if path == "sex" and sex.value == SEX_UNCHOSEN:
+                line = f"Sex: choose {' or '.join(SEXES)}"
+            at = path if path in errors else f"{path}.to_deg"
+            if at in errors:
+                errors[at].content = panels.field_error_html(line, path)
+                errors[at].visible = True
+            else:
+                left.append(line)
+        summary = [f"{len(found)} field{'s' if len(found) > 1 else ''} to correct, "
+                   "marked in red above"] if len(found) > len(left) else []
+        problems.content = text.colored("  \n".join(
+            f"⚠ {text.escape(line)}" for line in summary + left), text.RED)
+
     @create.on_click
     def _(event: viser.GuiEvent) -> None:
         data: dict[str, Any] = {
             "code": code.value.strip(), "display_name": name.value,
-            "sex": sex.value, "affected_side": side.value, "diagnosis": diagnosis.value,
+            "sex": "" if sex.value == SEX_UNCHOSEN else sex.value,
+            "affected_side": side.value, "diagnosis": diagnosis.value,
             "notes": notes.value, "height_m": number(height),
             "mass_kg": number(mass),
             "rom_margin_deg": number(margin),
@@ -155,8 +192,7 @@ def new_patient(gui: viser.GuiApi, code_offered: str,
                 data[f"rom_{joint}"] = {"from_deg": a, "to_deg": b, "measured_on": today}
         found = add(data)
         if found:
-            problems.content = text.colored(
-                "  \n".join(f"⚠ {text.escape(line)}" for line in found), text.RED)
+            show(found)
         else:
             modal.close()
 
@@ -169,4 +205,5 @@ def escape_name(client: int | None) -> str:
     return text.escape(client_name(client)).capitalize()
 
 
-__all__ = ["AskForControl", "ask_for_control", "ask_to_hand_over", "escape_name", "new_patient"]
+__all__ = ["SEX_UNCHOSEN", "AskForControl", "ask_for_control", "ask_to_hand_over", "escape_name",
+           "new_patient"]

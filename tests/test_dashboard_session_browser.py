@@ -106,3 +106,37 @@ def test_a_pause_held_past_its_limit_is_reminded_then_brings_the_arm_to_rest(pag
     assert result.reason.startswith("paused longer than the 5 s allowed")
     expect(page.get_by_text("The pause lasted longer than allowed", exact=False).first
            ).to_be_visible()
+
+
+PLOT = """(title) => {
+    const plot = Object.values(window.__viserTestpoints.uplots || {}).find(p =>
+        p.chart.root.querySelector('.u-title')?.textContent.startsWith(title));
+    if (!plot) return null;
+    const c = plot.chart, y = c.scales.y;
+    return {labels: (c.axes[1]._values || []).map(String), min: y.min, max: y.max,
+            widths: c.series.map(s => s.width),
+            drawn: c.data[1].filter(v => v !== null && Number.isFinite(v)).length,
+            markers: Array.from(c.root.querySelectorAll('.u-legend .u-series')).map(r => [
+                r.querySelector('.u-label')?.textContent.trim(),
+                getComputedStyle(r.querySelector('.u-marker') || r).borderTopStyle])};
+}"""
+"""A plot's y axis (labels, range), its series' widths, its points drawn, its legend."""
+
+
+def test_the_error_axis_keeps_a_readable_span_and_the_target_shows_dashed(page, live):
+    live.state.load(long_session(), "long-elbow")
+    expect(page.get_by_text("Loaded: long-elbow", exact=False)).to_be_visible()
+    button(page, "Start").click()
+    runner = wait_until(lambda: live.state.runner, what="the session to start")
+    error = wait_until(lambda: (p := page.evaluate(PLOT, "Tracking error")) and p["drawn"] > 100
+                       and p, 120.0, what="the tracking error drawn")
+    assert error["max"] - error["min"] >= 1.0, error  # at least ±0.5°
+    labels = [label.replace("−", "-") for label in error["labels"]]
+    assert "-0" not in labels and len(set(labels)) == len(labels), labels
+    angles = page.evaluate(PLOT, "Joint angle")
+    assert angles["widths"][2] > angles["widths"][1], "the target is wider than the angle"
+    markers = dict(angles["markers"])
+    assert markers["Shoulder target"] == "dashed" and markers["Shoulder angle"] == "solid"
+    screenshot(page, "dashboard-plots-target-and-error.png")
+    button(page, "Stop").click()
+    assert runner.wait(timeout=120) is not None

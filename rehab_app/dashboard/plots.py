@@ -39,6 +39,12 @@ MAX_POINTS = 200
 JOINT_TITLES = {"shoulder": "Shoulder", "elbow": "Elbow"}
 ANGLE_COLORS = {"shoulder": "#1864ab", "elbow": "#d9480f"}
 TARGET_COLORS = {"shoulder": "#74c0fc", "elbow": "#ffa94d"}
+TARGET_STROKES = {"shoulder": "rgba(116, 192, 252, 0.8)", "elbow": "rgba(255, 169, 77, 0.8)"}
+"""The target: a wide, translucent dashed line drawn over the measured one, so that both
+show where they coincide (the page draws its legend marker dashed too)."""
+ERROR_SPAN_DEG = 0.5
+"""The tracking-error axis spans at least ±this: an error of a few thousandths of a
+degree is flat at 0, not a span of identical labels ("0, −0, −0")."""
 LIMIT_FILL = {"shoulder": "rgba(24, 100, 171, 0.12)", "elbow": "rgba(217, 72, 15, 0.12)"}
 PAUSE_COLOR = "rgba(134, 142, 150, 0.35)"
 GAIN_COLOR = "#2f9e44"
@@ -158,7 +164,7 @@ def series(label: str, color: str, dash: bool = False, width: float = 1.5,
     """A line of ``color``, dashed if ``dash``; ``options`` are uPlot's (points, fill…)."""
     line = viser.uplot.Series(label=label, stroke=color, width=width, **options)
     if dash:
-        line["dash"] = (7.0, 5.0)
+        line["dash"] = (8.0, 6.0)
     return line
 
 
@@ -219,8 +225,9 @@ class ClinicalPlots(_Plots):
         angle_series, error_series, torque_series, limit_series = [], [], [], []
         for joint in JOINT_NAMES:
             title = JOINT_TITLES[joint]
-            angle_series += [series(f"{title} angle", ANGLE_COLORS[joint], width=2.5),
-                             series(f"{title} target", TARGET_COLORS[joint], dash=True)]
+            angle_series += [series(f"{title} angle", ANGLE_COLORS[joint], width=2.0),
+                             series(f"{title} target", TARGET_STROKES[joint], dash=True,
+                                    width=4.0)]
             error_series.append(series(f"{title} error", ANGLE_COLORS[joint], width=2.0))
             torque_series.append(series(f"{title} torque", ANGLE_COLORS[joint], width=2.0))
             limit_series += [
@@ -235,8 +242,12 @@ class ClinicalPlots(_Plots):
             gui, (_T, *angle_series, pause), "Joint angle and target (°)", "angle (°)",
             flag=viser.uplot.Scale(auto=False, range=(0.0, 1.0)),
         )
+        soft = {"pad": 0.1, "mode": 1}  # uPlot: the range reaches at least the soft limit
         self.error = _add_plot(gui, (_T, *error_series),
-                               "Tracking error: target − angle (°)", "error (°)")
+                               "Tracking error: target − angle (°)", "error (°)",
+                               y=viser.uplot.Scale(auto=True, range={  # type: ignore[typeddict-item]
+                                   "min": {**soft, "soft": -ERROR_SPAN_DEG},
+                                   "max": {**soft, "soft": ERROR_SPAN_DEG}}))
         # The limits are on a scale derived from the torque's: they never stretch it.
         self.torque = _add_plot(
             gui, (_T, *torque_series, *limit_series),

@@ -8,6 +8,7 @@
 //   technology: their label points at another element).
 // - viser's own upload notifications are hidden: they announce "uploaded successfully"
 //   even when the dashboard refuses the file (the dashboard says what it did).
+// - A dashed line's legend marker is dashed (uPlot draws every marker solid).
 // - The tab's title stays "rehab_app".
 // - The window's width (CSS pixels) goes to the dashboard through a hidden input, which
 //   places the plots by it (rehab_app/dashboard/layout.py).
@@ -91,6 +92,19 @@
     }
   }
 
+  // uPlot draws every legend marker solid: a dashed line's ("… target") is dashed here.
+  function dashTargetMarkers() {
+    for (const row of document.querySelectorAll(".u-legend .u-series")) {
+      const label = row.querySelector(".u-label");
+      const marker = row.querySelector(".u-marker");
+      if (label && marker && / target$/.test(label.textContent.trim())) {
+        marker.style.borderStyle = "dashed";
+        marker.style.borderWidth = "2px";
+        marker.style.background = "transparent";
+      }
+    }
+  }
+
   function hideUploadNotices() {
     for (const note of document.querySelectorAll(".mantine-Notification-root")) {
       const text = note.textContent || "";
@@ -144,6 +158,7 @@
     labelInputs();
     markInputs();
     hideUploadNotices();
+    dashTargetMarkers();
     reportWidth();
     if (document.title !== "rehab_app") document.title = "rehab_app";
   }

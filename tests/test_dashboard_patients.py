@@ -388,7 +388,9 @@ def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
         data = dashboard.frame.progress_data
         x, *reach = data["reach"]
         started = _dt.datetime.fromisoformat(record.started_at).timestamp()
-        (at,) = [i for i, t in enumerate(x) if t == pytest.approx(started)]  # one session
+        ((at,),) = [[i + 1 for i, t in enumerate(data["when"][0])  # x: a margin first
+                     if t == pytest.approx(started)]]  # one session
+        assert x[at] == 1.0, "the first session is session 1"
         points = [series for k, series in enumerate(reach) if k % 4 < 2]  # least, greatest
         assert all(not np.isfinite(series[i]) for series in points for i in range(len(x))
                    if i != at), "no point drawn anywhere else"

@@ -1,5 +1,6 @@
 """A patient's sessions in a real browser: what the page shows before Start is what runs;
-a note on a run; the New patient dialog's problems, each at its field.
+a note on a run; the New patient dialog's problems, each at its field; the progress plots
+(a session per place, dates day first).
 
 The fixtures are those of :mod:`tests.test_patients_browser` (a dashboard of its own per
 test, the patient :data:`~tests.test_patients_browser.PATIENT` chosen in the page).
@@ -7,6 +8,7 @@ test, the patient :data:`~tests.test_patients_browser.PATIENT` chosen in the pag
 
 from __future__ import annotations
 
+import datetime
 import pathlib
 
 import pytest
@@ -17,6 +19,7 @@ from rehab_app.dashboard.dialogs import SEX_UNCHOSEN
 from tests.browser import button, expect, field, screenshot, type_into
 from tests.dashboard_helpers import wait_until
 from tests.test_patients_browser import (
+    PROGRESS_PLOTS,
     browser,
     chosen,
     clinic_dir,
@@ -98,3 +101,20 @@ def test_the_new_patient_dialog_starts_empty_and_marks_each_problem_at_its_field
     assert live.state.desk.patient is None, "nothing was added"
     button(dialog, "Cancel").click()
     expect(dialog).to_be_hidden()
+
+
+def test_same_day_sessions_get_their_own_places_and_dates_are_day_first(page, two_runs,
+                                                                        chosen):
+    page.get_by_role("tab", name="History").click()
+    plots = PROGRESS_PLOTS + (".map(p => ({x: Array.from(p.chart.data[0]), "
+                              "finite: Array.from(p.chart.data[1]).map(Number.isFinite), "
+                              "label: p.chart.axes[0].label}))")
+    drawn = wait_until(lambda: (found := page.evaluate(plots)) and all(
+        sum(p["finite"]) == 2 for p in found) and len(found) == 2 and found, 60.0,
+        what="both sessions in both plots")
+    day = datetime.date.fromisoformat(two_runs[-1].started_at[:10]).strftime("%d.%m.%Y")
+    for plot in drawn:
+        places = [x for x, shown in zip(plot["x"], plot["finite"], strict=True) if shown]
+        assert places == [1.0, 2.0], plot  # a minute apart, yet a session's width apart
+        assert plot["label"] == f"session ({day})", plot
+    screenshot(page, "dashboard-progress-same-day.png")

@@ -29,10 +29,26 @@ from rehab_app.exoskeleton import JOINT_NAMES
 from rehab_app.patients import Patient
 
 _HEIGHT_PX = 220
-MARGIN_S = 43_200.0
+MARGIN = 0.5
+"""The plots run half a session beyond the first and the last."""
 _LEGEND = viser.uplot.Legend(show=True, live=False)
-_TIME = viser.uplot.Scale(time=True, auto=True)
+_SESSIONS = viser.uplot.Scale(time=False, auto=True)
+_WHOLE = (1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)  # whole sessions
+DATE = "%d.%m.%Y"
+"""How the plots write a date (day first, as the clinic does)."""
+
+
+def sessions_axis(when: np.ndarray) -> viser.uplot.Axis:
+    """The x axis: session 1, 2, … in order, each at its own place however close in
+    time; the label says the dates of the first and the last."""
+    if len(when) == 0:
+        return viser.uplot.Axis(label="session", incrs=_WHOLE)
+    first, last = (_dt.datetime.fromtimestamp(t).strftime(DATE) for t in (when[0], when[-1]))
+    span = first if first == last else f"{first} – {last}"
+    return viser.uplot.Axis(label=f"session ({span})", incrs=_WHOLE)
 _POINTS = viser.uplot.Series_Points(show=True, size=7)
+_REACH_AXIS = viser.uplot.Axis(label="angle (°)", space=24)
+_RESISTANCE_AXIS = viser.uplot.Axis(label="N·m", space=24)
 
 
 def _dots(label: str, color: str) -> viser.uplot.Series:
@@ -107,8 +123,8 @@ def history_table(records: tuple[RunRecord, ...]) -> str:
 
 def progress_data(records: tuple[RunRecord, ...], patient: Patient | None
                   ) -> dict[str, tuple[np.ndarray, ...]] | None:
-    """The progress plots' data (x: Unix time of each session), or ``None`` if there
-    is no session to draw."""
+    """The progress plots' data (x: the session's number, 1 the first; ``when``: their
+    Unix times), or ``None`` if there is no session to draw."""
     records = tuple(r for r in records if r.joints)
     if not records:
         return None
@@ -129,8 +145,10 @@ def progress_data(records: tuple[RunRecord, ...], patient: Patient | None
         reach += [_pad(lo), _pad(hi), *(np.full(len(x) + 2, edge) for edge in band)]
         resistance.append(_pad(np.array([np.nan if j is None or j.resistance_nm is None
                                          else j.resistance_nm for j in results])))
-    x = np.concatenate(([x[0] - MARGIN_S], x, [x[-1] + MARGIN_S]))
-    return {"reach": (x, *reach), "resistance": (x, *resistance)}
+    when = x
+    x = np.arange(0.0, len(when) + 2.0)
+    x[0], x[-1] = 1.0 - MARGIN, len(when) + MARGIN
+    return {"reach": (x, *reach), "resistance": (x, *resistance), "when": (when,)}
 
 
 def _pad(values: np.ndarray) -> np.ndarray:
@@ -139,7 +157,7 @@ def _pad(values: np.ndarray) -> np.ndarray:
 
 def scales_for(data: tuple[np.ndarray, ...], floor: float | None = None
                ) -> dict[str, viser.uplot.Scale]:
-    """Fixed x and y ranges for ``data`` (its x already runs half a day beyond the first
+    """Fixed x and y ranges for ``data`` (its x already runs half a session beyond the first
     and last session), y over the finite values with a margin: uPlot's own ranging turns
     the NaN of the margins, of a joint that did not move or of a range not measured into
     a blank plot."""
@@ -149,7 +167,7 @@ def scales_for(data: tuple[np.ndarray, ...], floor: float | None = None
     lo, hi = (float(values.min()), float(values.max())) if len(values) else (0.0, 1.0)
     pad = max(0.1 * (hi - lo), 1e-3 if floor is not None else 1.0)
     low = lo - pad if floor is None else max(floor, lo - pad)
-    return {"x": viser.uplot.Scale(time=True, auto=False, range=(float(x[0]), float(x[-1]))),
+    return {"x": viser.uplot.Scale(time=False, auto=False, range=(float(x[0]), float(x[-1]))),
             "y": viser.uplot.Scale(auto=False, range=(low, hi + pad))}
 
 
@@ -175,19 +193,22 @@ class ProgressPlots:
         self.reach = gui.add_uplot(
             _placeholder(1 + 4 * n), (x, *reach), bands=tuple(bands),
             title="Range of motion reached (°); measured passive range: band",
-            scales={"x": _TIME}, legend=_LEGEND, height=_HEIGHT_PX, visible=False,
-            axes=(viser.uplot.Axis(), viser.uplot.Axis(label="angle (°)", space=24)))
+            scales={"x": _SESSIONS}, legend=_LEGEND, height=_HEIGHT_PX, visible=False,
+            axes=(sessions_axis(np.array([])), _REACH_AXIS))
         self.resistance = gui.add_uplot(
             _placeholder(1 + n), (x, *resistance),
             title="Resistance: mean |patient torque| (N·m)",
-            scales={"x": _TIME}, legend=_LEGEND, height=_HEIGHT_PX, visible=False,
-            axes=(viser.uplot.Axis(), viser.uplot.Axis(label="N·m", space=24)))
+            scales={"x": _SESSIONS}, legend=_LEGEND, height=_HEIGHT_PX, visible=False,
+            axes=(sessions_axis(np.array([])), _RESISTANCE_AXIS))
 
     def show(self, data: dict[str, tuple[np.ndarray, ...]] | None) -> None:
         drawn = data is not None
         self.empty.visible = not drawn
         self.reach.visible = self.resistance.visible = drawn
         if data is not None:
+            axis = sessions_axis(data["when"][0])
+            self.reach.axes = (axis, _REACH_AXIS)
+            self.resistance.axes = (axis, _RESISTANCE_AXIS)
             self.reach.scales = scales_for(data["reach"])
             self.reach.data = data["reach"]
             self.resistance.scales = scales_for(data["resistance"], floor=0.0)
@@ -195,8 +216,8 @@ class ProgressPlots:
 
 
 def _placeholder(n: int) -> tuple[np.ndarray, ...]:
-    now = _dt.datetime.now().timestamp()
-    return (np.array([now - 86400.0, now]), *(np.full(2, np.nan) for _ in range(n - 1)))
+    return (np.array([1.0 - MARGIN, 1.0 + MARGIN]), *(np.full(2, np.nan) for _ in range(n - 1)))
 
 
-__all__ = ["ProgressPlots", "history_table", "profile_text", "progress_data", "scales_for"]
+__all__ = ["DATE", "ProgressPlots", "history_table", "profile_text", "progress_data", "scales_for",
+           "sessions_axis"]

@@ -118,3 +118,16 @@ def test_same_day_sessions_get_their_own_places_and_dates_are_day_first(page, tw
         assert places == [1.0, 2.0], plot  # a minute apart, yet a session's width apart
         assert plot["label"] == f"session ({day})", plot
     screenshot(page, "dashboard-progress-same-day.png")
+
+
+def test_a_refused_value_on_a_tab_not_shown_marks_its_tab(page, live, chosen):
+    page.get_by_role("tab", name="Shoulder").click()
+    elbow = page.get_by_role("tab", name="Elbow")
+    mark = "svg.icon-tabler-alert-triangle"  # ⚠ beside the tab's name
+    expect(elbow.locator(mark)).to_have_count(0)
+    live.state.set_value("elbow.to_deg", "118")  # beyond the patient's range less 5°
+    expect(elbow.locator(mark)).to_have_count(1)
+    expect(page.get_by_role("tab", name="Shoulder").locator(mark)).to_have_count(0)
+    screenshot(page, "dashboard-refused-on-another-tab.png")
+    live.state.set_value("elbow.to_deg", "85")
+    expect(elbow.locator(mark)).to_have_count(0)

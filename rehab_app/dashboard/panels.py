@@ -121,8 +121,7 @@ def add_safety_panel(gui: viser.GuiApi) -> SafetyPanel:
                                       hint="Operate the session from this screen")
     panel.dock_above(gui.main_panel)
     panel.set_height(SAFETY_PANEL_HEIGHT_PX)
-    # A phone's bottom sheet starts its sections collapsed, their buttons off the page:
-    # this one opens (page.css pins the stop to the top of the screen).
+    # open on a phone's bottom sheet, whose sections start collapsed (page.css pins the stop)
     panel.expand()
     return SafetyPanel(panel, estop, status, progress, progress_text, acknowledge, start,
                        pause, stop, role, take_control)
@@ -213,6 +212,7 @@ class ProtocolPanel:
     errors: dict[str, viser.GuiHtmlHandle]
     problems: viser.GuiMarkdownHandle
     summary: viser.GuiMarkdownHandle
+    tabs: dict[str, Any]  # by joint (viser 1.1 does not export GuiTabHandle)
 
 
 def add_protocol_panel(gui: viser.GuiApi, values: dict[str, Any]) -> ProtocolPanel:
@@ -220,15 +220,15 @@ def add_protocol_panel(gui: viser.GuiApi, values: dict[str, Any]) -> ProtocolPan
     inputs: Inputs = {}
     errors: dict[str, viser.GuiHtmlHandle] = {}
     with gui.add_folder("Protocol"):
-        tabs = gui.add_tab_group()
-        for joint in JOINT_NAMES:
-            with tabs.add_tab(JOINT_TITLES[joint]):
+        group = gui.add_tab_group()
+        tabs = {joint: group.add_tab(JOINT_TITLES[joint]) for joint in JOINT_NAMES}
+        for joint, tab in tabs.items():
+            with tab:
                 for field in PROTOCOL_FIELDS[joint]:
                     inputs[field.key], errors[field.key] = add_input(gui, field,
                                                                      values[field.key])
-        problems = gui.add_markdown("")
-        summary = gui.add_markdown("")
-    return ProtocolPanel(inputs, errors, problems, summary)
+        problems, summary = gui.add_markdown(""), gui.add_markdown("")
+    return ProtocolPanel(inputs, errors, problems, summary, tabs)
 
 
 @dataclasses.dataclass

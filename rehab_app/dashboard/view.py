@@ -279,6 +279,9 @@ class ClientView:
             self._set(error, "visible", problem is not None)
             if problem is not None:
                 self._set(error, "content", panels.field_error_html(*problem))
+        for joint, tab in self.protocol_panel.tabs.items():  # a refused value on a tab
+            refused = any(key.startswith(f"{joint}.") for key in frame.field_problems)
+            self._set(tab, "icon", viser.Icon.ALERT_TRIANGLE if refused else None)
         sp = self.session_panel
         self._set(sp.choice, "options", frame.choices)
         self._set(sp.choice, "disabled", not editable)

@@ -16,7 +16,7 @@ import pytest
 from rehab_app.run_records import read_note
 
 from rehab_app.dashboard.dialogs import SEX_UNCHOSEN
-from tests.browser import button, expect, field, screenshot, type_into
+from tests.browser import button, expect, field, open_page, screenshot, type_into
 from tests.dashboard_helpers import wait_until
 from tests.test_patients_browser import (
     PROGRESS_PLOTS,
@@ -131,3 +131,28 @@ def test_a_refused_value_on_a_tab_not_shown_marks_its_tab(page, live, chosen):
     screenshot(page, "dashboard-refused-on-another-tab.png")
     live.state.set_value("elbow.to_deg", "85")
     expect(elbow.locator(mark)).to_have_count(0)
+
+
+def test_the_new_patient_dialogs_create_is_in_view_in_a_small_window(browser, live):
+    viewport = {"width": 1366, "height": 768}
+    page = open_page(browser, live.link, viewport)
+    try:
+        dialog = open_dialog(page, "New patient", "Code")
+        button(dialog, "Create").click()  # refused: messages under the fields lengthen it
+        expect(dialog.locator(".rehab-field-error").first).to_be_visible()
+        type_into(dialog, "Notes (optional)", "Left-handed.\nWears glasses.\nHearing aid.")
+        field(dialog, "Code").scroll_into_view_if_needed()  # back to the form's top
+        expect(field(dialog, "Code")).to_be_in_viewport()
+        for name in ("Create", "Cancel"):
+            expect(button(dialog, name)).to_be_visible()
+            box = button(dialog, name).bounding_box()
+            assert box["y"] >= 0 and box["y"] + box["height"] <= viewport["height"], name
+            centre = [box["x"] + box["width"] / 2, box["y"] + box["height"] / 2]
+            assert page.evaluate("([x, y, name]) => document.elementFromPoint(x, y)"
+                                 "?.closest('button')?.textContent.trim() === name",
+                                 [*centre, name]), f"{name} is covered"
+        screenshot(page, "dashboard-new-patient-1366x768.png")
+        button(dialog, "Cancel").click()
+        expect(dialog).to_be_hidden()
+    finally:
+        page.close()

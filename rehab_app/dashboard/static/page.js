@@ -8,6 +8,7 @@
 //   technology: their label points at another element).
 // - viser's own upload notifications are hidden: they announce "uploaded successfully"
 //   even when the dashboard refuses the file (the dashboard says what it did).
+// - A dialog's last two buttons (its answer) stay in view while a long form scrolls.
 // - A dashed line's legend marker is dashed (uPlot draws every marker solid).
 // - The tab's title stays "rehab_app".
 // - The window's width (CSS pixels) goes to the dashboard through a hidden input, which
@@ -105,6 +106,20 @@
     }
   }
 
+  // A dialog's answer (its last two buttons: Create and Cancel, Hand over and Keep…)
+  // stays at the bottom of the dialog while a long form scrolls above it.
+  function pinDialogButtons() {
+    for (const dialog of document.querySelectorAll(".mantine-Modal-content")) {
+      const rows = Array.from(dialog.querySelectorAll("button")).slice(-2).map(wrapperOf);
+      let bottom = 0;
+      for (const row of rows.reverse()) {
+        Object.assign(row.style, { position: "sticky", bottom: `${bottom}px`, zIndex: 2,
+          background: "var(--mantine-color-body)" });
+        bottom += row.getBoundingClientRect().height;
+      }
+    }
+  }
+
   function hideUploadNotices() {
     for (const note of document.querySelectorAll(".mantine-Notification-root")) {
       const text = note.textContent || "";
@@ -158,6 +173,7 @@
     labelInputs();
     markInputs();
     hideUploadNotices();
+    pinDialogButtons();
     dashTargetMarkers();
     reportWidth();
     if (document.title !== "rehab_app") document.title = "rehab_app";

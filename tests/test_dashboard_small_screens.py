@@ -68,7 +68,10 @@ def test_the_emergency_stop_is_in_view_and_pressable_without_scrolling(browser, 
                    what=f"the emergency stop inside {width}×{height}")
         box = estop.bounding_box()
         assert box["height"] >= 44, "large enough for a finger"
-        assert reaches(page, box), "nothing covers the emergency stop"
+        covering = page.evaluate("([x, y]) => document.elementFromPoint(x, y)?.outerHTML"
+                                 ".slice(0, 200)", [box["x"] + box["width"] / 2,
+                                                    box["y"] + box["height"] / 2])
+        assert reaches(page, box), f"nothing covers the emergency stop: {covering}"
         assert unclipped(page) > 0.99, "no scroll area cuts it"
         screenshot(page, f"dashboard-estop-{screen}.png")
         estop.click(timeout=5_000)

@@ -5,6 +5,8 @@ module, brought back to its first state before each test; the operator's tab).
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from rehab_app.engine.runner import Status
@@ -29,19 +31,27 @@ def angles(page) -> list[list[float | None]] | None:
     return page.evaluate(ANGLES)
 
 
+def start(page, live):
+    """Press Start; the new session's runner (not the last test's)."""
+    before = live.state.runner
+    button(page, "Start").click()
+    return wait_until(lambda: live.state.runner is not before and live.state.runner, 60.0,
+                      what="the session to start")
+
+
 def drawn_s(data: list[list[float | None]] | None) -> float:
     """How long a span of measured angles ``data`` holds (0 for the empty plot)."""
     if not data:
         return 0.0
-    times = [t for t, q in zip(data[0], data[1], strict=True) if q is not None]
+    times = [t for t, q in zip(data[0], data[1], strict=True)
+             if q is not None and math.isfinite(q)]
     return times[-1] - times[0] if times else 0.0
 
 
 def test_a_pause_keeps_the_time_axis_running_and_shows_a_grey_band(page, live):
     live.state.load(long_session(), "long-elbow")
     expect(page.get_by_text("Loaded: long-elbow", exact=False)).to_be_visible()
-    button(page, "Start").click()
-    runner = wait_until(lambda: live.state.runner, what="the session to start")
+    runner = start(page, live)
     wait_until(lambda: drawn_s(angles(page)) > 3.0, 120.0, what="3 s of the session drawn")
     button(page, "Pause").click()
     wait_until(lambda: runner.status == Status.PAUSED, 60.0, what="the arm held")
@@ -92,8 +102,7 @@ def test_a_pause_held_past_its_limit_is_reminded_then_brings_the_arm_to_rest(pag
     session = long_session().with_changes(safety=SafetyConfig(max_pause_s=5.0))
     live.state.load(session, "long-elbow")
     expect(page.get_by_text("Loaded: long-elbow", exact=False)).to_be_visible()
-    button(page, "Start").click()
-    runner = wait_until(lambda: live.state.runner, what="the session to start")
+    runner = start(page, live)
     wait_until(lambda: runner.status == Status.RUNNING, 60.0, what="the session to run")
     button(page, "Pause").click()
     reminder = page.get_by_text("or the arm is brought to rest and the session ends",
@@ -126,8 +135,7 @@ PLOT = """(title) => {
 def test_the_error_axis_keeps_a_readable_span_and_the_target_shows_dashed(page, live):
     live.state.load(long_session(), "long-elbow")
     expect(page.get_by_text("Loaded: long-elbow", exact=False)).to_be_visible()
-    button(page, "Start").click()
-    runner = wait_until(lambda: live.state.runner, what="the session to start")
+    runner = start(page, live)
     error = wait_until(lambda: (p := page.evaluate(PLOT, "Tracking error")) and p["drawn"] > 100
                        and p, 120.0, what="the tracking error drawn")
     assert error["max"] - error["min"] >= 1.0, error  # at least ±0.5°

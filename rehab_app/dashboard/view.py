@@ -82,8 +82,10 @@ class ClientView:
         self._finished_revision = -1
         self._runs: dict[str, RunInfo] = {}
         self._shown_run: str | None = None
+        self._note_read: tuple[str | None, str] = (None, "")  # run, its note as on disk
         self._shown_name = frame.session_name
         self._takeover_modal: GuiModalHandle | None = None
+        self._asking = dialogs.AskForControl()
         self._history_revision = -1
         self._takeover_asked: Takeover | None = None
         self._edit_revision = frame.edit_revision
@@ -145,7 +147,7 @@ class ClientView:
         if state.operator is None:
             state.take_control(self.id)
         else:
-            dialogs.ask_for_control(client.gui, state, self.id)
+            self._asking.open(client.gui, state, self.id)
 
     def _show_takeover_question(self, takeover: Takeover | None, operator: bool) -> None:
         """The operator is asked, once per request; a request from another screen
@@ -209,10 +211,11 @@ class ClientView:
                 self._set(self.engineer.loop, "content", frame.loop)
             if frame.runs is not None:
                 self._show_runs(frame.runs)
-            self._show_selected_run()
+            self._show_selected_run(operator)
             self._show_patient(frame, operator)
             self._show_tuning(frame, operator)
         self._show_takeover_question(frame.takeover, operator)
+        self._asking.close_unless(frame.operator)
 
     def _show_tuning(self, frame: Frame, operator: bool) -> None:
         tp = self.gains_panel.tune
@@ -276,6 +279,9 @@ class ClientView:
             self._set(error, "visible", problem is not None)
             if problem is not None:
                 self._set(error, "content", panels.field_error_html(*problem))
+        for joint, tab in self.protocol_panel.tabs.items():  # a refused value on a tab
+            refused = any(key.startswith(f"{joint}.") for key in frame.field_problems)
+            self._set(tab, "icon", viser.Icon.ALERT_TRIANGLE if refused else None)
         sp = self.session_panel
         self._set(sp.choice, "options", frame.choices)
         self._set(sp.choice, "disabled", not editable)
@@ -341,15 +347,22 @@ class ClientView:
             self._set(button, "disabled", not self._runs)
         self._shown_run = None
 
-    def _show_selected_run(self) -> None:
-        name = self.results.runs.value
-        if name == self._shown_run:
-            return
-        self._shown_run = name
+    def _show_selected_run(self, operator: bool) -> None:
+        """The chosen run's summary and note. A note being typed (it differs from the one
+        on disk) stays while the list is refreshed; Save note is offered once it does."""
+        name, r = self.results.runs.value, self.results
         run = self._runs.get(name)
-        self._set(self.results.summary, "content", "" if run is None else text.run_summary(run))
-        note = "" if run is None else read_note(run.path)
-        self.results.note.value = note  # type: ignore[misc]  # viser 1.1 typing
+        if name != self._shown_run:
+            self._shown_run = name
+            self._set(r.summary, "content", "" if run is None else text.run_summary(run))
+            saved = "" if run is None else read_note(run.path)
+            typing = self._note_read[0] == name and r.note.value != self._note_read[1]
+            if not typing:
+                r.note.value = saved  # type: ignore[misc]  # viser 1.1 typing
+            self._note_read = (name, saved)
+        unchanged = r.note.value == self._note_read[1]
+        self._set(r.save_note, "disabled", not operator or run is None or unchanged)
+        self._set(r.note, "disabled", not operator or run is None)
 
 
 class _Engineer:

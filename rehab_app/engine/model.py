@@ -180,6 +180,7 @@ def _supervisor(rec: np.void, session: Session, arm: Arm) -> None:
     rec["buzz_fault"] = np.asarray(
         required(config.chattering_rms_fault_nm, "chattering_rms_fault_nm"), dtype=float)
     rec["estimate_norm_max"] = required(config.estimate_norm_max, "estimate_norm_max")
+    rec["max_pause_s"] = required(config.max_pause_s, "max_pause_s")
 
 
 def _safe_stop(rec: np.void, session: Session, arm: Arm) -> None:

@@ -8,6 +8,8 @@
 //   technology: their label points at another element).
 // - viser's own upload notifications are hidden: they announce "uploaded successfully"
 //   even when the dashboard refuses the file (the dashboard says what it did).
+// - A dialog's last two buttons (its answer) stay in view while a long form scrolls.
+// - A dashed line's legend marker is dashed (uPlot draws every marker solid).
 // - The tab's title stays "rehab_app".
 // - The window's width (CSS pixels) goes to the dashboard through a hidden input, which
 //   places the plots by it (rehab_app/dashboard/layout.py).
@@ -91,6 +93,33 @@
     }
   }
 
+  // uPlot draws every legend marker solid: a dashed line's ("… target") is dashed here.
+  function dashTargetMarkers() {
+    for (const row of document.querySelectorAll(".u-legend .u-series")) {
+      const label = row.querySelector(".u-label");
+      const marker = row.querySelector(".u-marker");
+      if (label && marker && / target$/.test(label.textContent.trim())) {
+        marker.style.borderStyle = "dashed";
+        marker.style.borderWidth = "2px";
+        marker.style.background = "transparent";
+      }
+    }
+  }
+
+  // A dialog's answer (its last two buttons: Create and Cancel, Hand over and Keep…)
+  // stays at the bottom of the dialog while a long form scrolls above it.
+  function pinDialogButtons() {
+    for (const dialog of document.querySelectorAll(".mantine-Modal-content")) {
+      const rows = Array.from(dialog.querySelectorAll("button")).slice(-2).map(wrapperOf);
+      let bottom = 0;
+      for (const row of rows.reverse()) {
+        Object.assign(row.style, { position: "sticky", bottom: `${bottom}px`, zIndex: 2,
+          background: "var(--mantine-color-body)" });
+        bottom += row.getBoundingClientRect().height;
+      }
+    }
+  }
+
   function hideUploadNotices() {
     for (const note of document.querySelectorAll(".mantine-Notification-root")) {
       const text = note.textContent || "";
@@ -144,6 +173,8 @@
     labelInputs();
     markInputs();
     hideUploadNotices();
+    pinDialogButtons();
+    dashTargetMarkers();
     reportWidth();
     if (document.title !== "rehab_app") document.title = "rehab_app";
   }

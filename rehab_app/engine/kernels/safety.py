@@ -34,7 +34,7 @@ ESTIMATE_CHECK_EVERY = 10
  RANGE_OF_MOTION, SPEED, ACCELERATION, TRACKING_ERROR, CHATTERING, SATURATION,
  STOP_REQUESTED, EMERGENCY_STOP_REQUESTED, EXTERNAL_FAULT, NOT_AT_REST,
  SIMULATION_UNSTABLE, DURATION_REACHED, PROTOCOL_ENDED_MOVING, REST_NOT_CONFIRMED,
- CHATTERING_RMS) = range(20)
+ CHATTERING_RMS, PAUSE_TOO_LONG) = range(21)
 """Fault codes. ``STOP_REQUESTED`` and ``EMERGENCY_STOP_REQUESTED`` are the operator's;
 ``EXTERNAL_FAULT`` is a fault found outside the step (the loop fell behind a real-time
 plant, a component failed): the runner holds its reason. ``NOT_AT_REST``: the safe stop
@@ -44,7 +44,8 @@ safe stop, then ``stopped``). ``PROTOCOL_ENDED_MOVING``: the protocol ended with
 not at rest (a safe stop, then ``completed``). ``REST_NOT_CONFIRMED``: the safe stop read
 the arm at rest from its sensors, but the simulated arm still moves (a sensor that
 cannot be trusted). ``CHATTERING_RMS``: a sustained buzz, the RMS of the command's
-alternating part above its fault limit (:func:`buzz`)."""
+alternating part above its fault limit (:func:`buzz`). ``PAUSE_TOO_LONG``: a pause held
+longer than the limit (a safe stop to rest, then ``stopped``)."""
 
 CHATTERING_SHARE = 0.5
 """Chattering: the torque's alternating part beyond its limit on more than this share
@@ -75,6 +76,7 @@ SUPERVISOR = struct(
     ("buzz_warning", "f8", J),  # N·m RMS per joint
     ("buzz_fault", "f8", J),  # N·m RMS per joint
     ("estimate_norm_max", "f8"),
+    ("max_pause_s", "f8"),  # a pause held longer ends the session at rest
 )
 
 SUPERVISOR_STATE = struct(

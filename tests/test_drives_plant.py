@@ -48,10 +48,11 @@ def _plant(rig: dict) -> CanopenPlant:
         json.dumps(json.loads(rig["profile"].read_text())["plant"]))
 
 
-def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_paper, tmp_path,
-                                                                      monkeypatch):
+@contextlib.contextmanager
+def over_the_bus(short_paper, tmp_path, monkeypatch):
+    """The short paper session's runner on ``CanopenArms`` against a drive-sim process,
+    with an observer of the drives' side: ``(rig, plant, observer, runner)``."""
     session, path = short_paper
-    direct = run_session(session, runs_dir=None)
     with drives(tmp_path, sim_args=("--session", str(path)), **TIMING) as rig:
         monkeypatch.setenv(ENV, str(rig["profile"]))  # its limits: the lag measured
         plant = CanopenArms(session, _plant(rig))
@@ -59,14 +60,22 @@ def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_pape
         try:
             runner = SessionRunner(session, runs_dir=None, plant=plant)
             plant.attach(runner)
-            result = runner.run()
-            # Cut short of the protocol, both end through the safe stop, at rest.
-            assert (result.status, result.reason) == (direct.status, direct.reason)
-            assert result.ran_as_planned, result.reason
-            assert observer.at_rest()  # quick-stopped and disabled once ended
+            yield rig, plant, observer, runner
         finally:
-            observer.close()
+            with contextlib.suppress(can.CanError):  # the bus may be gone
+                observer.close()
             plant.close()
+
+
+def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_paper, tmp_path,
+                                                                      monkeypatch):
+    direct = run_session(short_paper[0], runs_dir=None)
+    with over_the_bus(short_paper, tmp_path, monkeypatch) as (_, plant, observer, runner):
+        result = runner.run()
+        # Cut short of the protocol, both end through the safe stop, at rest.
+        assert (result.status, result.reason) == (direct.status, direct.reason)
+        assert result.ran_as_planned, result.reason
+        assert observer.at_rest()  # quick-stopped and disabled once ended
     q_bus, q_direct = result.joint("q"), direct.joint("q")
     assert q_bus.shape == q_direct.shape
     gap = np.abs(q_bus - q_direct).max()
@@ -86,22 +95,12 @@ def test_the_paper_session_over_canopen_follows_the_direct_simulation(short_pape
 def test_the_devices_estop_button_ends_the_session_at_rest_with_its_reason(short_paper,
                                                                             tmp_path,
                                                                             monkeypatch):
-    session, path = short_paper
-    with drives(tmp_path, sim_args=("--session", str(path)), **TIMING) as rig:
-        monkeypatch.setenv(ENV, str(rig["profile"]))  # its limits: the lag measured
-        plant = CanopenArms(session, _plant(rig))
-        observer = Observer(rig["port"])
-        try:
-            runner = SessionRunner(session, runs_dir=None, plant=plant)
-            plant.attach(runner)
-            runner.call_at(1000, lambda: observer.inject(1, 4, 1))
-            result = runner.run()
-            assert result.status is Status.STOPPED
-            assert result.reason == faults.EMERGENCY_STOP_REASON
-            assert observer.at_rest()
-        finally:
-            observer.close()
-            plant.close()
+    with over_the_bus(short_paper, tmp_path, monkeypatch) as (_, _, observer, runner):
+        runner.call_at(1000, lambda: observer.inject(1, 4, 1))
+        result = runner.run()
+        assert result.status is Status.STOPPED
+        assert result.reason == faults.EMERGENCY_STOP_REASON
+        assert observer.at_rest()
 
 
 @pytest.mark.parametrize(("inject", "kind", "words"), [
@@ -114,31 +113,20 @@ def test_the_devices_estop_button_ends_the_session_at_rest_with_its_reason(short
 ])
 def test_a_device_fault_ends_the_session_as_a_fault_with_its_named_reason(
         short_paper, tmp_path, monkeypatch, inject, kind, words):
-    session, path = short_paper
-    with drives(tmp_path, sim_args=("--session", str(path)), **TIMING) as rig:
-        monkeypatch.setenv(ENV, str(rig["profile"]))  # its limits: the lag measured
-        plant = CanopenArms(session, _plant(rig))
-        observer = Observer(rig["port"])
-        try:
-            runner = SessionRunner(session, runs_dir=None, plant=plant)
-            plant.attach(runner)
-            if inject == "kill":
-                runner.call_at(1000, rig["sim"].kill)
-            elif inject == "hub":
-                runner.call_at(1000, lambda: stop(rig["hub"]))
-            elif inject == "stop":
-                runner.call_at(1000, lambda: os.kill(rig["sim"].pid, signal.SIGSTOP))
-            else:
-                runner.call_at(1000, lambda: observer.inject(1, *inject))
-            result = runner.run()
-            assert result.status is Status.FAULT
-            assert plant.fault is not None and plant.fault.kind == kind
-            assert words in result.reason
-            if inject == "stop":  # continued, it acts on what the master sent meanwhile
-                os.kill(rig["sim"].pid, signal.SIGCONT)
-            if inject not in ("kill", "hub"):  # the drive's side: at rest, disabled
-                assert observer.at_rest()
-        finally:
-            with contextlib.suppress(can.CanError):  # the bus may be gone
-                observer.close()
-            plant.close()
+    with over_the_bus(short_paper, tmp_path, monkeypatch) as (rig, plant, observer, runner):
+        if inject == "kill":
+            runner.call_at(1000, rig["sim"].kill)
+        elif inject == "hub":
+            runner.call_at(1000, lambda: stop(rig["hub"]))
+        elif inject == "stop":
+            runner.call_at(1000, lambda: os.kill(rig["sim"].pid, signal.SIGSTOP))
+        else:
+            runner.call_at(1000, lambda: observer.inject(1, *inject))
+        result = runner.run()
+        assert result.status is Status.FAULT
+        assert plant.fault is not None and plant.fault.kind == kind
+        assert words in result.reason
+        if inject == "stop":  # continued, it acts on what the master sent meanwhile
+            os.kill(rig["sim"].pid, signal.SIGCONT)
+        if inject not in ("kill", "hub"):  # the drive's side: at rest, disabled
+            assert observer.at_rest()

@@ -29,6 +29,7 @@ from rehab_app.cli import main as cli_main
 from rehab_app.clinic import NOTE_FILE, Clinic
 from rehab_app.dashboard import Dashboard
 from rehab_app.dashboard.desk import DEMO, NO_PATIENT, PATIENT_LABELS
+from rehab_app.dashboard.history import when_text
 from rehab_app.dashboard.state import DashboardState
 from rehab_app.engine.runner import SessionRunner, Status
 from rehab_app.errors import InvalidInputError
@@ -375,7 +376,7 @@ def test_a_run_for_the_patient_joins_the_history_the_progress_and_the_results(
         for view in (operator.view, viewer.view):
             (row,) = table_rows(view.history.table.content)
             when, protocol, status, reps, reach = row[:5]
-            assert when == record.started_at[:16].replace("T", " ")
+            assert when == when_text(record.started_at)
             assert status == "completed" and reps == "– / 1/1", row
             s_lo, s_hi = shoulder.range_deg
             assert reach == f"{round(s_lo)}–{round(s_hi)} / {round(lo)}–{round(hi)}", row
@@ -693,3 +694,9 @@ def test_the_downloaded_progress_report_is_self_contained(tmp_path):
         page = content.decode("utf-8")
         assert "data:image/png;base64," in page
         assert not re.search(r"src=['\"][^'\"]+\.png['\"]", page), "a figure left as a file"
+
+
+def test_history_dates_are_day_first_with_a_24_hour_clock():
+    assert when_text("2026-12-22T14:05:33") == "22.12.2026 14:05"
+    assert when_text("2026-03-01T09:00:00+01:00") == "01.03.2026 09:00"
+    assert when_text("not a time") == "not a time"

@@ -19,6 +19,7 @@ import pytest
 from rehab_app import device
 from rehab_app.clinic import Clinic
 from rehab_app.dashboard import Dashboard
+from rehab_app.dashboard.history import when_text
 from rehab_app.engine.runner import Status, run_session
 from rehab_app.patients import prepare
 from rehab_app.protocols import JointMotion, Protocol, paper_reproduction
@@ -284,7 +285,7 @@ def test_two_short_runs_fill_the_history_and_the_progress_plot(page, live, chose
     rows = page.locator("table.rehab-history tbody tr")
     expect(rows).to_have_count(2)
     newest = records[-1]
-    expect(rows.first).to_contain_text(newest.started_at[:16].replace("T", " "))
+    expect(rows.first).to_contain_text(when_text(newest.started_at))
     expect(rows.first).to_contain_text("completed")
     expect(rows.first).to_contain_text("1/1 / 1/1")
     lo, hi = newest.joint("elbow").range_deg

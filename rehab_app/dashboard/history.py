@@ -75,8 +75,17 @@ def profile_text(choice: str, patient: Patient | None) -> str:
     return f"Choose a patient (or *{DEMO}*) before starting."
 
 
+def when_text(started_at: str) -> str:
+    """When a session started, as the clinic writes it: ``22.12.2026 14:05`` (day first,
+    24-hour clock); a time that does not parse is shown as recorded."""
+    try:
+        return _dt.datetime.fromisoformat(started_at).strftime(f"{DATE} %H:%M")
+    except (TypeError, ValueError):
+        return str(started_at)[:16].replace("T", " ")
+
+
 def _when(record: RunRecord) -> str:
-    return record.started_at[:16].replace("T", " ")
+    return when_text(record.started_at)
 
 
 def _pair(values: list[str]) -> str:
